@@ -1,0 +1,208 @@
+//! Johnson-Cook flow stress (seed Eq 1) and its radial-return map.
+
+/// Johnson-Cook strength: σy = (A + B εpⁿ)(1 + C ln ε*)(1 − T*ᵐ).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JohnsonCook {
+    pub a: f64,
+    pub b: f64,
+    pub n: f64,
+    pub c: f64,
+    pub m: f64,
+    /// Reference (room) temperature of the fit, K.
+    pub t_ref: f64,
+    /// Melt temperature, K. At or above it the deviatoric strength is zero.
+    pub t_melt: f64,
+    /// Reference strain rate ε̇0, 1/s.
+    pub eps_dot0: f64,
+    /// LAMMPS MACHDYN comments the thermal term out; switch it off to compare.
+    pub thermal_softening: bool,
+}
+
+impl JohnsonCook {
+    /// Homologous temperature T* = (T − Tref)/(Tm − Tref), clamped to [0, 1].
+    pub fn homologous_temperature(&self, temp: f64) -> f64 {
+        ((temp - self.t_ref) / (self.t_melt - self.t_ref)).clamp(0.0, 1.0)
+    }
+
+    /// Thermal factor 1 − T*ᵐ (1 when softening is off; 0 at and above melt).
+    pub fn thermal_factor(&self, temp: f64) -> f64 {
+        if temp >= self.t_melt {
+            return 0.0;
+        }
+        if !self.thermal_softening {
+            return 1.0;
+        }
+        1.0 - self.homologous_temperature(temp).powf(self.m)
+    }
+
+    /// Rate factor 1 + C ln ε*, with ε* = ε̇p/ε̇0 floored at 1.
+    pub fn rate_factor(&self, eps_dot_p: f64) -> f64 {
+        let star = (eps_dot_p / self.eps_dot0).max(1.0);
+        1.0 + self.c * star.ln()
+    }
+
+    fn hardening(&self, eps_p: f64) -> f64 {
+        self.a + self.b * eps_p.max(0.0).powf(self.n)
+    }
+
+    /// Flow stress σy (Pa) at plastic strain εp, plastic strain rate ε̇p (1/s) and T (K).
+    pub fn flow_stress(&self, eps_p: f64, eps_dot_p: f64, temp: f64) -> f64 {
+        self.hardening(eps_p) * self.rate_factor(eps_dot_p) * self.thermal_factor(temp)
+    }
+}
+
+/// Result of one radial return.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReturnMap {
+    /// Deviatoric stress after the return.
+    pub s: crate::Sym6,
+    /// Plastic strain increment Δεp ≥ 0.
+    pub d_eps_p: f64,
+    /// Flow stress at the returned state (the trial von Mises stress if elastic).
+    pub yield_stress: f64,
+}
+
+/// Radial return of a trial deviatoric stress onto the JC yield surface.
+///
+/// Solves `σ_trial − 3G Δεp − σy(εp + Δεp, Δεp/dt, T) = 0` for Δεp with a
+/// bracketed Newton iteration, so the returned state satisfies
+/// `|σvm − σy| ≤ 1e-12 σy`. Temperature is held at its start-of-step value
+/// (heating is applied by the caller after the return).
+pub fn radial_return(
+    jc: &JohnsonCook,
+    shear_modulus: f64,
+    s_trial: &crate::Sym6,
+    eps_p: f64,
+    temp: f64,
+    dt: f64,
+) -> ReturnMap {
+    let q_trial = crate::tensor::von_mises(s_trial);
+    let thermal = jc.thermal_factor(temp);
+    if thermal <= 0.0 {
+        // Melted: no deviatoric strength at all.
+        return ReturnMap {
+            s: [0.0; 6],
+            d_eps_p: 0.0,
+            yield_stress: 0.0,
+        };
+    }
+    let sy0 = jc.flow_stress(eps_p, 0.0, temp);
+    if q_trial <= sy0 {
+        return ReturnMap {
+            s: *s_trial,
+            d_eps_p: 0.0,
+            yield_stress: sy0,
+        };
+    }
+    let g3 = 3.0 * shear_modulus;
+    let residual = |dp: f64| -> f64 {
+        let rate = if dt > 0.0 { dp / dt } else { 0.0 };
+        q_trial - g3 * dp - jc.flow_stress(eps_p + dp, rate, temp)
+    };
+    // residual(0) > 0 and residual(q_trial/3G) ≤ 0: the root is bracketed.
+    let (mut lo, mut hi) = (0.0_f64, q_trial / g3);
+    let mut dp = (q_trial - sy0) / g3;
+    for _ in 0..100 {
+        let r = residual(dp);
+        if r > 0.0 {
+            lo = dp;
+        } else {
+            hi = dp;
+        }
+        let tol = 1e-13 * q_trial;
+        if r.abs() <= tol || hi - lo <= 1e-16 * hi.max(1e-300) {
+            break;
+        }
+        // Numerical derivative is robust at the ln and power-law kinks.
+        let h = (1e-7 * dp).max(1e-14);
+        let drdp = (residual(dp + h) - r) / h;
+        let newton = dp - r / drdp;
+        dp = if drdp < 0.0 && newton > lo && newton < hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
+    }
+    let q_new = q_trial - g3 * dp;
+    let scale = if q_trial > 0.0 { q_new / q_trial } else { 0.0 };
+    let rate = if dt > 0.0 { dp / dt } else { 0.0 };
+    ReturnMap {
+        s: crate::tensor::scale(s_trial, scale),
+        d_eps_p: dp,
+        yield_stress: jc.flow_stress(eps_p + dp, rate, temp),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tensor::von_mises;
+
+    pub(crate) fn steel_4340() -> JohnsonCook {
+        JohnsonCook {
+            a: 792e6,
+            b: 510e6,
+            n: 0.26,
+            c: 0.014,
+            m: 1.03,
+            t_ref: 300.0,
+            t_melt: 1793.0,
+            eps_dot0: 1.0,
+            thermal_softening: true,
+        }
+    }
+
+    #[test]
+    fn return_lands_on_yield_surface() {
+        let jc = steel_4340();
+        let g = 80e9;
+        let mut worst = 0.0_f64;
+        for &(k, eps_p, temp, dt) in &[
+            (2.0, 0.0, 300.0, 1e-9),
+            (10.0, 0.1, 500.0, 1e-10),
+            (50.0, 1.0, 1200.0, 1e-8),
+            (1.01, 0.0, 300.0, 1e-6),
+            (200.0, 3.0, 1700.0, 1e-11),
+        ] {
+            let sy = jc.flow_stress(eps_p, 0.0, temp);
+            let s_trial = [
+                2.0 * k * sy / 3.0,
+                -k * sy / 3.0,
+                -k * sy / 3.0,
+                0.1 * sy,
+                0.0,
+                0.05 * sy,
+            ];
+            let r = radial_return(&jc, g, &s_trial, eps_p, temp, dt);
+            let f = (von_mises(&r.s) - r.yield_stress).abs() / r.yield_stress;
+            worst = worst.max(f);
+            assert!(r.d_eps_p > 0.0);
+        }
+        println!("radial return |f|/σy worst = {worst:.2e} (tol 1e-10)");
+        assert!(worst <= 1e-10);
+    }
+
+    #[test]
+    fn elastic_trial_is_untouched() {
+        let jc = steel_4340();
+        let s = [100e6, -50e6, -50e6, 0.0, 0.0, 0.0];
+        let r = radial_return(&jc, 80e9, &s, 0.0, 300.0, 1e-9);
+        assert_eq!(r.s, s);
+        assert_eq!(r.d_eps_p, 0.0);
+    }
+
+    #[test]
+    fn rate_floor_and_melt() {
+        let jc = steel_4340();
+        assert_eq!(jc.rate_factor(0.0), 1.0);
+        assert_eq!(jc.rate_factor(0.5), 1.0);
+        assert!(jc.rate_factor(1e6) > 1.19);
+        assert_eq!(jc.flow_stress(0.5, 1e5, 1793.0), 0.0);
+        assert_eq!(jc.flow_stress(0.5, 1e5, 2000.0), 0.0);
+        let off = JohnsonCook {
+            thermal_softening: false,
+            ..jc
+        };
+        assert_eq!(off.flow_stress(0.0, 0.0, 1000.0), 792e6);
+    }
+}

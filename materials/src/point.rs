@@ -1,0 +1,232 @@
+//! One material point's update over one step: the constitutive driver that
+//! the FE hex, the axisymmetric quad and SPH all call, so the physics lives
+//! in one place.
+
+use crate::damage::triaxiality;
+use crate::jc::radial_return;
+use crate::library::{Material, Strength};
+use crate::tensor::{add, ddot, deviator, jaumann_rotate, scale, von_mises, Sym6};
+use crate::thermal::plastic_heating;
+
+/// State carried by each element or particle.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PointState {
+    /// Deviatoric Cauchy stress, Pa.
+    pub s: Sym6,
+    /// Pressure (positive in compression), Pa, excluding artificial viscosity.
+    pub p: f64,
+    pub eps_p: f64,
+    /// Plastic strain rate of the last step, 1/s.
+    pub eps_dot_p: f64,
+    pub temp: f64,
+    /// JC damage D; the point has failed at D ≥ 1.
+    pub damage: f64,
+    /// Internal energy per initial volume, J/m³.
+    pub e_int: f64,
+    /// Flow stress at the current state, Pa.
+    pub yield_stress: f64,
+}
+
+impl PointState {
+    pub fn new(temp0: f64) -> Self {
+        PointState {
+            temp: temp0,
+            ..Default::default()
+        }
+    }
+
+    /// Full Cauchy stress σ = s − p I (without viscosity).
+    pub fn stress(&self) -> Sym6 {
+        let s = &self.s;
+        [
+            s[0] - self.p,
+            s[1] - self.p,
+            s[2] - self.p,
+            s[3],
+            s[4],
+            s[5],
+        ]
+    }
+
+    pub fn von_mises(&self) -> f64 {
+        von_mises(&self.s)
+    }
+}
+
+/// Kinematics of one step at a point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointInput {
+    /// Rate of deformation D (symmetric velocity gradient), 1/s.
+    pub d: Sym6,
+    /// Spin components `[W_xy, W_yz, W_zx]`, 1/s.
+    pub spin: [f64; 3],
+    pub dt: f64,
+    pub rho_old: f64,
+    pub rho_new: f64,
+    /// Artificial (bulk) viscosity pressure applied this step, Pa; its work
+    /// is dissipated into internal energy.
+    pub q: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PointOutcome {
+    pub d_eps_p: f64,
+    /// Damage reached 1 this step or earlier.
+    pub failed: bool,
+    /// At or above melt: no deviatoric strength.
+    pub melted: bool,
+}
+
+/// Advance a point by one step.
+///
+/// Deviatoric stress: Jaumann co-rotation, elastic trial, JC radial return.
+/// Pressure and energy: `E¹ = E⁰ + W_dev − (½(p⁰ + p¹) + q) ΔV/V0`, solved
+/// exactly because the EOS is linear in E; then the spall cutoff.
+/// Heating: Taylor–Quinney from the plastic increment.
+pub fn update_point(mat: &Material, st: &mut PointState, inp: &PointInput) -> PointOutcome {
+    let rho0 = mat.density;
+    let d_dev = deviator(&inp.d);
+    let g = mat.elastic.shear;
+    let s_old = st.s;
+    let mut d_eps_p = 0.0;
+    let s_new = match &mat.strength {
+        Strength::Hydrodynamic => [0.0; 6],
+        Strength::Elastic => {
+            let rot = jaumann_rotate(&s_old, &inp.spin, inp.dt);
+            add(&rot, &scale(&d_dev, 2.0 * g * inp.dt))
+        }
+        Strength::JohnsonCook(jc) => {
+            let rot = jaumann_rotate(&s_old, &inp.spin, inp.dt);
+            let trial = add(&rot, &scale(&d_dev, 2.0 * g * inp.dt));
+            let r = radial_return(jc, g, &trial, st.eps_p, st.temp, inp.dt);
+            d_eps_p = r.d_eps_p;
+            st.yield_stress = r.yield_stress;
+            r.s
+        }
+    };
+    // Energy per initial volume: work rates are per current volume, so scale by V/V0.
+    let v_ratio_mid = rho0 / (0.5 * (inp.rho_old + inp.rho_new));
+    let s_mid = scale(&add(&s_old, &s_new), 0.5);
+    let w_dev = inp.dt * ddot(&s_mid, &d_dev) * v_ratio_mid;
+    let dv = rho0 / inp.rho_new - rho0 / inp.rho_old;
+    let (f1, g1) = mat.eos.coefficients(inp.rho_new);
+    let e1 = (st.e_int + w_dev - (0.5 * st.p + 0.5 * f1 + inp.q) * dv) / (1.0 + 0.5 * g1 * dv);
+    st.e_int = e1;
+    st.p = (f1 + g1 * e1).max(mat.pressure_cutoff);
+    st.s = s_new;
+
+    st.eps_p += d_eps_p;
+    st.eps_dot_p = if inp.dt > 0.0 { d_eps_p / inp.dt } else { 0.0 };
+    if d_eps_p > 0.0 {
+        st.temp += plastic_heating(
+            mat.taylor_quinney,
+            st.yield_stress,
+            d_eps_p,
+            inp.rho_new,
+            mat.specific_heat,
+        );
+    }
+    let mut melted = false;
+    if let Strength::JohnsonCook(jc) = &mat.strength {
+        if st.temp >= jc.t_melt {
+            st.s = [0.0; 6];
+            melted = true;
+        }
+        if let Some(dmg) = &mat.damage {
+            let eta = triaxiality(st.p, von_mises(&st.s));
+            let star = st.eps_dot_p / jc.eps_dot0;
+            st.damage += dmg.increment(d_eps_p, eta, star, jc.homologous_temperature(st.temp));
+        }
+    }
+    PointOutcome {
+        d_eps_p,
+        failed: st.damage >= 1.0,
+        melted,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::library::MaterialLibrary;
+
+    fn lib() -> MaterialLibrary {
+        MaterialLibrary::load_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/materials"))
+            .unwrap()
+    }
+
+    /// Uniaxial strain to large compression: never NaN, stress monotone in strain.
+    #[test]
+    fn uniaxial_strain_is_monotone_and_finite() {
+        let lib = lib();
+        for name in [
+            "paper.fe",
+            "paper.al2024",
+            "literature.ofhc_cu",
+            "literature.steel_4340",
+        ] {
+            let mat = lib.get(name).unwrap();
+            let mut st = PointState::new(300.0);
+            let rate = 1e6;
+            let dt = 1e-9;
+            let mut rho = mat.density;
+            let mut last_sxx = 0.0_f64;
+            for _ in 0..400 {
+                let rho_new = rho * (1.0 + rate * dt);
+                let inp = PointInput {
+                    d: [-rate, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    spin: [0.0; 3],
+                    dt,
+                    rho_old: rho,
+                    rho_new,
+                    q: 0.0,
+                };
+                update_point(mat, &mut st, &inp);
+                rho = rho_new;
+                let sxx = st.stress()[0];
+                assert!(sxx.is_finite() && st.temp.is_finite() && st.e_int.is_finite());
+                assert!(
+                    sxx <= last_sxx + 1e-6 * last_sxx.abs(),
+                    "{name}: σxx not monotone"
+                );
+                last_sxx = sxx;
+            }
+            println!(
+                "{name}: σxx at 40% strain = {:.3} GPa, T = {:.1} K",
+                last_sxx / 1e9,
+                st.temp
+            );
+        }
+    }
+
+    /// Energy: a closed elastic cycle returns to zero internal energy.
+    #[test]
+    fn elastic_cycle_conserves_energy() {
+        let lib = lib();
+        let mat = lib.get("literature.ofhc_cu").unwrap();
+        let mut st = PointState::new(300.0);
+        let dt = 1e-9;
+        let mut rho = mat.density;
+        let rate = 1e3; // small strain: stays elastic
+        for k in 0..200 {
+            let r = if k < 100 { rate } else { -rate };
+            let rho_new = rho * (1.0 + r * dt);
+            let inp = PointInput {
+                d: [-r, 0.0, 0.0, 0.0, 0.0, 0.0],
+                spin: [0.0; 3],
+                dt,
+                rho_old: rho,
+                rho_new,
+                q: 0.0,
+            };
+            update_point(mat, &mut st, &inp);
+            rho = rho_new;
+        }
+        let e_peak = 0.5 * mat.elastic.p_wave_modulus() * (1e-4_f64).powi(2);
+        println!(
+            "elastic cycle: residual E = {:.3e} J/m3 vs peak {:.3e}",
+            st.e_int, e_peak
+        );
+        assert!(st.e_int.abs() < 1e-3 * e_peak);
+    }
+}
