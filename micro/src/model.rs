@@ -42,13 +42,32 @@ impl Default for Params {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StepError {
     #[error("element {element} went non-finite at t = {time:.6e} s: {cause}")]
-    NonFiniteElement { element: usize, time: f64, cause: String },
+    NonFiniteElement {
+        element: usize,
+        time: f64,
+        cause: String,
+    },
     #[error("node {node} went non-finite at t = {time:.6e} s: {cause}")]
-    NonFiniteNode { node: usize, time: f64, cause: String },
+    NonFiniteNode {
+        node: usize,
+        time: f64,
+        cause: String,
+    },
     #[error("element {element} inverted (volume {volume:.3e} m³) at t = {time:.6e} s: {cause}")]
-    InvertedElement { element: usize, time: f64, volume: f64, cause: String },
+    InvertedElement {
+        element: usize,
+        time: f64,
+        volume: f64,
+        cause: String,
+    },
     #[error("time step collapsed to {dt:.3e} s (first step {dt0:.3e} s) at element {element}, t = {time:.6e} s: {cause}")]
-    DtCollapse { element: usize, time: f64, dt: f64, dt0: f64, cause: String },
+    DtCollapse {
+        element: usize,
+        time: f64,
+        dt: f64,
+        dt0: f64,
+        cause: String,
+    },
 }
 
 /// Energy account, J. Every term is a running total since t = 0.
@@ -79,7 +98,12 @@ impl EnergyAccount {
 
     /// |total − initial − external work| / max(initial, total, tiny).
     pub fn error_rel(&self) -> f64 {
-        let scale = self.initial.abs().max(self.total().abs()).max(self.external_work.abs()).max(1e-300);
+        let scale = self
+            .initial
+            .abs()
+            .max(self.total().abs())
+            .max(self.external_work.abs())
+            .max(1e-300);
         (self.total() - self.initial - self.external_work).abs() / scale
     }
 

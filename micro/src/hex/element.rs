@@ -1,0 +1,383 @@
+//! The 8-node hexahedron with one-point integration: Flanagan–Belytschko
+//! (1981) uniform-strain gradient and volume, viscous hourglass control with
+//! the FB γ vectors, bulk viscosity, and the element's stable time step.
+
+use materials::{update_point, Material, PointInput, PointState};
+
+use crate::hex::mesh::{HEX_CORNERS, HEX_FACES};
+
+/// FB node permutations: row I lists the nodes that play the roles of
+/// 1..8 when evaluating the volume derivative of node I.
+const PERM: [[usize; 8]; 8] = [
+    [0, 1, 2, 3, 4, 5, 6, 7],
+    [1, 2, 3, 0, 5, 6, 7, 4],
+    [2, 3, 0, 1, 6, 7, 4, 5],
+    [3, 0, 1, 2, 7, 4, 5, 6],
+    [4, 7, 6, 5, 0, 3, 2, 1],
+    [5, 4, 7, 6, 1, 0, 3, 2],
+    [6, 5, 4, 7, 2, 1, 0, 3],
+    [7, 6, 5, 4, 3, 2, 1, 0],
+];
+
+/// ∂V/∂(first coordinate) of node `p[0]` from the other two coordinates.
+#[inline(always)]
+fn fb_term(y: &[f64; 8], z: &[f64; 8], p: &[usize; 8]) -> f64 {
+    let (y2, y3, y4, y5, y6, y8) = (y[p[1]], y[p[2]], y[p[3]], y[p[4]], y[p[5]], y[p[7]]);
+    let (z2, z3, z4, z5, z6, z8) = (z[p[1]], z[p[2]], z[p[3]], z[p[4]], z[p[5]], z[p[7]]);
+    (y2 * ((z6 - z3) - (z4 - z5))
+        + y3 * (z2 - z4)
+        + y4 * ((z3 - z8) - (z5 - z2))
+        + y5 * ((z8 - z6) - (z2 - z4))
+        + y6 * (z5 - z2)
+        + y8 * (z4 - z5))
+        / 12.0
+}
+
+/// FB uniform-gradient matrix `B[I][a] = ∂V/∂x_aI` and the exact volume of
+/// the trilinear hexahedron, `V = Σ_I x_I B[I][0]`.
+#[inline]
+pub fn b_matrix(x: &[[f64; 3]; 8]) -> ([[f64; 3]; 8], f64) {
+    let xs: [f64; 8] = std::array::from_fn(|i| x[i][0]);
+    let ys: [f64; 8] = std::array::from_fn(|i| x[i][1]);
+    let zs: [f64; 8] = std::array::from_fn(|i| x[i][2]);
+    let mut b = [[0.0; 3]; 8];
+    for (i, p) in PERM.iter().enumerate() {
+        b[i] = [fb_term(&ys, &zs, p), fb_term(&zs, &xs, p), fb_term(&xs, &ys, p)];
+    }
+    let vol = (0..8).map(|i| xs[i] * b[i][0]).sum();
+    (b, vol)
+}
+
+/// Hourglass base vectors ξη, ηζ, ζξ, ξηζ at the nodes.
+const fn hourglass_base() -> [[f64; 8]; 4] {
+    let mut h = [[0.0; 8]; 4];
+    let mut i = 0;
+    while i < 8 {
+        let c = HEX_CORNERS[i];
+        h[0][i] = c[0] * c[1];
+        h[1][i] = c[1] * c[2];
+        h[2][i] = c[2] * c[0];
+        h[3][i] = c[0] * c[1] * c[2];
+        i += 1;
+    }
+    h
+}
+const HG_BASE: [[f64; 8]; 4] = hourglass_base();
+
+/// FB γ vectors `γ_α = h_α − (1/V) Σ_a (h_α·x_a) B_a`: orthogonal to every
+/// linear field on any hexahedron.
+#[inline]
+pub fn gamma_vectors(x: &[[f64; 3]; 8], b: &[[f64; 3]; 8], vol: f64) -> [[f64; 8]; 4] {
+    let mut g = [[0.0; 8]; 4];
+    let inv_v = 1.0 / vol;
+    for (a, h) in HG_BASE.iter().enumerate() {
+        let mut hx = [0.0; 3];
+        for i in 0..8 {
+            for c in 0..3 {
+                hx[c] += h[i] * x[i][c];
+            }
+        }
+        for i in 0..8 {
+            g[a][i] = h[i] - inv_v * (hx[0] * b[i][0] + hx[1] * b[i][1] + hx[2] * b[i][2]);
+        }
+    }
+    g
+}
+
+/// Viscous hourglass forces `f_I = −a_h Σ_α q_α γ_αI` with `q_α = Σ_I v_I γ_αI`
+/// and `a_h = QH ρ c V^(2/3) / 4` (LS-DYNA type 1–2 scaling); adds them to `f`
+/// and returns the (non-negative) dissipated power.
+#[inline]
+pub fn add_hourglass(
+    gamma: &[[f64; 8]; 4],
+    v: &[[f64; 3]; 8],
+    a_h: f64,
+    f: &mut [[f64; 3]; 8],
+) -> f64 {
+    let mut power = 0.0;
+    for g in gamma {
+        let mut q = [0.0; 3];
+        for i in 0..8 {
+            for c in 0..3 {
+                q[c] += v[i][c] * g[i];
+            }
+        }
+        power += a_h * (q[0] * q[0] + q[1] * q[1] + q[2] * q[2]);
+        for i in 0..8 {
+            for c in 0..3 {
+                f[i][c] -= a_h * q[c] * g[i];
+            }
+        }
+    }
+    power
+}
+
+/// Velocity gradient `L_ij = ∂v_i/∂x_j = (1/V) Σ_I v_iI B_jI`.
+#[inline]
+pub fn velocity_gradient(v: &[[f64; 3]; 8], b: &[[f64; 3]; 8], vol: f64) -> [[f64; 3]; 3] {
+    let mut l = [[0.0; 3]; 3];
+    for i in 0..8 {
+        for r in 0..3 {
+            for c in 0..3 {
+                l[r][c] += v[i][r] * b[i][c];
+            }
+        }
+    }
+    let inv = 1.0 / vol;
+    l.map(|row| row.map(|x| x * inv))
+}
+
+/// Largest face area (diagonal cross product; exact for planar faces).
+#[inline]
+pub fn max_face_area(x: &[[f64; 3]; 8]) -> f64 {
+    let mut amax = 0.0_f64;
+    for f in &HEX_FACES {
+        let d1 = [0, 1, 2].map(|c| x[f[2]][c] - x[f[0]][c]);
+        let d2 = [0, 1, 2].map(|c| x[f[3]][c] - x[f[1]][c]);
+        let n = [
+            d1[1] * d2[2] - d1[2] * d2[1],
+            d1[2] * d2[0] - d1[0] * d2[2],
+            d1[0] * d2[1] - d1[1] * d2[0],
+        ];
+        amax = amax.max(0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt());
+    }
+    amax
+}
+
+/// Per-element state carried between steps.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ElemState {
+    pub pt: PointState,
+    /// Current volume, m³.
+    pub vol: f64,
+    /// Sound speed at the current state, m/s.
+    pub c: f64,
+    /// Bulk viscosity of the last step, Pa.
+    pub q: f64,
+    /// Stable dt of this element (before the safety factor), s.
+    pub dt: f64,
+    /// Hourglass work dissipated in the last step, J.
+    pub hg_work: f64,
+    pub status: Status,
+}
+
+/// Outcome of an element update.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Status {
+    #[default]
+    Ok,
+    /// Damage reached 1 (candidate for erosion).
+    Failed,
+    /// Volume at mid-step or end of step is not positive.
+    Inverted,
+    /// Stress, energy or forces are not finite.
+    NonFinite,
+    /// Deleted.
+    Eroded,
+}
+
+/// Constants of the element update shared by all elements.
+#[derive(Debug, Clone, Copy)]
+pub struct ElemParams {
+    pub q_lin: f64,
+    pub q_quad: f64,
+    pub hourglass: f64,
+}
+
+/// Advance one element from `old` over `dt`: mid-step strain rate and spin
+/// from `v` (at n+½) on the mid-step geometry, material update, end-of-step
+/// nodal forces (stress + bulk viscosity + hourglass) at `x` (n+1).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn update_element(
+    mat: &Material,
+    prm: &ElemParams,
+    vol0: f64,
+    old: &ElemState,
+    x: &[[f64; 3]; 8],
+    v: &[[f64; 3]; 8],
+    dt: f64,
+    force: &mut [[f64; 3]; 8],
+) -> ElemState {
+    let mut new = *old;
+    let x_mid: [[f64; 3]; 8] =
+        std::array::from_fn(|i| std::array::from_fn(|c| x[i][c] - 0.5 * dt * v[i][c]));
+    let (b_mid, vol_mid) = b_matrix(&x_mid);
+    let (b, vol) = b_matrix(x);
+    if !(vol_mid > 0.0 && vol > 0.0) {
+        new.status = if vol.is_finite() && vol_mid.is_finite() {
+            Status::Inverted
+        } else {
+            Status::NonFinite
+        };
+        new.vol = vol.min(vol_mid);
+        *force = [[0.0; 3]; 8];
+        return new;
+    }
+    let l = velocity_gradient(v, &b_mid, vol_mid);
+    let d = [
+        l[0][0],
+        l[1][1],
+        l[2][2],
+        0.5 * (l[0][1] + l[1][0]),
+        0.5 * (l[1][2] + l[2][1]),
+        0.5 * (l[2][0] + l[0][2]),
+    ];
+    let spin = [
+        0.5 * (l[0][1] - l[1][0]),
+        0.5 * (l[1][2] - l[2][1]),
+        0.5 * (l[2][0] - l[0][2]),
+    ];
+    let rho0 = mat.density;
+    let rho_old = rho0 * vol0 / old.vol;
+    let rho_new = rho0 * vol0 / vol;
+    // Bulk viscosity, compression only (LS-DYNA form, l = V^(1/3)).
+    let ev = d[0] + d[1] + d[2];
+    let len = vol.cbrt();
+    let q = if ev < 0.0 {
+        rho_new * len * (prm.q_quad * len * ev * ev - prm.q_lin * old.c * ev)
+    } else {
+        0.0
+    };
+    let out = update_point(
+        mat,
+        &mut new.pt,
+        &PointInput {
+            d,
+            spin,
+            dt,
+            rho_old,
+            rho_new,
+            q,
+        },
+    );
+    new.vol = vol;
+    new.q = q;
+    // Internal forces f_I = −σ B_I with σ = s − (p + q) I.
+    let s = &new.pt.s;
+    let pq = new.pt.p + q;
+    let sig = [
+        [s[0] - pq, s[3], s[5]],
+        [s[3], s[1] - pq, s[4]],
+        [s[5], s[4], s[2] - pq],
+    ];
+    for i in 0..8 {
+        for r in 0..3 {
+            force[i][r] = -(sig[r][0] * b[i][0] + sig[r][1] * b[i][1] + sig[r][2] * b[i][2]);
+        }
+    }
+    let c = mat.wave_speed(rho_new, new.pt.e_int);
+    new.c = c;
+    new.hg_work = 0.0;
+    if prm.hourglass > 0.0 {
+        let gamma = gamma_vectors(x, &b, vol);
+        let vol23 = len * len;
+        let a_h = prm.hourglass * rho_new * c * vol23 / 4.0;
+        new.hg_work = dt * add_hourglass(&gamma, v, a_h, force);
+    }
+    // Stable dt: l_e / (Q + sqrt(Q² + c²)), l_e = V / A_max.
+    let le = vol / max_face_area(x);
+    let qd = if ev < 0.0 {
+        prm.q_lin * c + prm.q_quad * le * ev.abs()
+    } else {
+        0.0
+    };
+    new.dt = le / (qd + (qd * qd + c * c).sqrt());
+    let finite = new.pt.p.is_finite()
+        && new.pt.e_int.is_finite()
+        && new.pt.s.iter().all(|v| v.is_finite())
+        && new.dt.is_finite()
+        && force.iter().flatten().all(|v| v.is_finite());
+    new.status = if !finite {
+        Status::NonFinite
+    } else if out.failed {
+        Status::Failed
+    } else {
+        Status::Ok
+    };
+    new
+}
+
+/// Stable dt of an element at rest in its initial state.
+pub fn initial_dt(mat: &Material, x: &[[f64; 3]; 8]) -> (f64, f64, f64) {
+    let (_, vol) = b_matrix(x);
+    let c = mat.wave_speed(mat.density, 0.0);
+    (vol, c, vol / max_face_area(x) / c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Volume by 2×2×2 Gauss quadrature of det J (exact for trilinear hexes).
+    fn gauss_volume(x: &[[f64; 3]; 8]) -> f64 {
+        let g = 1.0 / 3.0_f64.sqrt();
+        let mut v = 0.0;
+        for &xi in &[-g, g] {
+            for &eta in &[-g, g] {
+                for &zeta in &[-g, g] {
+                    let mut j = [[0.0; 3]; 3];
+                    for (i, c) in HEX_CORNERS.iter().enumerate() {
+                        let dn = [
+                            c[0] * (1.0 + c[1] * eta) * (1.0 + c[2] * zeta) / 8.0,
+                            c[1] * (1.0 + c[0] * xi) * (1.0 + c[2] * zeta) / 8.0,
+                            c[2] * (1.0 + c[0] * xi) * (1.0 + c[1] * eta) / 8.0,
+                        ];
+                        for a in 0..3 {
+                            for r in 0..3 {
+                                j[a][r] += dn[a] * x[i][r];
+                            }
+                        }
+                    }
+                    let det = j[0][0] * (j[1][1] * j[2][2] - j[1][2] * j[2][1])
+                        - j[0][1] * (j[1][0] * j[2][2] - j[1][2] * j[2][0])
+                        + j[0][2] * (j[1][0] * j[2][1] - j[1][1] * j[2][0]);
+                    v += det;
+                }
+            }
+        }
+        v
+    }
+
+    fn distorted() -> [[f64; 3]; 8] {
+        let mut x = HEX_CORNERS.map(|c| c.map(|v| 0.5 * (v + 1.0)));
+        let pert = [
+            [0.05, -0.02, 0.03],
+            [0.1, 0.04, -0.05],
+            [-0.07, 0.12, 0.02],
+            [0.03, -0.06, 0.08],
+            [-0.04, 0.05, -0.1],
+            [0.08, -0.03, 0.06],
+            [0.15, 0.1, 0.2],
+            [-0.05, 0.07, -0.03],
+        ];
+        for i in 0..8 {
+            for c in 0..3 {
+                x[i][c] += pert[i][c];
+            }
+        }
+        x
+    }
+
+    #[test]
+    fn b_matrix_is_volume_derivative() {
+        let x = distorted();
+        let (b, vol) = b_matrix(&x);
+        let vg = gauss_volume(&x);
+        assert!((vol - vg).abs() < 1e-13, "{vol} vs {vg}");
+        let h = 1e-6;
+        let mut worst = 0.0_f64;
+        for i in 0..8 {
+            for a in 0..3 {
+                let mut xp = x;
+                xp[i][a] += h;
+                let mut xm = x;
+                xm[i][a] -= h;
+                let fd = (gauss_volume(&xp) - gauss_volume(&xm)) / (2.0 * h);
+                worst = worst.max((fd - b[i][a]).abs());
+            }
+        }
+        println!("FB B vs finite-difference dV/dx: worst {worst:.2e} (tol 1e-8)");
+        assert!(worst < 1e-8);
+    }
+}

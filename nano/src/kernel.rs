@@ -1,0 +1,98 @@
+//! Cubic B-spline kernel (seed Eq 7), support 2h, in 1, 2 or 3 dimensions.
+//!
+//! W(r, h) = σ_d / h^d · f(q), q = r/h, with
+//! f(q) = 1 − 3/2 q² + 3/4 q³ (q ≤ 1), ¼ (2 − q)³ (1 < q ≤ 2), 0 otherwise.
+//!
+//! The seed prints the normalisation garbled. Requiring ∫ W dV = 1:
+//! - 1D: 2 ∫₀² f dq = 2 · (11/16 + 1/16) = 3/2           → σ₁ = 2/3
+//! - 2D: 2π ∫₀² f q dq = 2π · (11/40 + 3/40) = 7π/10     → σ₂ = 10/(7π)
+//! - 3D: 4π ∫₀² f q² dq = 4π · (19/120 + 11/120) = π     → σ₃ = 1/π
+//!
+//! (the seed's "N(δ)" list is the reciprocal of these: 3/2, 7π/10, π.)
+
+use std::f64::consts::PI;
+
+/// Cubic B-spline kernel for one spatial dimension count.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CubicSpline {
+    pub dim: usize,
+    sigma: f64,
+}
+
+impl CubicSpline {
+    pub fn new(dim: usize) -> Self {
+        let sigma = match dim {
+            1 => 2.0 / 3.0,
+            2 => 10.0 / (7.0 * PI),
+            3 => 1.0 / PI,
+            _ => panic!("kernel dimension must be 1, 2 or 3, got {dim}"),
+        };
+        CubicSpline { dim, sigma }
+    }
+
+    /// Normalisation σ_d / h^d.
+    #[inline]
+    pub fn norm(&self, h: f64) -> f64 {
+        match self.dim {
+            1 => self.sigma / h,
+            2 => self.sigma / (h * h),
+            _ => self.sigma / (h * h * h),
+        }
+    }
+
+    /// Dimensionless shape f(q).
+    #[inline]
+    pub fn shape(q: f64) -> f64 {
+        if q <= 1.0 {
+            1.0 - 1.5 * q * q + 0.75 * q * q * q
+        } else if q <= 2.0 {
+            let t = 2.0 - q;
+            0.25 * t * t * t
+        } else {
+            0.0
+        }
+    }
+
+    /// df/dq.
+    #[inline]
+    pub fn shape_deriv(q: f64) -> f64 {
+        if q <= 1.0 {
+            -3.0 * q + 2.25 * q * q
+        } else if q <= 2.0 {
+            let t = 2.0 - q;
+            -0.75 * t * t
+        } else {
+            0.0
+        }
+    }
+
+    /// W(r, h).
+    #[inline]
+    pub fn w(&self, r: f64, h: f64) -> f64 {
+        self.norm(h) * Self::shape(r / h)
+    }
+
+    /// dW/dr (≤ 0).
+    #[inline]
+    pub fn dw_dr(&self, r: f64, h: f64) -> f64 {
+        self.norm(h) / h * Self::shape_deriv(r / h)
+    }
+
+    /// W and (dW/dr)/r together, for gradients ∇W = (dW/dr)/r · x_ij.
+    #[inline]
+    pub fn w_and_grad_factor(&self, r: f64, h: f64) -> (f64, f64) {
+        let n = self.norm(h);
+        let q = r / h;
+        if q >= 2.0 {
+            return (0.0, 0.0);
+        }
+        let (f, df) = if q <= 1.0 {
+            (1.0 - 1.5 * q * q + 0.75 * q * q * q, -3.0 * q + 2.25 * q * q)
+        } else {
+            let t = 2.0 - q;
+            (0.25 * t * t * t, -0.75 * t * t)
+        };
+        // df/q is finite at q → 0 (≈ −3); r = 0 never occurs between distinct particles.
+        (n * f, if r > 0.0 { n * df / (h * r) } else { 0.0 })
+    }
+}

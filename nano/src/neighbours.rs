@@ -1,0 +1,171 @@
+//! Verlet neighbour lists from a hashed uniform cell grid.
+//!
+//! Cells have edge `r_list = cutoff + skin`. Particles are counting-sorted by
+//! hash bucket (stable, so the order inside a bucket is by particle index).
+//! Each particle's list is filled by scanning the 3^d surrounding cells in a
+//! fixed order, so the lists do not depend on the number of threads. Hash
+//! collisions only add candidates that the distance test rejects; buckets
+//! reached twice from one particle are scanned once.
+//!
+//! The list is reused until some particle has moved more than skin/2 since
+//! the build (or the cutoff has grown by more than the remaining skin).
+
+use rayon::prelude::*;
+
+/// Particles per parallel work unit when building lists.
+const CHUNK: usize = 512;
+
+#[derive(Debug, Clone, Default)]
+pub struct NeighbourList {
+    /// CSR offsets: neighbours of i are `list[start[i]..start[i+1]]`.
+    pub start: Vec<u32>,
+    pub list: Vec<u32>,
+    /// Cutoff the list was built for (without skin).
+    pub cutoff: f64,
+    pub skin: f64,
+    /// Positions at build time.
+    x_build: Vec<[f64; 3]>,
+    pub builds: u64,
+}
+
+#[inline]
+fn cell_of(x: &[f64; 3], inv: f64) -> [i64; 3] {
+    [
+        (x[0] * inv).floor() as i64,
+        (x[1] * inv).floor() as i64,
+        (x[2] * inv).floor() as i64,
+    ]
+}
+
+#[inline]
+fn bucket(c: [i64; 3], nb: usize) -> usize {
+    let h = (c[0].wrapping_mul(73_856_093)) ^ (c[1].wrapping_mul(19_349_663)) ^ (c[2].wrapping_mul(83_492_791));
+    (h.rem_euclid(nb as i64)) as usize
+}
+
+impl NeighbourList {
+    #[inline]
+    pub fn of(&self, i: usize) -> &[u32] {
+        &self.list[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+
+    pub fn len(&self) -> usize {
+        self.start.len().saturating_sub(1)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Mean list length.
+    pub fn mean_len(&self) -> f64 {
+        if self.is_empty() {
+            0.0
+        } else {
+            self.list.len() as f64 / self.len() as f64
+        }
+    }
+
+    /// True when the list must be rebuilt for positions `x` and `cutoff`.
+    pub fn needs_rebuild(&self, x: &[[f64; 3]], cutoff: f64) -> bool {
+        if self.x_build.len() != x.len() {
+            return true;
+        }
+        let grow = (cutoff - self.cutoff).max(0.0);
+        let mut max_d2 = 0.0_f64;
+        for (a, b) in x.iter().zip(&self.x_build) {
+            let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+            max_d2 = max_d2.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        }
+        2.0 * max_d2.sqrt() + grow > self.skin || !max_d2.is_finite()
+    }
+
+    /// Build lists of all pairs closer than `cutoff + skin` in `dim` dimensions
+    /// (coordinates beyond `dim` are assumed constant).
+    pub fn build(&mut self, x: &[[f64; 3]], cutoff: f64, skin: f64, dim: usize) {
+        let n = x.len();
+        let r_list = cutoff + skin;
+        let r2 = r_list * r_list;
+        let inv = 1.0 / r_list;
+        let nb = (2 * n).max(64);
+        let cells: Vec<[i64; 3]> = x.par_iter().map(|p| cell_of(p, inv)).collect();
+        // Stable counting sort by bucket.
+        let mut bstart = vec![0u32; nb + 1];
+        for c in &cells {
+            bstart[bucket(*c, nb) + 1] += 1;
+        }
+        for b in 0..nb {
+            bstart[b + 1] += bstart[b];
+        }
+        let mut fill = bstart.clone();
+        let mut sorted = vec![0u32; n];
+        for (i, c) in cells.iter().enumerate() {
+            let b = bucket(*c, nb);
+            sorted[fill[b] as usize] = i as u32;
+            fill[b] += 1;
+        }
+        let range = |d: usize| if d < dim { -1i64..=1 } else { 0i64..=0 };
+        let mut offsets = Vec::with_capacity(27);
+        for dz in range(2) {
+            for dy in range(1) {
+                for dx in range(0) {
+                    offsets.push([dx, dy, dz]);
+                }
+            }
+        }
+        let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|ch| {
+                let lo = ch * CHUNK;
+                let hi = (lo + CHUNK).min(n);
+                let mut counts = Vec::with_capacity(hi - lo);
+                let mut list = Vec::with_capacity((hi - lo) * 64);
+                let mut seen = [usize::MAX; 27];
+                for i in lo..hi {
+                    let before = list.len();
+                    let xi = x[i];
+                    let ci = cells[i];
+                    let mut nseen = 0;
+                    for off in &offsets {
+                        let b = bucket([ci[0] + off[0], ci[1] + off[1], ci[2] + off[2]], nb);
+                        if seen[..nseen].contains(&b) {
+                            continue;
+                        }
+                        seen[nseen] = b;
+                        nseen += 1;
+                        for &j in &sorted[bstart[b] as usize..bstart[b + 1] as usize] {
+                            let j = j as usize;
+                            if j == i {
+                                continue;
+                            }
+                            let xj = x[j];
+                            let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 {
+                                list.push(j as u32);
+                            }
+                        }
+                    }
+                    counts.push((list.len() - before) as u32);
+                }
+                (counts, list)
+            })
+            .collect();
+        self.start.clear();
+        self.start.reserve(n + 1);
+        self.start.push(0);
+        self.list.clear();
+        let mut acc = 0u32;
+        for (counts, list) in &chunks {
+            for c in counts {
+                acc += c;
+                self.start.push(acc);
+            }
+            self.list.extend_from_slice(list);
+        }
+        self.cutoff = cutoff;
+        self.skin = skin;
+        self.x_build.clear();
+        self.x_build.extend_from_slice(x);
+        self.builds += 1;
+    }
+}

@@ -1,0 +1,390 @@
+//! Declarative case files (TOML). Unknown keys are rejected; every error
+//! names the file, the field (with line and column where there is one) and
+//! what is allowed, and the CLI exits 2 on it.
+
+use crate::units::{Length, Speed, Temperature, Time};
+use materials::library::{line_col, MaterialLibrary};
+use materials::Material;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A bad case: exit code 2.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{location}: {field}{sep}{message}", sep = if field.is_empty() { "" } else { ": " })]
+pub struct CaseError {
+    /// `file` or `file:line:col`.
+    pub location: String,
+    pub field: String,
+    pub message: String,
+}
+
+impl CaseError {
+    pub fn new(
+        location: impl Into<String>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        CaseError {
+            location: location.into(),
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kind {
+    /// Particle(s) on a substrate.
+    Impact,
+    /// Taylor bar on a rigid wall.
+    Taylor,
+    /// Flyer plate on a target in uniaxial strain.
+    PlateImpact,
+    /// Elastic wave in a column in uniaxial strain.
+    ElasticWave,
+}
+
+/// Model reduction: the cheapest geometry the scene's symmetry allows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Geometry {
+    Axisymmetric,
+    Quarter,
+    Half,
+    Full,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StrengthOverride {
+    /// As the material file says.
+    Material,
+    Hydrodynamic,
+    Elastic,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub kind: Kind,
+    pub geometry: Geometry,
+    pub end_time: Time,
+    /// Number of field frames written to fields.h5 (besides t = 0).
+    #[serde(default = "default_frames")]
+    pub frames: usize,
+    /// Folder of material libraries, relative to the case file.
+    #[serde(default)]
+    pub materials_dir: Option<PathBuf>,
+    #[serde(default)]
+    pub solver: SolverInput,
+    #[serde(default)]
+    pub particle: Option<ParticleInput>,
+    #[serde(default)]
+    pub second_particle: Option<SecondParticleInput>,
+    #[serde(default)]
+    pub substrate: Option<SubstrateInput>,
+    #[serde(default)]
+    pub bar: Option<BarInput>,
+    #[serde(default)]
+    pub flyer: Option<PlateInput>,
+    #[serde(default)]
+    pub target: Option<PlateInput>,
+    #[serde(default)]
+    pub column: Option<ColumnInput>,
+    #[serde(default)]
+    pub probes: Vec<ProbeInput>,
+    /// Acceptance checks a test (or `splat check --expect`) applies to summary metrics.
+    #[serde(default)]
+    pub expect: Vec<Expectation>,
+}
+
+fn default_frames() -> usize {
+    10
+}
+
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SolverInput {
+    pub dt_safety: Option<f64>,
+    pub bulk_q_linear: Option<f64>,
+    pub bulk_q_quadratic: Option<f64>,
+    pub hourglass: Option<f64>,
+    pub contact_penalty: Option<f64>,
+    pub erosion: Option<bool>,
+    pub erode_on_failure: Option<bool>,
+    pub thermal_softening: Option<bool>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticleInput {
+    pub material: String,
+    pub diameter: Length,
+    pub velocity: Speed,
+    pub temperature: Temperature,
+    /// Elements across the diameter.
+    pub elements_across: usize,
+    /// Gap between the particle and the substrate at t = 0.
+    #[serde(default)]
+    pub gap: Length,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SecondParticleInput {
+    /// Lateral offset of its axis from the first particle's axis.
+    pub offset: Length,
+    /// Gap above the first particle's top at t = 0.
+    pub gap: Length,
+    #[serde(default)]
+    pub velocity: Option<Speed>,
+    #[serde(default)]
+    pub temperature: Option<Temperature>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubstrateInput {
+    pub material: String,
+    pub temperature: Temperature,
+    /// Half-width (radius for axisymmetric) of the modelled block.
+    pub half_width: Length,
+    pub depth: Length,
+    /// Element size under the impact.
+    pub fine_size: Length,
+    /// Extent of the fine zone from the impact axis and the surface.
+    pub fine_extent: Length,
+    #[serde(default = "default_growth")]
+    pub growth: f64,
+    #[serde(default = "yes")]
+    pub non_reflecting: bool,
+}
+
+fn default_growth() -> f64 {
+    1.15
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BarInput {
+    pub material: String,
+    pub radius: Length,
+    pub length: Length,
+    pub velocity: Speed,
+    pub temperature: Temperature,
+    pub elements_radial: usize,
+    pub elements_axial: usize,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlateInput {
+    pub material: String,
+    pub thickness: Length,
+    #[serde(default)]
+    pub velocity: Speed,
+    #[serde(default = "room")]
+    pub temperature: Temperature,
+    #[serde(default = "strength_default")]
+    pub strength: StrengthOverride,
+    pub elements: usize,
+}
+
+fn room() -> Temperature {
+    Temperature(293.15)
+}
+
+fn strength_default() -> StrengthOverride {
+    StrengthOverride::Material
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ColumnInput {
+    pub material: String,
+    pub length: Length,
+    pub elements: usize,
+    /// Velocity imposed on the loaded end for `pulse_duration`.
+    pub pulse_velocity: Speed,
+    pub pulse_duration: Time,
+    #[serde(default = "elastic_strength")]
+    pub strength: StrengthOverride,
+}
+
+fn elastic_strength() -> StrengthOverride {
+    StrengthOverride::Elastic
+}
+
+/// A named point whose element history goes to history.csv.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeInput {
+    pub name: String,
+    /// `particle`, `substrate`, `bar`, `flyer`, `target` or `column`.
+    pub body: String,
+    /// Polar angle from the impact axis, measured at the particle centre,
+    /// for a point on the particle's (or the substrate's) surface.
+    #[serde(default)]
+    pub angle_deg: Option<f64>,
+    /// Or an explicit initial position (r, z) / (x, y, z) in m.
+    #[serde(default)]
+    pub position: Option<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Expectation {
+    pub metric: String,
+    pub reference: f64,
+    /// Relative tolerance.
+    pub rel_tol: f64,
+    #[serde(default)]
+    pub note: String,
+}
+
+/// A loaded case with its materials resolved.
+#[derive(Debug, Clone)]
+pub struct LoadedCase {
+    pub case: Case,
+    pub path: PathBuf,
+    pub library: MaterialLibrary,
+}
+
+/// Apply `key.path=value` overrides to a parsed TOML document.
+pub fn apply_overrides(doc: &mut toml::Table, sets: &[String]) -> Result<(), CaseError> {
+    for set in sets {
+        let (key, raw) = set.split_once('=').ok_or_else(|| {
+            CaseError::new(
+                "--set",
+                set.clone(),
+                "expected KEY=VALUE, e.g. particle.velocity=700",
+            )
+        })?;
+        let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+        let parts: Vec<&str> = key.trim().split('.').collect();
+        let mut table = &mut *doc;
+        for (i, part) in parts.iter().enumerate() {
+            if i + 1 == parts.len() {
+                table.insert(part.to_string(), value.clone());
+            } else {
+                let entry = table
+                    .entry(part.to_string())
+                    .or_insert_with(|| toml::Value::Table(Default::default()));
+                table = entry.as_table_mut().ok_or_else(|| {
+                    CaseError::new("--set", key, format!("'{part}' is not a table"))
+                })?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Find the material library: the case's `materials_dir`, else the nearest
+/// `cases/materials` or `materials` folder above the case file.
+fn materials_dir(case: &Case, path: &Path) -> PathBuf {
+    let base = path.parent().unwrap_or(Path::new("."));
+    if let Some(dir) = &case.materials_dir {
+        return base.join(dir);
+    }
+    for anc in base.ancestors() {
+        for cand in [anc.join("materials"), anc.join("cases/materials")] {
+            if cand.join("literature.toml").is_file() || cand.join("paper.toml").is_file() {
+                return cand;
+            }
+        }
+    }
+    PathBuf::from("cases/materials")
+}
+
+/// Parse a case's text (with overrides) and check it.
+pub fn parse_case(file: &str, text: &str, sets: &[String]) -> Result<Case, CaseError> {
+    let mut doc: toml::Table = toml::from_str(text).map_err(|e| toml_case_error(file, text, &e))?;
+    apply_overrides(&mut doc, sets)?;
+    // Re-serialise so spans from the deserializer still point into a text.
+    let merged = if sets.is_empty() {
+        text.to_string()
+    } else {
+        toml::to_string(&doc).unwrap_or_default()
+    };
+    let case: Case = toml::from_str(&merged).map_err(|e| {
+        let mut err = toml_case_error(file, &merged, &e);
+        if !sets.is_empty() {
+            err.location = format!("{file} (with --set)");
+        }
+        err
+    })?;
+    Ok(case)
+}
+
+fn toml_case_error(file: &str, text: &str, e: &toml::de::Error) -> CaseError {
+    let location = match e.span() {
+        Some(span) => {
+            let (l, c) = line_col(text, span.start);
+            format!("{file}:{l}:{c}")
+        }
+        None => file.to_string(),
+    };
+    // The toml message names the key ("unknown field `x`, expected one of …").
+    let field = e
+        .span()
+        .map(|s| {
+            text[s.start..s.end.min(text.len())]
+                .trim()
+                .trim_matches('"')
+                .to_string()
+        })
+        .filter(|s| s.len() < 60 && !s.contains('\n'))
+        .unwrap_or_default();
+    CaseError::new(location, field, e.message().trim().to_string())
+}
+
+/// Load a case file, apply overrides, resolve and validate materials and ranges.
+pub fn load_case(path: &Path, sets: &[String]) -> Result<LoadedCase, CaseError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CaseError::new(file.clone(), "", format!("cannot read the case file: {e}")))?;
+    let case = parse_case(&file, &text, sets)?;
+    let dir = materials_dir(&case, path);
+    let library = MaterialLibrary::load_dir(&dir)
+        .map_err(|e| CaseError::new(e.file.clone(), e.field.clone(), e.message.clone()))?;
+    let loaded = LoadedCase {
+        case,
+        path: path.to_path_buf(),
+        library,
+    };
+    crate::validate::validate(&loaded)?;
+    Ok(loaded)
+}
+
+impl LoadedCase {
+    pub fn file(&self) -> String {
+        self.path.display().to_string()
+    }
+
+    /// Resolve a material key named by `field`, applying the solver's thermal-softening switch.
+    pub fn material(&self, key: &str, field: &str) -> Result<Material, CaseError> {
+        let mat = self.library.get(key).cloned().ok_or_else(|| {
+            let known: Vec<&str> = self.library.materials.keys().map(|s| s.as_str()).collect();
+            CaseError::new(
+                self.file(),
+                field,
+                format!("unknown material '{key}'; known: {}", known.join(", ")),
+            )
+        })?;
+        Ok(match self.case.solver.thermal_softening {
+            Some(on) => mat.with_thermal_softening(on),
+            None => mat,
+        })
+    }
+}

@@ -1,0 +1,168 @@
+//! fields.h5: the mesh once, then one group per output frame.
+//!
+//! Layout (all SI):
+//! - `/` attributes: `splat_version`, `case`, `cell_kind`, `units`, `status`
+//! - `/mesh/coords0` (N×3), `/mesh/cells` (E×k, k = 8 hex or 4 quad),
+//!   `/mesh/cell_body` (E), `/mesh/node_body` (N)
+//! - `/frames/NNNNNN` attributes `time`, `step`; datasets `coords`,
+//!   `displacement`, `velocity` (N×3), `node_contact` (N, u8), `eps_p`,
+//!   `temperature`, `damage`, `pressure`, `von_mises`, `eroded` (E; u8)
+
+use micro::{CellKind, Fields};
+use std::path::{Path, PathBuf};
+
+pub type H5Result<T> = Result<T, hdf5::Error>;
+
+pub struct FieldWriter {
+    file: hdf5::File,
+    partial: PathBuf,
+    final_path: PathBuf,
+    frames: Vec<(String, f64)>,
+    nodes: usize,
+    cells: usize,
+    nodes_per_cell: usize,
+}
+
+fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> H5Result<()> {
+    let v: hdf5::types::VarLenUnicode = value
+        .parse()
+        .map_err(|_| hdf5::Error::from("bad string attribute"))?;
+    loc.new_attr::<hdf5::types::VarLenUnicode>()
+        .create(name)?
+        .write_scalar(&v)
+}
+
+fn f64_attr(loc: &hdf5::Location, name: &str, value: f64) -> H5Result<()> {
+    loc.new_attr::<f64>().create(name)?.write_scalar(&value)
+}
+
+fn write_vec3(g: &hdf5::Group, name: &str, v: &[[f64; 3]]) -> H5Result<()> {
+    let flat: Vec<f64> = v.iter().flatten().copied().collect();
+    g.new_dataset::<f64>()
+        .shape((v.len(), 3))
+        .create(name)?
+        .write_raw(&flat[..])
+}
+
+fn write_f64(g: &hdf5::Group, name: &str, v: &[f64]) -> H5Result<()> {
+    g.new_dataset::<f64>()
+        .shape(v.len())
+        .create(name)?
+        .write_raw(v)
+}
+
+fn write_u8(g: &hdf5::Group, name: &str, v: impl Iterator<Item = bool>) -> H5Result<()> {
+    let b: Vec<u8> = v.map(u8::from).collect();
+    g.new_dataset::<u8>()
+        .shape(b.len())
+        .create(name)?
+        .write_raw(&b[..])
+}
+
+impl FieldWriter {
+    /// Create `dir/fields.h5.partial` and write the mesh.
+    pub fn create(dir: &Path, case: &str, f: &Fields) -> H5Result<Self> {
+        let final_path = dir.join("fields.h5");
+        let partial = dir.join("fields.h5.partial");
+        let file = hdf5::File::create(&partial)?;
+        str_attr(&file, "splat_version", env!("CARGO_PKG_VERSION"))?;
+        str_attr(&file, "case", case)?;
+        str_attr(&file, "units", "SI (m, s, kg, K, Pa)")?;
+        str_attr(&file, "status", "running")?;
+        let kind = f.kind.unwrap_or(CellKind::Hex8);
+        let k = if kind == CellKind::Hex8 { 8 } else { 4 };
+        str_attr(
+            &file,
+            "cell_kind",
+            if k == 8 {
+                "hex8"
+            } else {
+                "axisymmetric_quad4 (r, z)"
+            },
+        )?;
+        let mesh = file.create_group("mesh")?;
+        write_vec3(&mesh, "coords0", &f.coords0)?;
+        let cells: Vec<u32> = f.cells.iter().flat_map(|c| c[..k].to_vec()).collect();
+        mesh.new_dataset::<u32>()
+            .shape((f.cells.len(), k))
+            .create("cells")?
+            .write_raw(&cells[..])?;
+        mesh.new_dataset::<u32>()
+            .shape(f.cell_body.len())
+            .create("cell_body")?
+            .write_raw(&f.cell_body[..])?;
+        mesh.new_dataset::<u32>()
+            .shape(f.node_body.len())
+            .create("node_body")?
+            .write_raw(&f.node_body[..])?;
+        file.create_group("frames")?;
+        Ok(FieldWriter {
+            file,
+            partial,
+            final_path,
+            frames: Vec::new(),
+            nodes: f.coords0.len(),
+            cells: f.cells.len(),
+            nodes_per_cell: k,
+        })
+    }
+
+    pub fn write_frame(&mut self, f: &Fields) -> H5Result<()> {
+        let name = format!("{:06}", self.frames.len());
+        let g = self.file.group("frames")?.create_group(&name)?;
+        f64_attr(&g, "time", f.time)?;
+        g.new_attr::<u64>().create("step")?.write_scalar(&f.step)?;
+        write_vec3(&g, "coords", &f.coords)?;
+        let disp: Vec<[f64; 3]> = f
+            .coords
+            .iter()
+            .zip(&f.coords0)
+            .map(|(x, x0)| [x[0] - x0[0], x[1] - x0[1], x[2] - x0[2]])
+            .collect();
+        write_vec3(&g, "displacement", &disp)?;
+        write_vec3(&g, "velocity", &f.velocity)?;
+        write_u8(&g, "node_contact", f.node_contact.iter().copied())?;
+        write_f64(&g, "eps_p", &f.eps_p)?;
+        write_f64(&g, "temperature", &f.temperature)?;
+        write_f64(&g, "damage", &f.damage)?;
+        write_f64(&g, "pressure", &f.pressure)?;
+        write_f64(&g, "von_mises", &f.von_mises)?;
+        write_u8(&g, "eroded", f.eroded.iter().copied())?;
+        self.frames.push((name, f.time));
+        Ok(())
+    }
+
+    /// Close the file, mark its status, rename it into place and write the XDMF index.
+    pub fn finish(self, status: &str) -> H5Result<PathBuf> {
+        let file = self.file;
+        file.attr("status")?.write_scalar(
+            &status
+                .parse::<hdf5::types::VarLenUnicode>()
+                .map_err(|_| hdf5::Error::from("bad status"))?,
+        )?;
+        file.flush()?;
+        file.close()?;
+        std::fs::rename(&self.partial, &self.final_path)
+            .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+        let xdmf = super::xdmf::render(&self.frames, self.nodes, self.cells, self.nodes_per_cell);
+        let xdmf_path = self.final_path.with_extension("xdmf");
+        super::write_atomic(&xdmf_path, xdmf.as_bytes())
+            .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+        Ok(self.final_path)
+    }
+}
+
+/// Read the named frame datasets back (for tests, replay and comparisons).
+pub fn read_frame_f64(path: &Path, frame: usize, name: &str) -> H5Result<Vec<f64>> {
+    let file = hdf5::File::open(path)?;
+    file.group("frames")?
+        .group(&format!("{frame:06}"))?
+        .dataset(name)?
+        .read_raw::<f64>()
+}
+
+/// Number of frames in a fields.h5.
+pub fn frame_count(path: &Path) -> H5Result<usize> {
+    let file = hdf5::File::open(path)?;
+    Ok(file.group("frames")?.member_names()?.len())
+}

@@ -1,0 +1,294 @@
+//! Range checks on a parsed case. Each failure names the field and what is allowed.
+
+use crate::case::{CaseError, Geometry, Kind, LoadedCase};
+
+/// Rough memory per FE element (state, forces, mesh), bytes; used to refuse
+/// resolutions that cannot fit before any allocation happens.
+pub const BYTES_PER_ELEMENT: f64 = 1024.0;
+
+struct Checker<'a> {
+    file: &'a str,
+}
+
+impl Checker<'_> {
+    fn range(&self, field: &str, v: f64, lo: f64, hi: f64, unit: &str) -> Result<(), CaseError> {
+        if v.is_finite() && v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(CaseError::new(
+                self.file,
+                field,
+                format!("{v} is out of range; allowed: {lo} ≤ value ≤ {hi} {unit}"),
+            ))
+        }
+    }
+
+    fn positive(&self, field: &str, v: f64, unit: &str) -> Result<(), CaseError> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(CaseError::new(
+                self.file,
+                field,
+                format!("{v} is out of range; allowed: > 0 {unit}"),
+            ))
+        }
+    }
+
+    fn count(&self, field: &str, v: usize, lo: usize, hi: usize) -> Result<(), CaseError> {
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(CaseError::new(
+                self.file,
+                field,
+                format!("{v} is out of range; allowed: {lo} to {hi}"),
+            ))
+        }
+    }
+
+    fn missing(&self, section: &str, kind: &str) -> CaseError {
+        CaseError::new(
+            self.file,
+            section,
+            format!("missing: a '{kind}' case needs a [{section}] table"),
+        )
+    }
+}
+
+/// Bytes of physical memory, from /proc/meminfo (falls back to 24 GiB).
+pub fn machine_memory_bytes() -> f64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(24.0 * 1024.0 * 1024.0 * 1024.0, |kb| kb * 1024.0)
+}
+
+pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
+    let file = lc.file();
+    let c = Checker { file: &file };
+    let case = &lc.case;
+    c.positive("end_time", case.end_time.0, "s")?;
+    c.range("end_time", case.end_time.0, 0.0, 1e-2, "s")?;
+    c.count("frames", case.frames, 1, 10_000)?;
+    let s = &case.solver;
+    if let Some(v) = s.dt_safety {
+        // Above 1 is allowed on purpose: it is how tests force a failure.
+        c.range("solver.dt_safety", v, 0.01, 10.0, "")?;
+    }
+    if let Some(v) = s.bulk_q_linear {
+        c.range("solver.bulk_q_linear", v, 0.0, 2.0, "")?;
+    }
+    if let Some(v) = s.bulk_q_quadratic {
+        c.range("solver.bulk_q_quadratic", v, 0.0, 10.0, "")?;
+    }
+    if let Some(v) = s.hourglass {
+        c.range("solver.hourglass", v, 0.0, 0.5, "")?;
+    }
+    if let Some(v) = s.contact_penalty {
+        c.range("solver.contact_penalty", v, 1e-4, 10.0, "")?;
+    }
+    match case.kind {
+        Kind::Impact => {
+            let p = case
+                .particle
+                .as_ref()
+                .ok_or_else(|| c.missing("particle", "impact"))?;
+            let sub = case
+                .substrate
+                .as_ref()
+                .ok_or_else(|| c.missing("substrate", "impact"))?;
+            let pm = lc.material(&p.material, "particle.material")?;
+            lc.material(&sub.material, "substrate.material")?;
+            c.positive("particle.diameter", p.diameter.0, "m")?;
+            c.range("particle.diameter", p.diameter.0, 1e-9, 1.0, "m")?;
+            c.range("particle.velocity", p.velocity.0, 0.0, 5000.0, "m/s")?;
+            temperature(
+                &c,
+                "particle.temperature",
+                p.temperature.0,
+                pm.melt_temperature(),
+            )?;
+            c.count("particle.elements_across", p.elements_across, 4, 400)?;
+            if p.gap.0 < 0.0 {
+                return Err(CaseError::new(
+                    &file,
+                    "particle.gap",
+                    format!(
+                        "{} m: the particle overlaps the substrate at t = 0; allowed: gap ≥ 0",
+                        p.gap.0
+                    ),
+                ));
+            }
+            let sm = lc.material(&sub.material, "substrate.material")?;
+            temperature(
+                &c,
+                "substrate.temperature",
+                sub.temperature.0,
+                sm.melt_temperature(),
+            )?;
+            c.positive("substrate.half_width", sub.half_width.0, "m")?;
+            c.positive("substrate.depth", sub.depth.0, "m")?;
+            c.positive("substrate.fine_size", sub.fine_size.0, "m")?;
+            c.range(
+                "substrate.fine_extent",
+                sub.fine_extent.0,
+                sub.fine_size.0,
+                sub.half_width.0.max(sub.depth.0),
+                "m",
+            )?;
+            c.range("substrate.growth", sub.growth, 1.0, 2.0, "")?;
+            if let Some(sp) = &case.second_particle {
+                if case.geometry == Geometry::Axisymmetric && sp.offset.0 != 0.0 {
+                    return Err(CaseError::new(
+                        &file,
+                        "second_particle.offset",
+                        "a second particle off the axis breaks axisymmetry; use geometry = \"half\" or \"full\"",
+                    ));
+                }
+                if case.geometry == Geometry::Quarter && sp.offset.0 != 0.0 {
+                    return Err(CaseError::new(
+                        &file,
+                        "second_particle.offset",
+                        "a second particle off the axis breaks the quarter symmetry; use geometry = \"half\"",
+                    ));
+                }
+                if sp.gap.0 < 0.0 {
+                    return Err(CaseError::new(
+                        &file,
+                        "second_particle.gap",
+                        format!(
+                            "{} m: the particles overlap at t = 0; allowed: gap ≥ 0",
+                            sp.gap.0
+                        ),
+                    ));
+                }
+                c.range(
+                    "second_particle.offset",
+                    sp.offset.0.abs(),
+                    0.0,
+                    sub.half_width.0,
+                    "m",
+                )?;
+            }
+            if p.velocity.0 == 0.0
+                && case
+                    .second_particle
+                    .as_ref()
+                    .and_then(|s| s.velocity)
+                    .is_none_or(|v| v.0 == 0.0)
+            {
+                return Err(CaseError::new(
+                    &file,
+                    "particle.velocity",
+                    "no load at all: every body is at rest; allowed: > 0 m/s",
+                ));
+            }
+        }
+        Kind::Taylor => {
+            let b = case
+                .bar
+                .as_ref()
+                .ok_or_else(|| c.missing("bar", "taylor"))?;
+            let m = lc.material(&b.material, "bar.material")?;
+            c.positive("bar.radius", b.radius.0, "m")?;
+            c.positive("bar.length", b.length.0, "m")?;
+            c.range("bar.velocity", b.velocity.0, 0.0, 5000.0, "m/s")?;
+            if b.velocity.0 == 0.0 {
+                return Err(CaseError::new(
+                    &file,
+                    "bar.velocity",
+                    "no load at all: the bar is at rest; allowed: > 0 m/s",
+                ));
+            }
+            temperature(&c, "bar.temperature", b.temperature.0, m.melt_temperature())?;
+            c.count("bar.elements_radial", b.elements_radial, 1, 200)?;
+            c.count("bar.elements_axial", b.elements_axial, 2, 2000)?;
+        }
+        Kind::PlateImpact => {
+            let f = case
+                .flyer
+                .as_ref()
+                .ok_or_else(|| c.missing("flyer", "plate_impact"))?;
+            let t = case
+                .target
+                .as_ref()
+                .ok_or_else(|| c.missing("target", "plate_impact"))?;
+            lc.material(&f.material, "flyer.material")?;
+            lc.material(&t.material, "target.material")?;
+            c.positive("flyer.thickness", f.thickness.0, "m")?;
+            c.positive("target.thickness", t.thickness.0, "m")?;
+            c.count("flyer.elements", f.elements, 2, 100_000)?;
+            c.count("target.elements", t.elements, 2, 100_000)?;
+            if f.velocity.0 == t.velocity.0 {
+                return Err(CaseError::new(
+                    &file,
+                    "flyer.velocity",
+                    "no load at all: flyer and target move together",
+                ));
+            }
+        }
+        Kind::ElasticWave => {
+            let col = case
+                .column
+                .as_ref()
+                .ok_or_else(|| c.missing("column", "elastic_wave"))?;
+            lc.material(&col.material, "column.material")?;
+            c.positive("column.length", col.length.0, "m")?;
+            c.count("column.elements", col.elements, 4, 1_000_000)?;
+            c.positive("column.pulse_duration", col.pulse_duration.0, "s")?;
+            if col.pulse_velocity.0 == 0.0 {
+                return Err(CaseError::new(
+                    &file,
+                    "column.pulse_velocity",
+                    "no load at all; allowed: ≠ 0 m/s",
+                ));
+            }
+        }
+    }
+    let need = crate::scene::estimate_elements(case) as f64 * BYTES_PER_ELEMENT;
+    let have = machine_memory_bytes();
+    if need > 0.8 * have {
+        return Err(CaseError::new(
+            &file,
+            "resolution",
+            format!(
+                "needs about {:.1} GiB for {} elements; this machine has {:.1} GiB (allowed: ≤ 80 %)",
+                need / 1073741824.0,
+                crate::scene::estimate_elements(case),
+                have / 1073741824.0
+            ),
+        ));
+    }
+    for (i, p) in case.probes.iter().enumerate() {
+        if p.angle_deg.is_none() && p.position.is_none() {
+            return Err(CaseError::new(
+                &file,
+                format!("probes[{i}]"),
+                "give angle_deg or position",
+            ));
+        }
+        if let Some(a) = p.angle_deg {
+            c.range(&format!("probes[{i}].angle_deg"), a, 0.0, 180.0, "degrees")?;
+        }
+    }
+    Ok(())
+}
+
+fn temperature(c: &Checker, field: &str, t: f64, melt: Option<f64>) -> Result<(), CaseError> {
+    let hi = melt.unwrap_or(1e5);
+    if t.is_finite() && t > 0.0 && t < hi {
+        Ok(())
+    } else {
+        Err(CaseError::new(
+            c.file,
+            field,
+            format!("{t} K is out of range; allowed: 0 < T < {hi} K (melt)"),
+        ))
+    }
+}
