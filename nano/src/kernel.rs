@@ -87,7 +87,10 @@ impl CubicSpline {
             return (0.0, 0.0);
         }
         let (f, df) = if q <= 1.0 {
-            (1.0 - 1.5 * q * q + 0.75 * q * q * q, -3.0 * q + 2.25 * q * q)
+            (
+                1.0 - 1.5 * q * q + 0.75 * q * q * q,
+                -3.0 * q + 2.25 * q * q,
+            )
         } else {
             let t = 2.0 - q;
             (0.25 * t * t * t, -0.75 * t * t)

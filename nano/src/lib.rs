@@ -1,1 +1,30 @@
-//! nano
+//! SPH solid mechanics of agglomerate particles (splat's nanoscale solver).
+//!
+//! - [`kernel`]: cubic B-spline (seed Eq 7) in 1D/2D/3D;
+//! - [`neighbours`]: hashed cell grid, Verlet lists with skin, deterministic;
+//! - [`forces`] / [`solver`]: SPH continuum with `materials::update_point`,
+//!   Monaghan viscosity, Gray–Monaghan–Swift artificial stress, XSPH,
+//!   leapfrog time integration;
+//! - [`contact`]: Hertz + restitution damping + DMT cohesion between primaries
+//!   and against walls (the LAMMPS `pair granular` law in the DEM limit);
+//! - [`agglomerate`]: seeded generator of porous clusters of primaries;
+//! - [`scene`]: builder; [`metrics`]: deposit metrics; [`bench`]: benchmark model.
+
+pub mod agglomerate;
+pub mod bench;
+pub mod contact;
+pub mod forces;
+pub mod kernel;
+pub mod metrics;
+pub mod model;
+pub mod neighbours;
+pub mod scene;
+pub mod solver;
+
+pub use agglomerate::{Agglomerate, AgglomerateSpec, Shape};
+pub use bench::bench_model;
+pub use contact::{ContactLaw, ContactSurface, Probe, Wall};
+pub use kernel::CubicSpline;
+pub use metrics::{Metrics, MetricsSpec};
+pub use model::{DensityMode, Energy, Params, ParticleFields, SphModel, StepError};
+pub use scene::{BuildError, Fill, NewParticle, SceneBuilder};

@@ -39,7 +39,9 @@ fn cell_of(x: &[f64; 3], inv: f64) -> [i64; 3] {
 
 #[inline]
 fn bucket(c: [i64; 3], nb: usize) -> usize {
-    let h = (c[0].wrapping_mul(73_856_093)) ^ (c[1].wrapping_mul(19_349_663)) ^ (c[2].wrapping_mul(83_492_791));
+    let h = (c[0].wrapping_mul(73_856_093))
+        ^ (c[1].wrapping_mul(19_349_663))
+        ^ (c[2].wrapping_mul(83_492_791));
     (h.rem_euclid(nb as i64)) as usize
 }
 

@@ -1,0 +1,471 @@
+//! The two per-particle gathers of a step.
+//!
+//! Pass A (`rates_and_update`): velocity gradient L_i = (1/ρ_i) Σ_j m_j (v_j − v_i) ⊗ ∇_i W_ij
+//! over neighbours of the same primary, density (continuity ρ̇ = −ρ tr L, the
+//! energy-consistent partner of the momentum equation, or summation), then the
+//! constitutive update of particle i by `materials::update_point`.
+//!
+//! Pass B (`accelerations`): momentum
+//! a_i = Σ_j m_j (σ_i/ρ_i² + σ_j/ρ_j² − Π_ij I + f_ij^n (R_i + R_j))·∇_i W_ij
+//! plus Hertz/DMT contacts with particles of other primaries and with
+//! surfaces. Every pair term is a symmetric expression times an antisymmetric
+//! vector, so the two sides of a pair cancel to round-off.
+
+use crate::contact::Probe;
+use crate::kernel::CubicSpline;
+use crate::model::{DensityMode, SphModel};
+use materials::{update_point, Material, PointInput, PointState, Sym6};
+use rayon::prelude::*;
+
+#[inline]
+fn sym_dot(t: &Sym6, g: &[f64; 3]) -> [f64; 3] {
+    [
+        t[0] * g[0] + t[3] * g[1] + t[5] * g[2],
+        t[3] * g[0] + t[1] * g[1] + t[4] * g[2],
+        t[5] * g[0] + t[4] * g[1] + t[2] * g[2],
+    ]
+}
+
+/// Sound speed used for dt and viscosity.
+#[inline]
+pub(crate) fn sound_speed(mat: &Material, st: &PointState, rho: f64) -> f64 {
+    mat.wave_speed(rho, st.e_int)
+}
+
+/// Eigen-decomposition of a symmetric 3×3 (cyclic Jacobi). Returns (λ, Q) with columns of Q the vectors.
+fn sym_eigen(a: &Sym6) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut m = [[a[0], a[3], a[5]], [a[3], a[1], a[4]], [a[5], a[4], a[2]]];
+    let mut q = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _sweep in 0..12 {
+        let off = m[0][1] * m[0][1] + m[1][2] * m[1][2] + m[0][2] * m[0][2];
+        let scale = m[0][0] * m[0][0] + m[1][1] * m[1][1] + m[2][2] * m[2][2];
+        if off <= 1e-30 * scale || off == 0.0 {
+            break;
+        }
+        for (p, r) in [(0usize, 1usize), (1, 2), (0, 2)] {
+            if m[p][r] == 0.0 {
+                continue;
+            }
+            let theta = (m[r][r] - m[p][p]) / (2.0 * m[p][r]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            // m ← Jᵀ m J with J the rotation in the (p, r) plane.
+            for row in m.iter_mut() {
+                let mkp = row[p];
+                let mkr = row[r];
+                row[p] = c * mkp - s * mkr;
+                row[r] = s * mkp + c * mkr;
+            }
+            let (rp, rr) = (m[p], m[r]);
+            for k in 0..3 {
+                m[p][k] = c * rp[k] - s * rr[k];
+                m[r][k] = s * rp[k] + c * rr[k];
+            }
+            for row in q.iter_mut() {
+                let qp = row[p];
+                let qr = row[r];
+                row[p] = c * qp - s * qr;
+                row[r] = s * qp + c * qr;
+            }
+        }
+    }
+    ([m[0][0], m[1][1], m[2][2]], q)
+}
+
+/// Gray–Monaghan–Swift artificial stress of σ, divided by ρ²:
+/// R_a = −ε σ_a/ρ² for tensile principal stresses σ_a > 0, else 0.
+pub(crate) fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
+    if eps == 0.0 {
+        return [0.0; 6];
+    }
+    let (lam, q) = sym_eigen(sigma);
+    if lam.iter().all(|&l| l <= 0.0) {
+        return [0.0; 6];
+    }
+    let r: Vec<f64> = lam
+        .iter()
+        .map(|&l| if l > 0.0 { -eps * l / (rho * rho) } else { 0.0 })
+        .collect();
+    let comp = |i: usize, j: usize| (0..3).map(|k| q[i][k] * r[k] * q[j][k]).sum::<f64>();
+    [
+        comp(0, 0),
+        comp(1, 1),
+        comp(2, 2),
+        comp(0, 1),
+        comp(1, 2),
+        comp(2, 0),
+    ]
+}
+
+/// Failure of one particle found in a pass.
+pub(crate) struct Bad {
+    pub particle: usize,
+    pub cause: String,
+}
+
+fn first_bad(flags: Vec<Option<String>>) -> Option<Bad> {
+    flags
+        .into_iter()
+        .enumerate()
+        .find_map(|(i, f)| f.map(|cause| Bad { particle: i, cause }))
+}
+
+impl SphModel {
+    /// Recompute c, σ/ρ² and R from a state (committed or trial).
+    pub(crate) fn derive(&mut self, trial: bool) {
+        let eps = self.params.art_stress_eps;
+        let mats = &self.materials;
+        let mat = &self.mat;
+        let (state, rho) = if trial {
+            (&self.state_new, &self.rho_new)
+        } else {
+            (&self.state, &self.rho)
+        };
+        (&mut self.c, &mut self.sr, &mut self.rart)
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(i, (c, sr, ra))| {
+                let m = &mats[mat[i] as usize];
+                let st = &state[i];
+                let r = rho[i];
+                *c = sound_speed(m, st, r);
+                let sig = st.stress();
+                let ir2 = 1.0 / (r * r);
+                *sr = [
+                    sig[0] * ir2,
+                    sig[1] * ir2,
+                    sig[2] * ir2,
+                    sig[3] * ir2,
+                    sig[4] * ir2,
+                    sig[5] * ir2,
+                ];
+                *ra = artificial_stress(&sig, r, eps);
+            });
+    }
+
+    /// Pass A on the trial positions/velocities (x_new, v_new): writes
+    /// rho_new, h_new, state_new. Returns the first bad particle, if any.
+    pub(crate) fn rates_and_update(&mut self, dt: f64) -> Option<Bad> {
+        let kern = self.kernel;
+        let p = self.params;
+        let x = &self.x_new;
+        let v = &self.v_new;
+        let mass = &self.mass;
+        let h = &self.h;
+        let h_coef = &self.h_coef;
+        let primary = &self.primary;
+        let nl = &self.nl;
+        let mats = &self.materials;
+        let mat = &self.mat;
+        let rho_old = &self.rho;
+        let st_old = &self.state;
+        let inv_dim = 1.0 / p.dim as f64;
+        let flags: Vec<Option<String>> = (&mut self.rho_new, &mut self.h_new, &mut self.state_new)
+            .into_par_iter()
+            .enumerate()
+            .map(|(i, (rho_n, h_n, st_n))| {
+                let xi = x[i];
+                let vi = v[i];
+                let hi = h[i];
+                let pi = primary[i];
+                let mut l = [[0.0f64; 3]; 3];
+                let mut rho_sum = mass[i] * kern.w(0.0, hi);
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    if primary[j] != pi {
+                        continue;
+                    }
+                    let d = [xi[0] - x[j][0], xi[1] - x[j][1], xi[2] - x[j][2]];
+                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    let hij = 0.5 * (hi + h[j]);
+                    if r2 >= 4.0 * hij * hij {
+                        continue;
+                    }
+                    let (w, gf) = kern.w_and_grad_factor(r2.sqrt(), hij);
+                    let mj = mass[j];
+                    rho_sum += mj * w;
+                    let g = [gf * d[0], gf * d[1], gf * d[2]];
+                    let dv = [v[j][0] - vi[0], v[j][1] - vi[1], v[j][2] - vi[2]];
+                    for a in 0..3 {
+                        let mdv = mj * dv[a];
+                        for b in 0..3 {
+                            l[a][b] += mdv * g[b];
+                        }
+                    }
+                }
+                let r_old = rho_old[i];
+                let inv_r = 1.0 / r_old;
+                for row in l.iter_mut() {
+                    for e in row.iter_mut() {
+                        *e *= inv_r;
+                    }
+                }
+                let tr = l[0][0] + l[1][1] + l[2][2];
+                let r_new = match p.density {
+                    DensityMode::Continuity => r_old * (-dt * tr).exp(),
+                    DensityMode::Summation => rho_sum,
+                };
+                *rho_n = r_new;
+                *h_n = if p.variable_h {
+                    h_coef[i] * (mass[i] / r_new).powf(inv_dim)
+                } else {
+                    hi
+                };
+                let d = [
+                    l[0][0],
+                    l[1][1],
+                    l[2][2],
+                    0.5 * (l[0][1] + l[1][0]),
+                    0.5 * (l[1][2] + l[2][1]),
+                    0.5 * (l[2][0] + l[0][2]),
+                ];
+                let spin = [
+                    0.5 * (l[0][1] - l[1][0]),
+                    0.5 * (l[1][2] - l[2][1]),
+                    0.5 * (l[2][0] - l[0][2]),
+                ];
+                let m = &mats[mat[i] as usize];
+                let mut st = st_old[i];
+                let out = update_point(
+                    m,
+                    &mut st,
+                    &PointInput {
+                        d,
+                        spin,
+                        dt,
+                        rho_old: r_old,
+                        rho_new: r_new,
+                        q: 0.0,
+                    },
+                );
+                if out.failed && p.failed_no_tension {
+                    st.s = [0.0; 6];
+                    st.p = st.p.max(0.0);
+                }
+                *st_n = st;
+                if !(r_new.is_finite() && r_new > 0.0) {
+                    return Some(format!("density {r_new:e}"));
+                }
+                if !(st.p.is_finite() && st.e_int.is_finite() && st.s.iter().all(|s| s.is_finite()))
+                {
+                    return Some(format!(
+                        "stress/energy non-finite (p {:e}, e_int {:e})",
+                        st.p, st.e_int
+                    ));
+                }
+                None
+            })
+            .collect();
+        first_bad(flags)
+    }
+
+    /// Pass B on the trial state: writes a_new, a_art, a_con, a_wall, heat,
+    /// xsph and dt_local. Uses x_new, v_new, rho_new, h_new and the derived
+    /// arrays (which must describe the trial state).
+    pub(crate) fn accelerations(&mut self) {
+        let kern = self.kernel;
+        let p = self.params;
+        let law = self.law;
+        let x = &self.x_new;
+        let v = &self.v_new;
+        let rho = &self.rho_new;
+        let h = &self.h_new;
+        let mass = &self.mass;
+        let primary = &self.primary;
+        let radius = &self.radius;
+        let compl = &self.compl;
+        let dx0 = &self.dx0;
+        let c = &self.c;
+        let sr = &self.sr;
+        let rart = &self.rart;
+        let nl = &self.nl;
+        let surfaces = &self.surfaces;
+        let use_art = p.art_stress_eps != 0.0;
+        let n_art = p.art_stress_n;
+        let (alpha, beta) = (p.av_alpha, p.av_beta);
+        let xsph_eps = p.xsph_eps;
+        (
+            &mut self.a_new,
+            &mut self.a_art,
+            &mut self.a_con,
+            &mut self.a_wall,
+            &mut self.heat,
+            &mut self.xsph,
+            &mut self.dt_local,
+        )
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(i, (ai, aart, acon, awall, heat, xs, dtl))| {
+                let xi = x[i];
+                let vi = v[i];
+                let hi = h[i];
+                let pi = primary[i];
+                let ri = rho[i];
+                let ci = c[i];
+                let mi = mass[i];
+                let sri = sr[i];
+                let rai = rart[i];
+                let mut acc = [0.0f64; 3];
+                let mut acc_art = [0.0f64; 3];
+                let mut acc_con = [0.0f64; 3];
+                let mut q_heat = 0.0;
+                let mut xsph = [0.0f64; 3];
+                let mut k_sum = 0.0;
+                for &j in nl.of(i) {
+                    let j = j as usize;
+                    let d = [xi[0] - x[j][0], xi[1] - x[j][1], xi[2] - x[j][2]];
+                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    let vij = [vi[0] - v[j][0], vi[1] - v[j][1], vi[2] - v[j][2]];
+                    let mj = mass[j];
+                    if primary[j] == pi {
+                        let hij = 0.5 * (hi + h[j]);
+                        if r2 >= 4.0 * hij * hij {
+                            continue;
+                        }
+                        let r = r2.sqrt();
+                        let (w, gf) = kern.w_and_grad_factor(r, hij);
+                        let g = [gf * d[0], gf * d[1], gf * d[2]];
+                        let vr = vij[0] * d[0] + vij[1] * d[1] + vij[2] * d[2];
+                        let rho_bar = 0.5 * (ri + rho[j]);
+                        let pi_ij = if vr < 0.0 {
+                            let mu = hij * vr / (r2 + 0.01 * hij * hij);
+                            (-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu) / rho_bar
+                        } else {
+                            0.0
+                        };
+                        let srj = &sr[j];
+                        let t = [
+                            sri[0] + srj[0] - pi_ij,
+                            sri[1] + srj[1] - pi_ij,
+                            sri[2] + srj[2] - pi_ij,
+                            sri[3] + srj[3],
+                            sri[4] + srj[4],
+                            sri[5] + srj[5],
+                        ];
+                        let f = sym_dot(&t, &g);
+                        acc[0] += mj * f[0];
+                        acc[1] += mj * f[1];
+                        acc[2] += mj * f[2];
+                        if use_art {
+                            let raj = &rart[j];
+                            let rs = [
+                                rai[0] + raj[0],
+                                rai[1] + raj[1],
+                                rai[2] + raj[2],
+                                rai[3] + raj[3],
+                                rai[4] + raj[4],
+                                rai[5] + raj[5],
+                            ];
+                            if rs.iter().any(|&e| e != 0.0) {
+                                let dp = 0.5 * (dx0[i] + dx0[j]);
+                                let fr = CubicSpline::shape(r / hij) / CubicSpline::shape(dp / hij);
+                                let fnn = if n_art == 4.0 {
+                                    let f2 = fr * fr;
+                                    f2 * f2
+                                } else {
+                                    fr.powf(n_art)
+                                };
+                                let fa = sym_dot(&rs, &g);
+                                acc_art[0] += mj * fnn * fa[0];
+                                acc_art[1] += mj * fnn * fa[1];
+                                acc_art[2] += mj * fnn * fa[2];
+                            }
+                        }
+                        q_heat +=
+                            0.5 * mj * pi_ij * (vij[0] * g[0] + vij[1] * g[1] + vij[2] * g[2]);
+                        if xsph_eps != 0.0 {
+                            let s = mj / rho_bar * w;
+                            xsph[0] -= s * vij[0];
+                            xsph[1] -= s * vij[1];
+                            xsph[2] -= s * vij[2];
+                        }
+                    } else {
+                        let rs = radius[i] + radius[j];
+                        if r2 >= rs * rs {
+                            continue;
+                        }
+                        let r = r2.sqrt();
+                        let delta = rs - r;
+                        let inv_r = 1.0 / r;
+                        let n = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
+                        let r_eff = radius[i] * radius[j] / rs;
+                        let e_eff = 1.0 / (compl[i] + compl[j]);
+                        let m_eff = mi * mj / (mi + mj);
+                        let vn = vij[0] * n[0] + vij[1] * n[1] + vij[2] * n[2];
+                        let nf = law.normal(delta, r_eff, e_eff, m_eff, vn);
+                        let fm = nf.force / mi;
+                        acc_con[0] += fm * n[0];
+                        acc_con[1] += fm * n[1];
+                        acc_con[2] += fm * n[2];
+                        k_sum += nf.stiffness;
+                    }
+                }
+                let mut acc_wall = [0.0f64; 3];
+                if !surfaces.is_empty() {
+                    let probe = Probe {
+                        x: xi,
+                        v: vi,
+                        radius: radius[i],
+                        mass: mi,
+                        compliance: compl[i],
+                    };
+                    for s in surfaces {
+                        if let Some((f, k)) = s.contact(&law, &probe) {
+                            acc_wall[0] += f[0] / mi;
+                            acc_wall[1] += f[1] / mi;
+                            acc_wall[2] += f[2] / mi;
+                            k_sum += k;
+                        }
+                    }
+                }
+                *ai = [
+                    acc[0] + acc_art[0] + acc_con[0] + acc_wall[0],
+                    acc[1] + acc_art[1] + acc_con[1] + acc_wall[1],
+                    acc[2] + acc_art[2] + acc_con[2] + acc_wall[2],
+                ];
+                *aart = acc_art;
+                *acon = acc_con;
+                *awall = acc_wall;
+                *heat = q_heat;
+                *xs = [xsph_eps * xsph[0], xsph_eps * xsph[1], xsph_eps * xsph[2]];
+                let speed = (vi[0] * vi[0] + vi[1] * vi[1] + vi[2] * vi[2]).sqrt();
+                let mut dt_i = p.cfl * hi / (ci + speed);
+                if k_sum > 0.0 {
+                    dt_i = dt_i.min(p.cfl / (k_sum / mi).sqrt());
+                }
+                *dtl = dt_i;
+            });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn jacobi_reconstructs_tensor_and_artificial_stress_is_tensile_only() {
+        let a: Sym6 = [3.0, -1.0, 2.0, 0.7, -0.4, 1.1];
+        let (lam, q) = sym_eigen(&a);
+        let back = |i: usize, j: usize| (0..3).map(|k| q[i][k] * lam[k] * q[j][k]).sum::<f64>();
+        let r = [
+            back(0, 0),
+            back(1, 1),
+            back(2, 2),
+            back(0, 1),
+            back(1, 2),
+            back(2, 0),
+        ];
+        let err = (0..6).map(|k| (r[k] - a[k]).abs()).fold(0.0, f64::max);
+        println!("Jacobi reconstruction error {err:.2e} (tol 1e-12)");
+        assert!(err < 1e-12);
+        // Pure compression: no artificial stress; pure tension: R = −ε σ/ρ².
+        assert_eq!(
+            artificial_stress(&[-1.0, -2.0, -3.0, 0.0, 0.0, 0.0], 1.0, 0.3),
+            [0.0; 6]
+        );
+        let t = artificial_stress(&[2.0, 2.0, 2.0, 0.0, 0.0, 0.0], 2.0, 0.3);
+        assert!((t[0] + 0.3 * 2.0 / 4.0).abs() < 1e-14 && t[3].abs() < 1e-14);
+    }
+}
