@@ -42,7 +42,11 @@ pub fn b_matrix(x: &[[f64; 3]; 8]) -> ([[f64; 3]; 8], f64) {
     let zs: [f64; 8] = std::array::from_fn(|i| x[i][2]);
     let mut b = [[0.0; 3]; 8];
     for (i, p) in PERM.iter().enumerate() {
-        b[i] = [fb_term(&ys, &zs, p), fb_term(&zs, &xs, p), fb_term(&xs, &ys, p)];
+        b[i] = [
+            fb_term(&ys, &zs, p),
+            fb_term(&zs, &xs, p),
+            fb_term(&xs, &ys, p),
+        ];
     }
     let vol = (0..8).map(|i| xs[i] * b[i][0]).sum();
     (b, vol)

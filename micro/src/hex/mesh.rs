@@ -138,10 +138,7 @@ impl HexMesh {
         for e in 0..self.elems.len() {
             let j = corner_jacobians(&self.element_coords(e));
             if let Some(k) = j.iter().position(|&v| v <= 0.0) {
-                return Err(format!(
-                    "element {e}: corner {k} Jacobian {:.3e} ≤ 0",
-                    j[k]
-                ));
+                return Err(format!("element {e}: corner {k} Jacobian {:.3e} ≤ 0", j[k]));
             }
         }
         Ok(())
@@ -150,7 +147,8 @@ impl HexMesh {
     /// Merge nodes closer than `tol` (blocks that share faces), keeping the
     /// first occurrence; then drop unused nodes.
     pub fn weld(&mut self, tol: f64) {
-        let key = |p: [f64; 3]| -> [i64; 3] { std::array::from_fn(|a| (p[a] / tol).round() as i64) };
+        let key =
+            |p: [f64; 3]| -> [i64; 3] { std::array::from_fn(|a| (p[a] / tol).round() as i64) };
         let mut map: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
         let mut new_id = vec![0u32; self.nodes.len()];
         let mut kept: Vec<[f64; 3]> = Vec::new();
@@ -367,7 +365,9 @@ pub fn box_mesh(nx: usize, ny: usize, nz: usize, ranges: [[f64; 2]; 3]) -> HexMe
             ranges[a][0] + (ranges[a][1] - ranges[a][0]) * i as f64 / n[a] as f64
         }
     };
-    block(nx, ny, nz, |i, j, k| [coord(0, i), coord(1, j), coord(2, k)])
+    block(nx, ny, nz, |i, j, k| {
+        [coord(0, i), coord(1, j), coord(2, k)]
+    })
 }
 
 /// 1D node coordinates on [lo, hi]: size `fine` within `extent` of `p`, then
@@ -450,7 +450,14 @@ pub fn graded_block(
     };
     let xs = graded_1d(x_range[0], x_range[1], px, fine_size, fine_extent, growth);
     let ys = graded_1d(y_range[0], y_range[1], py, fine_size, fine_extent, growth);
-    let zs = graded_1d(z_range[0], z_range[1], z_range[1], fine_size, fine_extent, growth);
+    let zs = graded_1d(
+        z_range[0],
+        z_range[1],
+        z_range[1],
+        fine_size,
+        fine_extent,
+        growth,
+    );
     block(xs.len() - 1, ys.len() - 1, zs.len() - 1, |i, j, k| {
         [xs[i], ys[j], zs[k]]
     })
@@ -471,7 +478,11 @@ fn shell_layers(depth: f64, h_in: f64, h_out: f64) -> (usize, impl Fn(f64) -> f6
 /// six shells projected onto the sphere, no degenerate elements. `n` must be
 /// even for `Half` and `Quarter`.
 pub fn hex_sphere(center: [f64; 3], radius: f64, n: usize, part: Part) -> HexMesh {
-    let n = if part == Part::Full { n.max(1) } else { (n.max(2) + 1) / 2 * 2 };
+    let n = if part == Part::Full {
+        n.max(1)
+    } else {
+        n.max(2).div_ceil(2) * 2
+    };
     let a = 0.42 * radius; // half-edge of the central cube
     let h_in = 2.0 * a / n as f64;
     let h_out = std::f64::consts::FRAC_PI_2 * radius / n as f64;
@@ -495,7 +506,11 @@ pub fn hex_sphere(center: [f64; 3], radius: f64, n: usize, part: Part) -> HexMes
                 dir[q] = (std::f64::consts::FRAC_PI_4 * sv).tan();
                 let norm = dot(dir, dir).sqrt();
                 let outer = dir.map(|d| radius * d / norm);
-                let t = if k == m { 1.0 } else { grade(k as f64 / m as f64) };
+                let t = if k == m {
+                    1.0
+                } else {
+                    grade(k as f64 / m as f64)
+                };
                 std::array::from_fn(|c| (1.0 - t) * inner[c] + t * outer[c])
             }));
         }
@@ -549,7 +564,11 @@ pub fn cylinder(radius: f64, length: f64, n_radial: usize, n_axial: usize, part:
                 dir[ax] = sign;
                 dir[p] = (std::f64::consts::FRAC_PI_4 * su).tan();
                 let norm = (dir[0] * dir[0] + dir[1] * dir[1]).sqrt();
-                let t = if j == m { 1.0 } else { grade(j as f64 / m as f64) };
+                let t = if j == m {
+                    1.0
+                } else {
+                    grade(j as f64 / m as f64)
+                };
                 let xy: [f64; 2] =
                     std::array::from_fn(|c| (1.0 - t) * inner[c] + t * radius * dir[c] / norm);
                 [xy[0], xy[1], z(k)]

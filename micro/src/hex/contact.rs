@@ -1,0 +1,434 @@
+//! Frictionless penalty contact, symmetric node-to-surface between bodies.
+//!
+//! Each pair (A, B) is treated twice: A's surface nodes against B's exterior
+//! faces and B's nodes against A's faces. The penalty stiffness of a master
+//! face is `k = contact_penalty · K · A² / V` of its element (LS-DYNA style).
+//! Candidate (node, face) pairs come from a cell grid, rebuilt when nodes
+//! may have moved more than the search margin. Every stage is a map over a
+//! fixed-order list followed by a serial gather, so results do not depend on
+//! the thread count.
+
+use rayon::prelude::*;
+
+use crate::hex::element::b_matrix;
+use crate::hex::mesh::HEX_FACES;
+
+/// One exterior face of a body, with its penalty data.
+#[derive(Debug, Clone, Copy)]
+pub struct Face {
+    pub nodes: [u32; 4],
+    pub stiffness: f64,
+    /// Penetrations deeper than this are ignored (element thickness), m.
+    pub depth: f64,
+}
+
+/// A node in contact this step.
+#[derive(Debug, Clone, Copy)]
+pub struct Hit {
+    pub slave: u32,
+    pub masters: [u32; 4],
+    pub weights: [f64; 4],
+    /// Force on the slave node; the masters get −weights·force.
+    pub force: [f64; 3],
+}
+
+/// Surfaces of one body.
+#[derive(Debug, Clone, Default)]
+struct Surface {
+    faces: Vec<Face>,
+    nodes: Vec<u32>,
+}
+
+/// Candidates of one pass (slave body → master body), CSR by slave node.
+#[derive(Debug, Clone, Default)]
+struct Pass {
+    master_body: u32,
+    slaves: Vec<u32>,
+    start: Vec<u32>,
+    faces: Vec<u32>,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct Contact {
+    pairs: Vec<(u32, u32)>,
+    surfaces: Vec<Surface>,
+    passes: Vec<Pass>,
+    /// Search margin, m.
+    margin: f64,
+    /// Bound on any node's travel since the last candidate rebuild, m.
+    travel: f64,
+    pub hits: Vec<Hit>,
+    hits_pass: Vec<Option<Hit>>,
+    pub rebuilds: u64,
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Everything the contact needs to know about the model.
+pub struct ContactInput<'a> {
+    pub conn: &'a [[u32; 8]],
+    pub elem_body: &'a [u32],
+    pub live: &'a dyn Fn(usize) -> bool,
+    pub neighbours: &'a [[u32; 6]],
+    pub x: &'a [[f64; 3]],
+    pub bulk: &'a [f64],
+    pub penalty: f64,
+    /// Faces lying on a symmetry plane are not contact surfaces.
+    pub on_symmetry: &'a dyn Fn(&[u32; 4]) -> bool,
+}
+
+impl Contact {
+    pub fn new(pairs: Vec<(u32, u32)>) -> Self {
+        Contact {
+            pairs,
+            ..Default::default()
+        }
+    }
+
+    pub fn is_active(&self) -> bool {
+        !self.pairs.is_empty()
+    }
+
+    /// Rebuild exterior faces of the bodies in contact (at start and after
+    /// erosion), then the candidate lists.
+    pub fn rebuild_surfaces(&mut self, inp: &ContactInput) {
+        if !self.is_active() {
+            return;
+        }
+        let n_bodies = inp
+            .elem_body
+            .iter()
+            .map(|&b| b as usize + 1)
+            .max()
+            .unwrap_or(0);
+        let mut wanted = vec![false; n_bodies];
+        for &(a, b) in &self.pairs {
+            wanted[a as usize] = true;
+            wanted[b as usize] = true;
+        }
+        let mut surfaces = vec![Surface::default(); n_bodies];
+        for (e, el) in inp.conn.iter().enumerate() {
+            let body = inp.elem_body[e] as usize;
+            if !wanted[body] || !(inp.live)(e) {
+                continue;
+            }
+            let x: [[f64; 3]; 8] = std::array::from_fn(|i| inp.x[el[i] as usize]);
+            let (_, vol) = b_matrix(&x);
+            for (f, lf) in HEX_FACES.iter().enumerate() {
+                let nb = inp.neighbours[e][f];
+                if nb != u32::MAX && (inp.live)(nb as usize) {
+                    continue;
+                }
+                let nodes = lf.map(|i| el[i]);
+                if (inp.on_symmetry)(&nodes) {
+                    continue;
+                }
+                let p = nodes.map(|n| inp.x[n as usize]);
+                let area = 0.5
+                    * dot(
+                        cross(sub(p[2], p[0]), sub(p[3], p[1])),
+                        cross(sub(p[2], p[0]), sub(p[3], p[1])),
+                    )
+                    .sqrt();
+                let vol = vol.max(1e-300);
+                surfaces[body].faces.push(Face {
+                    nodes,
+                    stiffness: inp.penalty * inp.bulk[e] * area * area / vol,
+                    depth: vol / area.max(1e-300),
+                });
+            }
+        }
+        for s in &mut surfaces {
+            s.nodes = s.faces.iter().flat_map(|f| f.nodes).collect();
+            s.nodes.sort_unstable();
+            s.nodes.dedup();
+        }
+        // Margin: a fraction of the typical face thickness.
+        let mut depths: Vec<f64> = surfaces
+            .iter()
+            .flat_map(|s| s.faces.iter().map(|f| f.depth))
+            .collect();
+        depths.sort_by(f64::total_cmp);
+        self.margin = if depths.is_empty() {
+            0.0
+        } else {
+            depths[depths.len() / 10]
+        };
+        self.surfaces = surfaces;
+        self.rebuild_candidates(inp.x);
+    }
+
+    /// Candidate (slave node, master face) pairs within the margin.
+    fn rebuild_candidates(&mut self, x: &[[f64; 3]]) {
+        self.rebuilds += 1;
+        self.travel = 0.0;
+        let margin = self.margin;
+        let mut passes = Vec::new();
+        for &(a, b) in &self.pairs {
+            for (s, m) in [(a, b), (b, a)] {
+                passes.push(build_pass(
+                    &self.surfaces[s as usize],
+                    &self.surfaces[m as usize],
+                    m,
+                    x,
+                    margin,
+                ));
+            }
+        }
+        self.passes = passes;
+    }
+
+    /// Note that nodes moved by at most `dist` this step; rebuild the
+    /// candidates if relative motion may exceed the margin.
+    pub fn advance(&mut self, dist: f64, x: &[[f64; 3]]) {
+        if !self.is_active() {
+            return;
+        }
+        self.travel += dist;
+        if 2.0 * self.travel > self.margin {
+            self.rebuild_candidates(x);
+        }
+    }
+
+    /// Penalty forces at positions `x`, added to `f`; flags contact nodes.
+    pub fn compute(&mut self, x: &[[f64; 3]], f: &mut [[f64; 3]], in_contact: &mut [bool]) {
+        self.hits.clear();
+        for pass in &self.passes {
+            let master = &self.surfaces[pass.master_body as usize];
+            (0..pass.slaves.len())
+                .into_par_iter()
+                .map(|k| {
+                    let s = pass.slaves[k];
+                    let cands = &pass.faces[pass.start[k] as usize..pass.start[k + 1] as usize];
+                    best_hit(s, x[s as usize], cands, &master.faces, x)
+                })
+                .collect_into_vec(&mut self.hits_pass);
+            self.hits.extend(self.hits_pass.iter().flatten());
+        }
+        for h in &self.hits {
+            let s = h.slave as usize;
+            for c in 0..3 {
+                f[s][c] += h.force[c];
+            }
+            in_contact[s] = true;
+            for j in 0..4 {
+                let m = h.masters[j] as usize;
+                for c in 0..3 {
+                    f[m][c] -= h.weights[j] * h.force[c];
+                }
+                in_contact[m] = true;
+            }
+        }
+    }
+
+    /// Work done on the nodes by this step's contact forces, with the
+    /// mid-interval velocity `(v_old + v_new)/2` and interval `dt_avg`.
+    pub fn work(&self, v_old: &[[f64; 3]], v_new: &[[f64; 3]], dt_avg: f64) -> f64 {
+        let va = |n: u32| -> [f64; 3] {
+            let n = n as usize;
+            std::array::from_fn(|c| 0.5 * (v_old[n][c] + v_new[n][c]))
+        };
+        let mut w = 0.0;
+        for h in &self.hits {
+            let mut rel = va(h.slave);
+            for j in 0..4 {
+                let vm = va(h.masters[j]);
+                for c in 0..3 {
+                    rel[c] -= h.weights[j] * vm[c];
+                }
+            }
+            w += dot(h.force, rel) * dt_avg;
+        }
+        w
+    }
+}
+
+fn bbox(points: impl Iterator<Item = [f64; 3]>) -> ([f64; 3], [f64; 3]) {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in points {
+        for c in 0..3 {
+            lo[c] = lo[c].min(p[c]);
+            hi[c] = hi[c].max(p[c]);
+        }
+    }
+    (lo, hi)
+}
+
+fn overlaps(lo: &[f64; 3], hi: &[f64; 3], lo2: &[f64; 3], hi2: &[f64; 3]) -> bool {
+    (0..3).all(|c| lo[c] <= hi2[c] && lo2[c] <= hi[c])
+}
+
+/// Candidates of one pass: only faces and nodes near the other body, binned
+/// on a grid whose cell is the largest retained face extent.
+fn build_pass(slave: &Surface, master: &Surface, m_body: u32, x: &[[f64; 3]], margin: f64) -> Pass {
+    let mut pass = Pass {
+        master_body: m_body,
+        start: vec![0],
+        ..Default::default()
+    };
+    if slave.nodes.is_empty() || master.faces.is_empty() {
+        return pass;
+    }
+    let (slo, shi) = bbox(slave.nodes.iter().map(|&n| x[n as usize]));
+    let (mlo, mhi) = bbox(
+        master
+            .faces
+            .iter()
+            .flat_map(|f| f.nodes)
+            .map(|n| x[n as usize]),
+    );
+    let grow = |lo: [f64; 3], hi: [f64; 3], d: f64| (lo.map(|v| v - d), hi.map(|v| v + d));
+    let (slo, shi) = grow(slo, shi, margin);
+    let (mlo, mhi) = grow(mlo, mhi, margin);
+    // Master faces near the slave body, with their expanded boxes.
+    let mut near: Vec<(u32, [f64; 3], [f64; 3])> = Vec::new();
+    let mut cell = 0.0_f64;
+    for (i, f) in master.faces.iter().enumerate() {
+        let (lo, hi) = bbox(f.nodes.iter().map(|&n| x[n as usize]));
+        let (lo, hi) = grow(lo, hi, margin + f.depth);
+        if overlaps(&lo, &hi, &slo, &shi) {
+            for c in 0..3 {
+                cell = cell.max(hi[c] - lo[c]);
+            }
+            near.push((i as u32, lo, hi));
+        }
+    }
+    let slaves: Vec<u32> = slave
+        .nodes
+        .iter()
+        .copied()
+        .filter(|&n| {
+            let p = x[n as usize];
+            (0..3).all(|c| p[c] >= mlo[c] && p[c] <= mhi[c])
+        })
+        .collect();
+    if near.is_empty() || slaves.is_empty() {
+        return pass;
+    }
+    let origin = mlo;
+    let key = |p: [f64; 3]| -> [i64; 3] {
+        std::array::from_fn(|c| ((p[c] - origin[c]) / cell).floor() as i64)
+    };
+    // (cell, face) entries sorted by cell, then searched per node.
+    let mut bins: Vec<([i64; 3], u32)> = Vec::new();
+    for (i, lo, hi) in &near {
+        let (k0, k1) = (key(*lo), key(*hi));
+        for a in k0[0]..=k1[0] {
+            for b in k0[1]..=k1[1] {
+                for c in k0[2]..=k1[2] {
+                    bins.push(([a, b, c], *i));
+                }
+            }
+        }
+    }
+    bins.sort_unstable();
+    for &n in &slaves {
+        let k = key(x[n as usize]);
+        let from = bins.partition_point(|(c, _)| *c < k);
+        let mut any = false;
+        for (c, f) in &bins[from..] {
+            if *c != k {
+                break;
+            }
+            pass.faces.push(*f);
+            any = true;
+        }
+        if any {
+            pass.slaves.push(n);
+            pass.start.push(pass.faces.len() as u32);
+        }
+    }
+    pass
+}
+
+/// Bilinear weights of the point `p` on quad `q` (Gauss–Newton on the
+/// parametric coordinates, clamped to the face).
+fn quad_weights(q: &[[f64; 3]; 4], p: [f64; 3]) -> [f64; 4] {
+    const S: [[f64; 2]; 4] = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]];
+    let (mut xi, mut eta) = (0.0_f64, 0.0_f64);
+    for _ in 0..4 {
+        let mut r = [0.0; 3];
+        let mut t1 = [0.0; 3];
+        let mut t2 = [0.0; 3];
+        for i in 0..4 {
+            let n = 0.25 * (1.0 + S[i][0] * xi) * (1.0 + S[i][1] * eta);
+            let dxi = 0.25 * S[i][0] * (1.0 + S[i][1] * eta);
+            let deta = 0.25 * S[i][1] * (1.0 + S[i][0] * xi);
+            for c in 0..3 {
+                r[c] += n * q[i][c];
+                t1[c] += dxi * q[i][c];
+                t2[c] += deta * q[i][c];
+            }
+        }
+        let d = sub(p, r);
+        let (a11, a12, a22) = (dot(t1, t1), dot(t1, t2), dot(t2, t2));
+        let (b1, b2) = (dot(t1, d), dot(t2, d));
+        let det = a11 * a22 - a12 * a12;
+        if det.abs() < 1e-300 {
+            break;
+        }
+        xi = (xi + (a22 * b1 - a12 * b2) / det).clamp(-1.0, 1.0);
+        eta = (eta + (a11 * b2 - a12 * b1) / det).clamp(-1.0, 1.0);
+    }
+    std::array::from_fn(|i| 0.25 * (1.0 + S[i][0] * xi) * (1.0 + S[i][1] * eta))
+}
+
+/// The penetrated face nearest to slave node `s` (smallest penetration among
+/// faces whose projection contains the node), as a contact hit.
+fn best_hit(s: u32, p: [f64; 3], cands: &[u32], faces: &[Face], x: &[[f64; 3]]) -> Option<Hit> {
+    let mut best: Option<(f64, u32, [f64; 3])> = None;
+    for &fi in cands {
+        let f = &faces[fi as usize];
+        let q = f.nodes.map(|n| x[n as usize]);
+        let c: [f64; 3] = std::array::from_fn(|k| 0.25 * (q[0][k] + q[1][k] + q[2][k] + q[3][k]));
+        let nrm = cross(sub(q[2], q[0]), sub(q[3], q[1]));
+        let len = dot(nrm, nrm).sqrt();
+        if len <= 0.0 {
+            continue;
+        }
+        let n = nrm.map(|v| v / len);
+        let g = dot(sub(p, c), n);
+        if g >= 0.0 || g < -f.depth {
+            continue;
+        }
+        // Inside test on the projected point, with a small tolerance.
+        let proj: [f64; 3] = std::array::from_fn(|k| p[k] - g * n[k]);
+        let inside = (0..4).all(|i| {
+            let a = q[i];
+            let b = q[(i + 1) % 4];
+            let e = sub(b, a);
+            dot(cross(e, sub(proj, a)), n) >= -0.02 * dot(e, e)
+        });
+        if !inside {
+            continue;
+        }
+        if best.is_none_or(|(bg, _, _)| -g < bg) {
+            best = Some((-g, fi, n));
+        }
+    }
+    let (pen, fi, n) = best?;
+    let f = &faces[fi as usize];
+    let q = f.nodes.map(|k| x[k as usize]);
+    let proj: [f64; 3] = std::array::from_fn(|k| p[k] + pen * n[k]);
+    let weights = quad_weights(&q, proj);
+    let mag = f.stiffness * pen;
+    Some(Hit {
+        slave: s,
+        masters: f.nodes,
+        weights,
+        force: n.map(|v| mag * v),
+    })
+}

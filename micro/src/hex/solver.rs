@@ -1,0 +1,946 @@
+//! The explicit hex model: central differences with lumped mass.
+//!
+//! One step, from (x^n, v^{n−½}, element forces f^n):
+//! 1. contact and non-reflecting-boundary forces at x^n;
+//! 2. node phase: gather element forces per node (fixed-order adjacency),
+//!    v^{n+½} = v^{n−½} + Δt_avg f/m, kinematic constraints, x^{n+1};
+//! 3. element phase (parallel): strain rate at the mid-step geometry,
+//!    `materials::update_point`, forces at x^{n+1} into per-element buffers;
+//! 4. checks, erosion, energy account, commit (buffers are swapped, so an
+//!    error leaves the model at the last good step).
+//!
+//! Kinetic energy is taken with the half-step velocities; every force's work
+//! is booked as f·(v^{n−½} + v^{n+½})/2·Δt_avg, which makes the kinetic
+//! energy balance exact for contact, boundaries and constraints.
+
+use materials::{Material, PointState, Strength};
+use rayon::prelude::*;
+
+use crate::hex::contact::{Contact, ContactInput};
+use crate::hex::element::{initial_dt, update_element, ElemParams, ElemState, Status};
+use crate::hex::mesh::{face_neighbours, HexMesh};
+use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StepError};
+
+/// A body: a set of elements with one material and initial state.
+#[derive(Debug, Clone)]
+pub struct BodySpec {
+    pub name: String,
+    pub material: Material,
+    pub velocity: [f64; 3],
+    /// Initial temperature, K.
+    pub temperature: f64,
+}
+
+/// Symmetry (roller) plane `x[axis] = coord`: nodes on it keep v[axis] = 0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SymmetryPlane {
+    pub axis: usize,
+    pub coord: f64,
+}
+
+/// Frictionless unilateral rigid wall: nodes stay on the side where
+/// `(x[axis] − coord)·normal_sign ≥ 0`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidWall {
+    pub axis: usize,
+    pub coord: f64,
+    pub normal_sign: f64,
+}
+
+/// Nodes driven at a fixed velocity while t < `until`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrescribedVelocity {
+    pub nodes: Vec<u32>,
+    pub velocity: [f64; 3],
+    pub until: f64,
+}
+
+/// Everything needed to build a [`HexModel`].
+#[derive(Debug, Clone)]
+pub struct HexModelSpec {
+    pub mesh: HexMesh,
+    /// Body index of each element.
+    pub elem_body: Vec<u32>,
+    pub bodies: Vec<BodySpec>,
+    pub symmetry: Vec<SymmetryPlane>,
+    /// Nodes held fixed.
+    pub fixed: Vec<u32>,
+    pub rigid_walls: Vec<RigidWall>,
+    /// Boundary quads with viscous (Lysmer) tractions.
+    pub non_reflecting: Vec<[u32; 4]>,
+    pub prescribed_velocity: Vec<PrescribedVelocity>,
+    /// Body pairs in contact.
+    pub contact: Vec<(u32, u32)>,
+    pub params: Params,
+}
+
+impl HexModelSpec {
+    /// A spec with no boundary conditions and default parameters.
+    pub fn new(mesh: HexMesh, elem_body: Vec<u32>, bodies: Vec<BodySpec>) -> Self {
+        HexModelSpec {
+            mesh,
+            elem_body,
+            bodies,
+            symmetry: Vec::new(),
+            fixed: Vec::new(),
+            rigid_walls: Vec::new(),
+            non_reflecting: Vec::new(),
+            prescribed_velocity: Vec::new(),
+            contact: Vec::new(),
+            params: Params::default(),
+        }
+    }
+}
+
+/// A non-reflecting face: nodes and the dashpot impedances ρc_p, ρc_s.
+#[derive(Debug, Clone, Copy)]
+struct NrFace {
+    nodes: [u32; 4],
+    z_p: f64,
+    z_s: f64,
+}
+
+/// Per-chunk sums of the node phase.
+#[derive(Debug, Clone, Copy, Default)]
+struct NodeSums {
+    kinetic: f64,
+    external: f64,
+    wall: f64,
+    vmax: f64,
+    bad: Option<(usize, &'static str)>,
+}
+
+/// Per-chunk sums of the element phase.
+#[derive(Debug, Clone, Copy)]
+struct ElemSums {
+    internal: f64,
+    hourglass: f64,
+    dt: f64,
+    dt_elem: usize,
+}
+
+const CHUNK: usize = 1024;
+const NONE: u32 = u32::MAX;
+
+pub struct HexModel {
+    // Elements.
+    conn: Vec<[u32; 8]>,
+    elem_body: Vec<u32>,
+    mats: Vec<Material>,
+    vol0: Vec<f64>,
+    elems: Vec<ElemState>,
+    elems_next: Vec<ElemState>,
+    forces: Vec<[[f64; 3]; 8]>,
+    forces_next: Vec<[[f64; 3]; 8]>,
+    neighbours: Vec<[u32; 6]>,
+    live: usize,
+    // Nodes.
+    adj_start: Vec<u32>,
+    adj: Vec<u32>,
+    x0: Vec<[f64; 3]>,
+    x: Vec<[f64; 3]>,
+    v: Vec<[f64; 3]>,
+    x_next: Vec<[f64; 3]>,
+    v_next: Vec<[f64; 3]>,
+    mass: Vec<f64>,
+    node_body: Vec<u32>,
+    live_count: Vec<u32>,
+    /// Bit a set: velocity component a held at zero.
+    fix_mask: Vec<u8>,
+    presc_of: Vec<u32>,
+    prescribed: Vec<PrescribedVelocity>,
+    walls: Vec<RigidWall>,
+    symmetry: Vec<SymmetryPlane>,
+    sym_tol: f64,
+    nr_faces: Vec<NrFace>,
+    nr_force: Vec<[[f64; 3]; 4]>,
+    f_ext: Vec<[f64; 3]>,
+    node_contact: Vec<bool>,
+    contact: Contact,
+    // Control.
+    params: Params,
+    eparams: ElemParams,
+    time: f64,
+    steps: u64,
+    dt_next: f64,
+    dt_elem: usize,
+    dt_prev: f64,
+    dt0: f64,
+    energy: EnergyAccount,
+    eroded_mass: f64,
+    node_sums: Vec<NodeSums>,
+    elem_sums: Vec<ElemSums>,
+    bad: Vec<usize>,
+}
+
+impl HexModel {
+    pub fn new(spec: HexModelSpec) -> Result<Self, String> {
+        let mesh = &spec.mesh;
+        let ne = mesh.elems.len();
+        let nn = mesh.nodes.len();
+        if spec.elem_body.len() != ne {
+            return Err(format!(
+                "elem_body has {} entries for {ne} elements",
+                spec.elem_body.len()
+            ));
+        }
+        if let Some(&b) = spec
+            .elem_body
+            .iter()
+            .find(|&&b| b as usize >= spec.bodies.len())
+        {
+            return Err(format!("body id {b} but only {} bodies", spec.bodies.len()));
+        }
+        mesh.check_jacobians()?;
+        let mats: Vec<Material> = spec.bodies.iter().map(|b| b.material.clone()).collect();
+        let mut vol0 = vec![0.0; ne];
+        let mut elems = vec![ElemState::default(); ne];
+        let mut mass = vec![0.0; nn];
+        let mut momentum = vec![[0.0; 3]; nn];
+        let mut node_body = vec![NONE; nn];
+        let mut live_count = vec![0u32; nn];
+        for e in 0..ne {
+            let body = spec.elem_body[e] as usize;
+            let mat = &mats[body];
+            let x = mesh.element_coords(e);
+            let (vol, c, dt) = initial_dt(mat, &x);
+            vol0[e] = vol;
+            elems[e] = ElemState {
+                pt: PointState::new(spec.bodies[body].temperature),
+                vol,
+                c,
+                dt,
+                ..Default::default()
+            };
+            let m = mat.density * vol / 8.0;
+            for &n in &mesh.elems[e] {
+                let n = n as usize;
+                mass[n] += m;
+                for a in 0..3 {
+                    momentum[n][a] += m * spec.bodies[body].velocity[a];
+                }
+                if node_body[n] == NONE {
+                    node_body[n] = body as u32;
+                }
+                live_count[n] += 1;
+            }
+        }
+        // Node velocity: mass-weighted mean of its bodies' velocities.
+        let mut v: Vec<[f64; 3]> = (0..nn)
+            .map(|n| {
+                if mass[n] > 0.0 {
+                    momentum[n].map(|p| p / mass[n])
+                } else {
+                    [0.0; 3]
+                }
+            })
+            .collect();
+        // Node → (element, local) adjacency, elements in increasing order.
+        let mut adj_start = vec![0u32; nn + 1];
+        for el in &mesh.elems {
+            for &n in el {
+                adj_start[n as usize + 1] += 1;
+            }
+        }
+        for i in 0..nn {
+            adj_start[i + 1] += adj_start[i];
+        }
+        let mut fill = adj_start.clone();
+        let mut adj = vec![0u32; 8 * ne];
+        for (e, el) in mesh.elems.iter().enumerate() {
+            for (l, &n) in el.iter().enumerate() {
+                adj[fill[n as usize] as usize] = (8 * e + l) as u32;
+                fill[n as usize] += 1;
+            }
+        }
+        // Constraints.
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in &mesh.nodes {
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+        let size = (0..3).map(|a| hi[a] - lo[a]).fold(0.0, f64::max);
+        let sym_tol = 1e-9 * size;
+        let mut fix_mask = vec![0u8; nn];
+        for s in &spec.symmetry {
+            if s.axis > 2 {
+                return Err(format!("symmetry axis {} is not 0, 1 or 2", s.axis));
+            }
+            for n in 0..nn {
+                if (mesh.nodes[n][s.axis] - s.coord).abs() <= sym_tol {
+                    fix_mask[n] |= 1 << s.axis;
+                }
+            }
+        }
+        for &n in &spec.fixed {
+            fix_mask[n as usize] = 0b111;
+        }
+        for n in 0..nn {
+            for a in 0..3 {
+                if fix_mask[n] & (1 << a) != 0 {
+                    v[n][a] = 0.0;
+                }
+            }
+        }
+        let mut presc_of = vec![NONE; nn];
+        for (i, p) in spec.prescribed_velocity.iter().enumerate() {
+            for &n in &p.nodes {
+                presc_of[n as usize] = i as u32;
+            }
+        }
+        let nr_faces: Vec<NrFace> = spec
+            .non_reflecting
+            .iter()
+            .map(|f| {
+                let mat = &mats[node_body[f[0] as usize] as usize];
+                let g = match mat.strength {
+                    Strength::Hydrodynamic => 0.0,
+                    _ => mat.elastic.shear,
+                };
+                let rho = mat.density;
+                NrFace {
+                    nodes: *f,
+                    z_p: rho * mat.wave_speed(rho, 0.0),
+                    z_s: (rho * g).sqrt(),
+                }
+            })
+            .collect();
+        let neighbours = face_neighbours(&mesh.elems);
+        let kinetic: f64 = (0..nn)
+            .map(|n| 0.5 * mass[n] * (v[n][0] * v[n][0] + v[n][1] * v[n][1] + v[n][2] * v[n][2]))
+            .sum();
+        let p = spec.params;
+        let dt_elem = (0..ne)
+            .min_by(|&a, &b| elems[a].dt.total_cmp(&elems[b].dt))
+            .unwrap_or(0);
+        let dt_next = if ne > 0 {
+            p.dt_safety * elems[dt_elem].dt
+        } else {
+            0.0
+        };
+        let mut model = HexModel {
+            conn: mesh.elems.clone(),
+            elem_body: spec.elem_body.clone(),
+            mats,
+            vol0,
+            elems_next: elems.clone(),
+            elems,
+            forces: vec![[[0.0; 3]; 8]; ne],
+            forces_next: vec![[[0.0; 3]; 8]; ne],
+            neighbours,
+            live: ne,
+            adj_start,
+            adj,
+            x0: mesh.nodes.clone(),
+            x: mesh.nodes.clone(),
+            x_next: mesh.nodes.clone(),
+            v_next: v.clone(),
+            v,
+            mass,
+            node_body,
+            live_count,
+            fix_mask,
+            presc_of,
+            prescribed: spec.prescribed_velocity.clone(),
+            walls: spec.rigid_walls.clone(),
+            symmetry: spec.symmetry.clone(),
+            sym_tol,
+            nr_force: vec![[[0.0; 3]; 4]; nr_faces.len()],
+            nr_faces,
+            f_ext: vec![[0.0; 3]; nn],
+            node_contact: vec![false; nn],
+            contact: Contact::new(spec.contact.clone()),
+            params: p,
+            eparams: ElemParams {
+                q_lin: p.bulk_q_linear,
+                q_quad: p.bulk_q_quadratic,
+                hourglass: p.hourglass,
+            },
+            time: 0.0,
+            steps: 0,
+            dt_next,
+            dt_elem,
+            dt_prev: 0.0,
+            dt0: dt_next,
+            energy: EnergyAccount {
+                kinetic,
+                initial: kinetic,
+                ..Default::default()
+            },
+            eroded_mass: 0.0,
+            node_sums: Vec::new(),
+            elem_sums: Vec::new(),
+            bad: Vec::new(),
+        };
+        model.rebuild_contact_surfaces();
+        Ok(model)
+    }
+
+    fn rebuild_contact_surfaces(&mut self) {
+        if !self.contact.is_active() {
+            return;
+        }
+        let bulk: Vec<f64> = self
+            .elem_body
+            .iter()
+            .map(|&b| self.mats[b as usize].elastic.bulk)
+            .collect();
+        let elems = &self.elems;
+        let live = |e: usize| elems[e].status != Status::Eroded;
+        let x = &self.x;
+        let (sym, tol) = (&self.symmetry, self.sym_tol);
+        let on_symmetry = |f: &[u32; 4]| {
+            sym.iter().any(|s| {
+                f.iter()
+                    .all(|&n| (x[n as usize][s.axis] - s.coord).abs() <= tol)
+            })
+        };
+        let inp = ContactInput {
+            conn: &self.conn,
+            elem_body: &self.elem_body,
+            live: &live,
+            neighbours: &self.neighbours,
+            x,
+            bulk: &bulk,
+            penalty: self.params.contact_penalty,
+            on_symmetry: &on_symmetry,
+        };
+        self.contact.rebuild_surfaces(&inp);
+    }
+
+    // ---- accessors -------------------------------------------------------
+
+    pub fn positions(&self) -> &[[f64; 3]] {
+        &self.x
+    }
+    pub fn initial_positions(&self) -> &[[f64; 3]] {
+        &self.x0
+    }
+    /// Velocities at the last half step, m/s.
+    pub fn velocities(&self) -> &[[f64; 3]] {
+        &self.v
+    }
+    pub fn node_mass(&self) -> &[f64] {
+        &self.mass
+    }
+    pub fn elements(&self) -> &[[u32; 8]] {
+        &self.conn
+    }
+    pub fn element_state(&self, e: usize) -> &ElemState {
+        &self.elems[e]
+    }
+    pub fn element_states(&self) -> &[ElemState] {
+        &self.elems
+    }
+    pub fn element_forces(&self, e: usize) -> &[[f64; 3]; 8] {
+        &self.forces[e]
+    }
+    pub fn element_body(&self) -> &[u32] {
+        &self.elem_body
+    }
+    pub fn initial_volume(&self, e: usize) -> f64 {
+        self.vol0[e]
+    }
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+    /// Mass carried by nodes that no live element holds any more, kg.
+    pub fn eroded_mass(&self) -> f64 {
+        self.eroded_mass
+    }
+    /// Total momentum of active nodes, kg·m/s.
+    pub fn momentum(&self) -> [f64; 3] {
+        let mut p = [0.0; 3];
+        for n in 0..self.x.len() {
+            if self.live_count[n] > 0 {
+                for a in 0..3 {
+                    p[a] += self.mass[n] * self.v[n][a];
+                }
+            }
+        }
+        p
+    }
+    /// Nodes touched by contact in the last step.
+    pub fn contact_nodes(&self) -> usize {
+        self.node_contact.iter().filter(|&&c| c).count()
+    }
+    /// Approximate heap memory of the model, bytes.
+    pub fn memory_bytes(&self) -> usize {
+        let ne = self.conn.len();
+        let nn = self.x.len();
+        ne * (std::mem::size_of::<[u32; 8]>()
+            + 4
+            + 8
+            + 2 * std::mem::size_of::<ElemState>()
+            + 2 * std::mem::size_of::<[[f64; 3]; 8]>()
+            + std::mem::size_of::<[u32; 6]>()
+            + 8 * 4)
+            + nn * (6 * 24 + 8 + 4 + 4 + 1 + 4 + 1 + 4)
+    }
+
+    // ---- the step ----------------------------------------------------------
+
+    /// Contact and non-reflecting forces at the current state into `f_ext`.
+    fn external_forces(&mut self) {
+        let need = self.contact.is_active() || !self.nr_faces.is_empty();
+        if !need {
+            return;
+        }
+        self.f_ext.par_iter_mut().for_each(|f| *f = [0.0; 3]);
+        self.node_contact.par_iter_mut().for_each(|c| *c = false);
+        if self.contact.is_active() {
+            self.contact
+                .compute(&self.x, &mut self.f_ext, &mut self.node_contact);
+        }
+        for (face, fout) in self.nr_faces.iter().zip(self.nr_force.iter_mut()) {
+            let p = face.nodes.map(|n| self.x[n as usize]);
+            let d1 = [0, 1, 2].map(|c| p[2][c] - p[0][c]);
+            let d2 = [0, 1, 2].map(|c| p[3][c] - p[1][c]);
+            let an = [
+                d1[1] * d2[2] - d1[2] * d2[1],
+                d1[2] * d2[0] - d1[0] * d2[2],
+                d1[0] * d2[1] - d1[1] * d2[0],
+            ];
+            let len = (an[0] * an[0] + an[1] * an[1] + an[2] * an[2]).sqrt();
+            let area = 0.5 * len;
+            let nrm = an.map(|c| c / len.max(1e-300));
+            for j in 0..4 {
+                let n = face.nodes[j] as usize;
+                let vel = self.v[n];
+                let vn = vel[0] * nrm[0] + vel[1] * nrm[1] + vel[2] * nrm[2];
+                for c in 0..3 {
+                    let vt = vel[c] - vn * nrm[c];
+                    let f = -0.25 * area * (face.z_p * vn * nrm[c] + face.z_s * vt);
+                    fout[j][c] = f;
+                    self.f_ext[n][c] += f;
+                }
+            }
+        }
+    }
+
+    /// Node phase: v^{n+½}, constraints, x^{n+1} into the `_next` buffers.
+    fn node_phase(&mut self, dt: f64, dt_avg: f64) {
+        let x = &self.x;
+        let v = &self.v;
+        let mass = &self.mass;
+        let forces = &self.forces;
+        let adj = &self.adj;
+        let adj_start = &self.adj_start;
+        let f_ext = &self.f_ext;
+        let live_count = &self.live_count;
+        let fix_mask = &self.fix_mask;
+        let presc_of = &self.presc_of;
+        let prescribed = &self.prescribed;
+        let walls = &self.walls;
+        let time = self.time;
+        self.x_next
+            .par_chunks_mut(CHUNK)
+            .zip(self.v_next.par_chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(ci, (xs, vs))| {
+                let mut sums = NodeSums::default();
+                for (k, (xn, vn)) in xs.iter_mut().zip(vs.iter_mut()).enumerate() {
+                    let n = ci * CHUNK + k;
+                    if live_count[n] == 0 {
+                        *xn = x[n];
+                        *vn = [0.0; 3];
+                        continue;
+                    }
+                    let mut f = f_ext[n];
+                    for &idx in &adj[adj_start[n] as usize..adj_start[n + 1] as usize] {
+                        let fe = &forces[(idx >> 3) as usize][(idx & 7) as usize];
+                        f[0] += fe[0];
+                        f[1] += fe[1];
+                        f[2] += fe[2];
+                    }
+                    let m = mass[n];
+                    let h = dt_avg / m;
+                    let vf = [v[n][0] + h * f[0], v[n][1] + h * f[1], v[n][2] + h * f[2]];
+                    let mut vc = vf;
+                    if presc_of[n] != NONE {
+                        let p = &prescribed[presc_of[n] as usize];
+                        if time < p.until {
+                            vc = p.velocity;
+                        }
+                    }
+                    let mask = fix_mask[n];
+                    if mask != 0 {
+                        for (a, c) in vc.iter_mut().enumerate() {
+                            if mask & (1 << a) != 0 {
+                                *c = 0.0;
+                            }
+                        }
+                    }
+                    // Work of the constraint: m (v_c − v_f)·(v + v_c)/2.
+                    let work = |vc: &[f64; 3], vf: &[f64; 3]| -> f64 {
+                        (0..3)
+                            .map(|a| m * (vc[a] - vf[a]) * 0.5 * (v[n][a] + vc[a]))
+                            .sum()
+                    };
+                    sums.external += work(&vc, &vf);
+                    for w in walls {
+                        let a = w.axis;
+                        let trial = x[n][a] + dt * vc[a];
+                        if (trial - w.coord) * w.normal_sign < 0.0 {
+                            let before = vc;
+                            vc[a] = (w.coord - x[n][a]) / dt;
+                            sums.wall += work(&vc, &before);
+                        }
+                    }
+                    let xnew = [
+                        x[n][0] + dt * vc[0],
+                        x[n][1] + dt * vc[1],
+                        x[n][2] + dt * vc[2],
+                    ];
+                    let v2 = vc[0] * vc[0] + vc[1] * vc[1] + vc[2] * vc[2];
+                    if sums.bad.is_none() && !(v2.is_finite() && xnew.iter().all(|c| c.is_finite()))
+                    {
+                        sums.bad = Some((n, "velocity or position not finite"));
+                    }
+                    sums.kinetic += 0.5 * m * v2;
+                    sums.vmax = sums.vmax.max(v2.sqrt());
+                    *xn = xnew;
+                    *vn = vc;
+                }
+                sums
+            })
+            .collect_into_vec(&mut self.node_sums);
+    }
+
+    /// Element phase: new element states and forces into the `_next` buffers.
+    fn element_phase(&mut self, dt: f64) {
+        let x = &self.x_next;
+        let v = &self.v_next;
+        let conn = &self.conn;
+        let mats = &self.mats;
+        let body = &self.elem_body;
+        let vol0 = &self.vol0;
+        let old = &self.elems;
+        let prm = &self.eparams;
+        self.elems_next
+            .par_iter_mut()
+            .zip(self.forces_next.par_iter_mut())
+            .enumerate()
+            .for_each(|(e, (st, f))| {
+                if old[e].status == Status::Eroded {
+                    *st = old[e];
+                    *f = [[0.0; 3]; 8];
+                    return;
+                }
+                let el = &conn[e];
+                let xe: [[f64; 3]; 8] = std::array::from_fn(|i| x[el[i] as usize]);
+                let ve: [[f64; 3]; 8] = std::array::from_fn(|i| v[el[i] as usize]);
+                *st = update_element(
+                    &mats[body[e] as usize],
+                    prm,
+                    vol0[e],
+                    &old[e],
+                    &xe,
+                    &ve,
+                    dt,
+                    f,
+                );
+            });
+    }
+
+    /// Delete element `e` from the next state; book its energy and that of
+    /// nodes it leaves orphaned. Returns the kinetic energy removed.
+    fn erode(&mut self, e: usize, use_old_state: bool) -> f64 {
+        let st = if use_old_state {
+            self.elems[e]
+        } else {
+            self.elems_next[e]
+        };
+        self.energy.eroded += st.pt.e_int * self.vol0[e];
+        let mut next = st;
+        next.status = Status::Eroded;
+        if use_old_state {
+            next.hg_work = 0.0;
+        }
+        self.elems_next[e] = next;
+        self.forces_next[e] = [[0.0; 3]; 8];
+        self.live -= 1;
+        let mut ke = 0.0;
+        for &n in &self.conn[e] {
+            let n = n as usize;
+            self.live_count[n] -= 1;
+            if self.live_count[n] == 0 {
+                let vn = self.v_next[n];
+                ke += 0.5 * self.mass[n] * (vn[0] * vn[0] + vn[1] * vn[1] + vn[2] * vn[2]);
+                self.eroded_mass += self.mass[n];
+            }
+        }
+        ke
+    }
+
+    /// Undo the live-count bookkeeping of a failed step (nothing else was
+    /// committed).
+    fn rollback_erosion(&mut self, eroded: &[usize]) {
+        for &e in eroded {
+            for &n in &self.conn[e] {
+                self.live_count[n as usize] += 1;
+            }
+        }
+    }
+
+    fn do_step(&mut self) -> Result<(), StepError> {
+        let p = self.params;
+        // dt collapse (checked before anything moves).
+        while self.dt_next < p.dt_collapse_ratio * self.dt0 {
+            let e = self.dt_elem;
+            if !p.erode_on_failure || self.live == 0 {
+                return Err(StepError::DtCollapse {
+                    element: e,
+                    time: self.time,
+                    dt: self.dt_next,
+                    dt0: self.dt0,
+                    cause: format!("element {e} (body {}) controls the step", self.elem_body[e]),
+                });
+            }
+            self.elems_next.copy_from_slice(&self.elems);
+            self.forces_next.copy_from_slice(&self.forces);
+            self.v_next.copy_from_slice(&self.v);
+            let ke = self.erode(e, true);
+            self.energy.kinetic -= ke;
+            self.energy.eroded += ke;
+            std::mem::swap(&mut self.elems, &mut self.elems_next);
+            std::mem::swap(&mut self.forces, &mut self.forces_next);
+            self.rebuild_contact_surfaces();
+            let (dt, de) = (0..self.elems.len())
+                .filter(|&k| self.elems[k].status != Status::Eroded)
+                .map(|k| (self.elems[k].dt, k))
+                .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
+            self.dt_next = p.dt_safety * dt;
+            self.dt_elem = de;
+        }
+        let dt = self.dt_next;
+        let dt_avg = if self.steps == 0 {
+            0.5 * dt
+        } else {
+            0.5 * (self.dt_prev + dt)
+        };
+        self.external_forces();
+        self.node_phase(dt, dt_avg);
+        let mut sums = NodeSums::default();
+        for s in &self.node_sums {
+            sums.kinetic += s.kinetic;
+            sums.external += s.external;
+            sums.wall += s.wall;
+            sums.vmax = sums.vmax.max(s.vmax);
+            if sums.bad.is_none() {
+                sums.bad = s.bad;
+            }
+        }
+        if let Some((n, cause)) = sums.bad {
+            return Err(StepError::NonFiniteNode {
+                node: n,
+                time: self.time + dt,
+                cause: cause.into(),
+            });
+        }
+        self.element_phase(dt);
+        // Elements that need attention, in index order.
+        let next = &self.elems_next;
+        self.bad.clear();
+        self.bad
+            .par_extend((0..next.len()).into_par_iter().filter(|&e| {
+                matches!(
+                    next[e].status,
+                    Status::Failed | Status::Inverted | Status::NonFinite
+                )
+            }));
+        let bad = std::mem::take(&mut self.bad);
+        let mut eroded_now = Vec::new();
+        let mut ke_removed = 0.0;
+        let eroded_before = self.energy.eroded;
+        let mass_before = self.eroded_mass;
+        let live_before = self.live;
+        for &e in &bad {
+            let st = self.elems_next[e];
+            match st.status {
+                Status::Failed => {
+                    if p.erosion {
+                        ke_removed += self.erode(e, false);
+                        eroded_now.push(e);
+                    } else {
+                        self.elems_next[e].status = Status::Ok;
+                    }
+                }
+                Status::Inverted | Status::NonFinite => {
+                    if p.erode_on_failure {
+                        ke_removed += self.erode(e, true);
+                        eroded_now.push(e);
+                    } else {
+                        self.rollback_erosion(&eroded_now);
+                        self.energy.eroded = eroded_before;
+                        self.eroded_mass = mass_before;
+                        self.live = live_before;
+                        self.bad = bad;
+                        let t = self.time + dt;
+                        return Err(if st.status == Status::Inverted {
+                            StepError::InvertedElement {
+                                element: e,
+                                time: t,
+                                volume: st.vol,
+                                cause: format!(
+                                    "body {} (step {}, dt {:.3e} s)",
+                                    self.elem_body[e], self.steps, dt
+                                ),
+                            }
+                        } else {
+                            StepError::NonFiniteElement {
+                                element: e,
+                                time: t,
+                                cause: format!(
+                                    "stress, energy or force not finite in body {} (step {}, dt {:.3e} s)",
+                                    self.elem_body[e], self.steps, dt
+                                ),
+                            }
+                        });
+                    }
+                }
+                _ => {}
+            }
+        }
+        self.bad = bad;
+        // Energy sums and the next dt, per fixed-size chunk then in order.
+        let vol0 = &self.vol0;
+        self.elems_next
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(ci, chunk)| {
+                let mut s = ElemSums {
+                    internal: 0.0,
+                    hourglass: 0.0,
+                    dt: f64::INFINITY,
+                    dt_elem: 0,
+                };
+                for (k, st) in chunk.iter().enumerate() {
+                    let e = ci * CHUNK + k;
+                    if st.status == Status::Eroded {
+                        continue;
+                    }
+                    s.internal += st.pt.e_int * vol0[e];
+                    s.hourglass += st.hg_work;
+                    if st.dt < s.dt {
+                        s.dt = st.dt;
+                        s.dt_elem = e;
+                    }
+                }
+                s
+            })
+            .collect_into_vec(&mut self.elem_sums);
+        let mut internal = 0.0;
+        let mut hourglass = 0.0;
+        let (mut dt_min, mut dt_elem) = (f64::INFINITY, 0);
+        for s in &self.elem_sums {
+            internal += s.internal;
+            hourglass += s.hourglass;
+            if s.dt < dt_min {
+                dt_min = s.dt;
+                dt_elem = s.dt_elem;
+            }
+        }
+        // Work of contact and boundary forces over this interval.
+        let w_contact = self.contact.work(&self.v, &self.v_next, dt_avg);
+        let mut w_nr = 0.0;
+        for (face, f) in self.nr_faces.iter().zip(&self.nr_force) {
+            for j in 0..4 {
+                let n = face.nodes[j] as usize;
+                for c in 0..3 {
+                    w_nr += f[j][c] * 0.5 * (self.v[n][c] + self.v_next[n][c]) * dt_avg;
+                }
+            }
+        }
+        // Commit.
+        std::mem::swap(&mut self.x, &mut self.x_next);
+        std::mem::swap(&mut self.v, &mut self.v_next);
+        std::mem::swap(&mut self.elems, &mut self.elems_next);
+        std::mem::swap(&mut self.forces, &mut self.forces_next);
+        for &e in &eroded_now {
+            for &n in &self.conn[e] {
+                if self.live_count[n as usize] == 0 {
+                    self.v[n as usize] = [0.0; 3];
+                }
+            }
+        }
+        let en = &mut self.energy;
+        en.kinetic = sums.kinetic - ke_removed;
+        en.eroded += ke_removed;
+        en.internal = internal;
+        en.hourglass += hourglass;
+        en.contact -= w_contact;
+        en.boundary -= w_nr + sums.wall;
+        en.external_work += sums.external;
+        self.time += dt;
+        self.steps += 1;
+        self.dt_prev = dt;
+        self.dt_next = p.dt_safety * dt_min;
+        self.dt_elem = dt_elem;
+        if self.live == 0 {
+            self.dt_next = dt;
+        }
+        if !eroded_now.is_empty() {
+            self.rebuild_contact_surfaces();
+        } else {
+            self.contact.advance(sums.vmax * dt, &self.x);
+        }
+        Ok(())
+    }
+}
+
+impl FeModel for HexModel {
+    fn time(&self) -> f64 {
+        self.time
+    }
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+    fn stable_dt(&self) -> f64 {
+        self.dt_next
+    }
+    fn step(&mut self) -> Result<(), StepError> {
+        self.do_step()
+    }
+    fn energy(&self) -> EnergyAccount {
+        self.energy
+    }
+    fn live_elements(&self) -> usize {
+        self.live
+    }
+    fn fields(&self) -> Fields {
+        let st = &self.elems;
+        Fields {
+            time: self.time,
+            step: self.steps,
+            kind: Some(CellKind::Hex8),
+            coords0: self.x0.clone(),
+            coords: self.x.clone(),
+            velocity: self.v.clone(),
+            node_mass: self.mass.clone(),
+            node_body: self.node_body.clone(),
+            node_contact: self.node_contact.clone(),
+            cells: self.conn.clone(),
+            cell_body: self.elem_body.clone(),
+            eroded: st.iter().map(|s| s.status == Status::Eroded).collect(),
+            eps_p: st.iter().map(|s| s.pt.eps_p).collect(),
+            temperature: st.iter().map(|s| s.pt.temp).collect(),
+            damage: st.iter().map(|s| s.pt.damage).collect(),
+            pressure: st.iter().map(|s| s.pt.p).collect(),
+            von_mises: st.iter().map(|s| s.pt.von_mises()).collect(),
+            volume: st.iter().map(|s| s.vol).collect(),
+        }
+    }
+}
+
+/// Run until `t_end` (or an error); returns the number of steps taken.
+pub fn run_until(model: &mut HexModel, t_end: f64) -> Result<u64, StepError> {
+    let mut n = 0;
+    while model.time() < t_end {
+        model.step()?;
+        n += 1;
+    }
+    Ok(n)
+}
