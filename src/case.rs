@@ -304,7 +304,7 @@ fn materials_dir(case: &Case, path: &Path) -> PathBuf {
             }
         }
     }
-    PathBuf::from("cases/materials")
+    base.join("materials")
 }
 
 /// Parse a case's text (with overrides) and check it.
@@ -349,18 +349,59 @@ fn toml_case_error(file: &str, text: &str, e: &toml::de::Error) -> CaseError {
     CaseError::new(location, field, e.message().trim().to_string())
 }
 
+/// The built-in default case and material library, so `splat run` works from any folder.
+pub const BUILTIN_CASE: &str = include_str!("../cases/seed/fe_fe_single_500.toml");
+const BUILTIN_MATERIALS: [(&str, &str); 2] = [
+    ("paper", include_str!("../cases/materials/paper.toml")),
+    (
+        "literature",
+        include_str!("../cases/materials/literature.toml"),
+    ),
+];
+
+fn builtin_library() -> Result<MaterialLibrary, CaseError> {
+    let mut lib = MaterialLibrary::default();
+    for (stem, text) in BUILTIN_MATERIALS {
+        lib.parse(&format!("builtin:{stem}.toml"), stem, text)
+            .map_err(|e| CaseError::new(e.file.clone(), e.field.clone(), e.message.clone()))?;
+    }
+    Ok(lib)
+}
+
 /// Load a case file, apply overrides, resolve and validate materials and ranges.
-pub fn load_case(path: &Path, sets: &[String]) -> Result<LoadedCase, CaseError> {
-    let file = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| CaseError::new(file.clone(), "", format!("cannot read the case file: {e}")))?;
+/// `None` loads the built-in default case.
+pub fn load_case(path: Option<&Path>, sets: &[String]) -> Result<LoadedCase, CaseError> {
+    let (file, text) = match path {
+        Some(p) => {
+            let file = p.display().to_string();
+            let text = std::fs::read_to_string(p).map_err(|e| {
+                CaseError::new(file.clone(), "", format!("cannot read the case file: {e}"))
+            })?;
+            (file, text)
+        }
+        None => (
+            "builtin:fe_fe_single_500.toml".to_string(),
+            BUILTIN_CASE.to_string(),
+        ),
+    };
     let case = parse_case(&file, &text, sets)?;
-    let dir = materials_dir(&case, path);
-    let library = MaterialLibrary::load_dir(&dir)
-        .map_err(|e| CaseError::new(e.file.clone(), e.field.clone(), e.message.clone()))?;
+    let path_buf = path.map_or_else(|| PathBuf::from(&file), Path::to_path_buf);
+    let dir = path.map(|p| materials_dir(&case, p));
+    let library = match dir {
+        Some(d) if d.is_dir() => MaterialLibrary::load_dir(&d)
+            .map_err(|e| CaseError::new(e.file.clone(), e.field.clone(), e.message.clone()))?,
+        Some(d) if case.materials_dir.is_some() => {
+            return Err(CaseError::new(
+                file,
+                "materials_dir",
+                format!("cannot find the material library folder {}", d.display()),
+            ))
+        }
+        _ => builtin_library()?,
+    };
     let loaded = LoadedCase {
         case,
-        path: path.to_path_buf(),
+        path: path_buf,
         library,
     };
     crate::validate::validate(&loaded)?;

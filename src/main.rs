@@ -1,5 +1,6 @@
 //! `splat`: multiscale simulation of metal particle deposition in thermal spraying.
 
+mod bench;
 mod case;
 mod metrics;
 mod output;
@@ -11,9 +12,6 @@ mod validate;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
-
-/// The default case `splat run` uses with no CASE: the seed's 500 m/s FE–FE impact.
-pub const DEFAULT_CASE: &str = "cases/seed/fe_fe_single_500.toml";
 
 #[derive(Parser)]
 #[command(
@@ -87,16 +85,13 @@ fn main() -> ExitCode {
             threads,
             sets,
             quiet,
-        } => {
-            let path = case.unwrap_or_else(|| PathBuf::from(DEFAULT_CASE));
-            cmd_run(&path, out, threads, &sets, !quiet)
-        }
+        } => cmd_run(case.as_deref(), out, threads, &sets, !quiet),
         Command::Check { case, sets } => cmd_check(&case, &sets),
         Command::Bench {
             elements,
             steps,
             threads,
-        } => scene::bench(elements, steps, &threads),
+        } => bench::bench(elements, steps, &threads),
     }
 }
 
@@ -113,7 +108,7 @@ fn init_threads(threads: usize) -> Result<(), String> {
 }
 
 fn cmd_run(
-    path: &std::path::Path,
+    path: Option<&std::path::Path>,
     out: Option<PathBuf>,
     threads: usize,
     sets: &[String],
@@ -179,7 +174,7 @@ fn print_plan(plan: &std::collections::BTreeMap<String, String>) {
 }
 
 fn cmd_check(path: &std::path::Path, sets: &[String]) -> ExitCode {
-    let loaded = match case::load_case(path, sets) {
+    let loaded = match case::load_case(Some(path), sets) {
         Ok(l) => l,
         Err(e) => {
             eprintln!("error: {e}");

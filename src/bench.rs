@@ -1,0 +1,92 @@
+//! `splat bench`: ns per element-cycle of the FE kernels on a ~100k-element
+//! impact, for each thread count, with peak memory and the machine.
+
+use micro::FeModel;
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// CPU model name from /proc/cpuinfo.
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into())
+}
+
+/// Resident memory now (VmRSS), bytes.
+fn rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}
+
+fn time_steps(model: &mut dyn FeModel, steps: u64) -> Result<f64, String> {
+    for _ in 0..2 {
+        model.step().map_err(|e| e.to_string())?;
+    }
+    let t = Instant::now();
+    for _ in 0..steps {
+        model.step().map_err(|e| e.to_string())?;
+    }
+    Ok(t.elapsed().as_secs_f64())
+}
+
+pub fn bench(elements: usize, steps: u64, threads: &[usize]) -> ExitCode {
+    println!(
+        "machine: {} ({} logical CPUs)",
+        cpu_model(),
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    println!(
+        "{:<6} {:>9} {:>8} {:>7} {:>12} {:>12} {:>12}",
+        "kernel", "elements", "threads", "steps", "ns/el-cycle", "MiB (model)", "B/element"
+    );
+    for kind in ["hex", "axi"] {
+        // Build once (on the global pool), so the memory delta is this model's alone.
+        let before = rss_bytes();
+        let mut model: Box<dyn FeModel> = match kind {
+            "hex" => Box::new(micro::hex::bench_model(elements)),
+            _ => Box::new(micro::axi::bench_model(elements)),
+        };
+        let mem = rss_bytes().saturating_sub(before);
+        let n = model.live_elements();
+        for &t in threads {
+            let pool = match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("error: --threads {t}: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            match pool.install(|| time_steps(model.as_mut(), steps)) {
+                Ok(wall) => {
+                    let ns = wall * 1e9 / (steps as f64 * n as f64);
+                    println!(
+                        "{kind:<6} {n:>9} {t:>8} {steps:>7} {ns:>12.1} {:>12.1} {:>12.0}",
+                        mem as f64 / 1048576.0,
+                        mem as f64 / n as f64
+                    );
+                }
+                Err(e) => {
+                    eprintln!("error: {kind} benchmark failed: {e}");
+                    return ExitCode::from(1);
+                }
+            }
+        }
+    }
+    println!(
+        "peak RSS {:.1} MiB",
+        crate::output::summary::peak_rss_bytes() as f64 / 1048576.0
+    );
+    ExitCode::SUCCESS
+}
