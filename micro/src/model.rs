@@ -167,4 +167,48 @@ pub trait FeModel: Send {
     fn fields(&self) -> Fields;
     /// Live (not eroded) element count.
     fn live_elements(&self) -> usize;
+    /// Every piece of mutable state, bitwise, for checkpoint and restart.
+    /// Derived state (neighbour/contact lists, dt) is rebuilt on restore.
+    fn save_state(&self) -> Result<StateBlob, String> {
+        Err("this model does not support checkpoints".into())
+    }
+    /// Restore state saved by [`FeModel::save_state`] into a model built from the same case.
+    fn restore_state(&mut self, _state: &StateBlob) -> Result<(), String> {
+        Err("this model does not support checkpoints".into())
+    }
+}
+
+/// Named arrays of solver state. Floats are stored by value and restored
+/// bit for bit, so a resumed run continues exactly as an uninterrupted one.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StateBlob {
+    pub f64s: Vec<(String, Vec<f64>)>,
+    pub u64s: Vec<(String, Vec<u64>)>,
+}
+
+impl StateBlob {
+    pub fn put_f64(&mut self, name: &str, v: Vec<f64>) {
+        self.f64s.push((name.to_string(), v));
+    }
+
+    pub fn put_u64(&mut self, name: &str, v: Vec<u64>) {
+        self.u64s.push((name.to_string(), v));
+    }
+
+    /// The named float array, checked for its expected length.
+    pub fn f64(&self, name: &str, len: usize) -> Result<&[f64], String> {
+        let v = self.f64s.iter().find(|(n, _)| n == name).map(|(_, v)| v).ok_or(format!("checkpoint has no '{name}'"))?;
+        if v.len() != len {
+            return Err(format!("checkpoint '{name}' has {} values, the model needs {len}", v.len()));
+        }
+        Ok(v)
+    }
+
+    pub fn u64(&self, name: &str, len: usize) -> Result<&[u64], String> {
+        let v = self.u64s.iter().find(|(n, _)| n == name).map(|(_, v)| v).ok_or(format!("checkpoint has no '{name}'"))?;
+        if v.len() != len {
+            return Err(format!("checkpoint '{name}' has {} values, the model needs {len}", v.len()));
+        }
+        Ok(v)
+    }
 }
