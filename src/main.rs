@@ -2,6 +2,7 @@
 
 mod bench;
 mod case;
+mod checkpoint;
 mod metrics;
 mod output;
 mod run;
@@ -41,6 +42,12 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Write a checkpoint every T of simulated time (e.g. "5 ns"); the last two are kept.
+        #[arg(long, value_name = "T")]
+        checkpoint_every: Option<String>,
+        /// Continue the run in DIR from its newest valid checkpoint.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["case", "out", "sets"])]
+        resume: Option<PathBuf>,
     },
     /// Validate a case and print its model plan.
     Check {
@@ -85,7 +92,21 @@ fn main() -> ExitCode {
             threads,
             sets,
             quiet,
-        } => cmd_run(case.as_deref(), out, threads, &sets, !quiet),
+            checkpoint_every,
+            resume,
+        } => {
+            let every = match checkpoint_every.as_deref().map(parse_time).transpose() {
+                Ok(v) => v,
+                Err(e) => {
+                    eprintln!("error: --checkpoint-every: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            match resume {
+                Some(dir) => cmd_resume(&dir, threads, !quiet),
+                None => cmd_run(case.as_deref(), out, threads, &sets, !quiet, every),
+            }
+        }
         Command::Check { case, sets } => cmd_check(&case, &sets),
         Command::Bench {
             elements,
@@ -107,12 +128,76 @@ fn init_threads(threads: usize) -> Result<(), String> {
         .map_err(|e| e.to_string())
 }
 
+/// What `--resume` needs to rebuild the same model: written as DIR/run.json.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct RunMeta {
+    case: Option<PathBuf>,
+    sets: Vec<String>,
+    checkpoint_every: Option<f64>,
+}
+
+fn parse_time(s: &str) -> Result<f64, String> {
+    let v: units::Time = toml::from_str::<toml::Table>(&format!("t = {s}"))
+        .or_else(|_| toml::from_str::<toml::Table>(&format!("t = \"{s}\"")))
+        .map_err(|e| e.to_string())?
+        .remove("t")
+        .ok_or("no value")?
+        .try_into()
+        .map_err(|e: toml::de::Error| e.to_string())?;
+    if v.0.is_finite() && v.0 > 0.0 {
+        Ok(v.0)
+    } else {
+        Err(format!("{} s is out of range; allowed: > 0", v.0))
+    }
+}
+
+fn report(
+    result: Result<run::Ended, run::RunError>,
+    out: &std::path::Path,
+    threads: usize,
+) -> ExitCode {
+    match result {
+        Ok(run::Ended::Complete(summary)) => {
+            println!(
+                "status: complete, {} steps in {:.2} s ({:.1} ns per element-cycle, {} threads)",
+                summary.cost.steps, summary.cost.wall_s, summary.cost.ns_per_element_cycle, threads
+            );
+            println!(
+                "energy error {:.3e}, hourglass/internal {:.3e}",
+                summary.energy.error_rel, summary.energy.hourglass_over_internal
+            );
+            for (k, v) in &summary.metrics {
+                println!("  {k:<32} {v:.6e}");
+            }
+            println!("output: {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Ok(run::Ended::Interrupted { checkpoint }) => {
+            eprintln!(
+                "interrupted: checkpoint {} written; continue with `splat run --resume {}`",
+                checkpoint.display(),
+                out.display()
+            );
+            ExitCode::from(130)
+        }
+        Err(run::RunError::Input(msg)) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
 fn cmd_run(
     path: Option<&std::path::Path>,
     out: Option<PathBuf>,
     threads: usize,
     sets: &[String],
     progress: bool,
+    checkpoint_every: Option<f64>,
 ) -> ExitCode {
     if let Err(e) = init_threads(threads) {
         eprintln!("error: {e}");
@@ -134,36 +219,69 @@ fn cmd_run(
         }
     };
     print_plan(&scene.plan);
+    if let Err(e) = run::prepare_out_dir(&out) {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
+    let meta = RunMeta {
+        case: path.map(|p| std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf())),
+        sets: sets.to_vec(),
+        checkpoint_every,
+    };
+    let json = serde_json::to_string_pretty(&meta).unwrap_or_default();
+    if let Err(e) = output::write_atomic(&out.join("run.json"), json.as_bytes()) {
+        eprintln!(
+            "error: {}: output folder cannot be written: {e}",
+            out.display()
+        );
+        return ExitCode::from(2);
+    }
     let opts = run::RunOptions {
         out: out.clone(),
         threads,
         progress,
+        checkpoint_every,
     };
-    match run::run(scene, &opts) {
-        Ok(summary) => {
-            println!(
-                "status: complete, {} steps in {:.2} s ({:.1} ns per element-cycle, {} threads)",
-                summary.cost.steps, summary.cost.wall_s, summary.cost.ns_per_element_cycle, threads
-            );
-            println!(
-                "energy error {:.3e}, hourglass/internal {:.3e}",
-                summary.energy.error_rel, summary.energy.hourglass_over_internal
-            );
-            for (k, v) in &summary.metrics {
-                println!("  {k:<32} {v:.6e}");
-            }
-            println!("output: {}", out.display());
-            ExitCode::SUCCESS
+    report(run::run(scene, &opts), &out, threads)
+}
+
+fn cmd_resume(dir: &std::path::Path, threads: usize, progress: bool) -> ExitCode {
+    if let Err(e) = init_threads(threads) {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
+    let meta_path = dir.join("run.json");
+    let meta: RunMeta = match std::fs::read_to_string(&meta_path)
+        .map_err(|e| e.to_string())
+        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+    {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("error: {}: cannot resume: {e}", meta_path.display());
+            return ExitCode::from(2);
         }
-        Err(run::RunError::Input(msg)) => {
-            eprintln!("error: {msg}");
-            ExitCode::from(2)
-        }
+    };
+    let loaded = match case::load_case(meta.case.as_deref(), &meta.sets) {
+        Ok(l) => l,
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::from(1)
+            return ExitCode::from(2);
         }
-    }
+    };
+    let scene = match scene::build(&loaded) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let opts = run::RunOptions {
+        out: dir.to_path_buf(),
+        threads,
+        progress,
+        checkpoint_every: meta.checkpoint_every,
+    };
+    report(run::resume(scene, &opts), dir, threads)
 }
 
 fn print_plan(plan: &std::collections::BTreeMap<String, String>) {

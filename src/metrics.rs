@@ -8,7 +8,7 @@ use micro::Fields;
 use std::collections::BTreeMap;
 
 /// What the metrics need to know about a scene.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub enum MetricKind {
     Impact {
         particle_body: u32,
@@ -25,7 +25,7 @@ pub enum MetricKind {
     },
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct MetricsTracker {
     pub kind: MetricKind,
     max_interface_t: f64,

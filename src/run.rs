@@ -36,6 +36,8 @@ pub struct RunOptions {
     pub out: PathBuf,
     pub threads: usize,
     pub progress: bool,
+    /// Simulated time between checkpoints.
+    pub checkpoint_every: Option<f64>,
 }
 
 /// Why a run ended early.
@@ -126,63 +128,151 @@ fn history_row(model: &dyn FeModel, f: &Fields, probes: &[Probe]) -> Vec<f64> {
     r
 }
 
-pub fn run(mut scene: BuiltScene, opts: &RunOptions) -> Result<Summary, RunError> {
+/// Where the loop is, beyond the model: restored exactly on resume.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct LoopState {
+    pub next_frame: f64,
+    pub frame_dt: f64,
+    pub sample_every: u64,
+    pub last_sampled_step: u64,
+    pub frames_written: usize,
+    pub history_rows: usize,
+    pub wall_before_s: f64,
+    pub metrics: MetricsTracker,
+}
+
+/// How a run ended without a numerical failure.
+pub enum Ended {
+    Complete(Box<Summary>),
+    /// SIGINT/SIGTERM: a checkpoint was written; outputs stay marked partial.
+    Interrupted {
+        checkpoint: PathBuf,
+    },
+}
+
+pub fn run(scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> {
     prepare_out_dir(&opts.out)?;
-    let start = Instant::now();
-    let elements = scene.model.live_elements();
-    let mut summary = Summary {
+    crate::checkpoint::clear(&opts.out);
+    let summary = Summary {
         case: scene.case_name.clone(),
         status: "running".into(),
         plan: scene.plan.clone(),
         ..Default::default()
     };
     summary.write(&opts.out).map_err(out_err)?;
-
     let f0 = scene.model.fields();
     let mut writer = FieldWriter::create(&opts.out, &scene.case_name, &f0).map_err(out_err)?;
     writer.write_frame(&f0).map_err(out_err)?;
     let mut history =
         History::create(&opts.out, &history_columns(&scene.probes)).map_err(out_err)?;
-    scene.metrics.sample(&f0);
+    let mut metrics = scene.metrics.clone();
+    metrics.sample(&f0);
     history
         .row(&history_row(scene.model.as_ref(), &f0, &scene.probes))
         .map_err(out_err)?;
-
-    let end = scene.end_time;
-    let est_steps = (end / scene.model.stable_dt()).ceil().max(1.0) as u64;
-    let sample_every = if scene.sample_every_step {
-        1
-    } else {
-        (est_steps / 400).max(1)
+    let est_steps = (scene.end_time / scene.model.stable_dt()).ceil().max(1.0) as u64;
+    let frame_dt = scene.end_time / scene.frames as f64;
+    let state = LoopState {
+        next_frame: frame_dt,
+        frame_dt,
+        sample_every: if scene.sample_every_step {
+            1
+        } else {
+            (est_steps / 400).max(1)
+        },
+        last_sampled_step: 0,
+        frames_written: 1,
+        history_rows: 1,
+        wall_before_s: 0.0,
+        metrics,
     };
-    let frame_dt = end / scene.frames as f64;
-    let mut next_frame = frame_dt;
+    drive(scene, opts, writer, history, state)
+}
+
+/// Continue a run from its newest valid checkpoint.
+pub fn resume(mut scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> {
+    let (path, ck) = crate::checkpoint::newest_valid(&opts.out).map_err(RunError::Input)?;
+    scene
+        .model
+        .restore_state(&ck.model)
+        .map_err(|e| RunError::Input(format!("{}: {e}", path.display())))?;
+    let writer = FieldWriter::reopen(&opts.out, ck.state.frames_written).map_err(|e| {
+        RunError::Input(format!(
+            "{}: cannot resume: {e}",
+            opts.out.join("fields.h5.partial").display()
+        ))
+    })?;
+    let history = History::reopen(&opts.out, ck.state.history_rows).map_err(|e| {
+        RunError::Input(format!(
+            "{}: cannot resume: {e}",
+            opts.out.join("history.csv.partial").display()
+        ))
+    })?;
+    eprintln!(
+        "resuming from {} (t = {:.6e} s, step {})",
+        path.display(),
+        scene.model.time(),
+        scene.model.steps()
+    );
+    drive(scene, opts, writer, history, ck.state)
+}
+
+fn drive(
+    mut scene: BuiltScene,
+    opts: &RunOptions,
+    mut writer: FieldWriter,
+    mut history: History,
+    mut st: LoopState,
+) -> Result<Ended, RunError> {
+    let start = Instant::now();
+    let elements = scene.model.live_elements();
+    let end = scene.end_time;
     let bar = progress_bar(opts.progress, end);
+    let stop = crate::checkpoint::stop_flag();
+    let mut next_checkpoint = opts
+        .checkpoint_every
+        .map(|dt| (scene.model.time() / dt).floor() * dt + dt);
     let mut failure: Option<String> = None;
-    let mut last = f0;
+    let steps0 = scene.model.steps();
     while scene.model.time() < end * (1.0 - 1e-12) {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            let path = checkpoint_now(&scene, opts, &mut writer, &mut history, &st, start)?;
+            if let Some(b) = &bar {
+                b.finish_and_clear();
+            }
+            return Ok(Ended::Interrupted { checkpoint: path });
+        }
         if let Err(e) = scene.model.step() {
             failure = Some(e.to_string());
             break;
         }
         let t = scene.model.time();
         let steps = scene.model.steps();
-        let frame_due = t >= next_frame * (1.0 - 1e-12);
-        if steps % sample_every == 0 || frame_due || t >= end {
-            last = scene.model.fields();
-            scene.metrics.sample(&last);
+        let frame_due = t >= st.next_frame * (1.0 - 1e-12);
+        if steps % st.sample_every == 0 || frame_due || t >= end {
+            let f = scene.model.fields();
+            st.metrics.sample(&f);
             history
-                .row(&history_row(scene.model.as_ref(), &last, &scene.probes))
+                .row(&history_row(scene.model.as_ref(), &f, &scene.probes))
                 .map_err(out_err)?;
+            st.history_rows += 1;
+            st.last_sampled_step = steps;
             if frame_due {
-                writer.write_frame(&last).map_err(out_err)?;
-                next_frame += frame_dt;
+                writer.write_frame(&f).map_err(out_err)?;
+                st.frames_written += 1;
+                st.next_frame += st.frame_dt;
+            }
+        }
+        if let Some(tc) = next_checkpoint {
+            if t >= tc && t < end {
+                checkpoint_now(&scene, opts, &mut writer, &mut history, &st, start)?;
+                next_checkpoint = Some(tc + opts.checkpoint_every.unwrap_or(f64::INFINITY));
             }
         }
         if let Some(b) = &bar {
             if steps % 50 == 0 {
+                let rate = (steps - steps0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
                 b.set_position((t / end * 1e6) as u64);
-                let rate = steps as f64 / start.elapsed().as_secs_f64().max(1e-9);
                 b.set_message(format!("t = {t:.3e} s, step {steps}, {rate:.0} steps/s"));
             }
         }
@@ -192,8 +282,8 @@ pub fn run(mut scene: BuiltScene, opts: &RunOptions) -> Result<Summary, RunError
     }
     // The model is still at its last good step: write it as the final frame.
     let final_fields = scene.model.fields();
-    if final_fields.step != last.step || failure.is_some() {
-        scene.metrics.sample(&final_fields);
+    if final_fields.step != st.last_sampled_step || failure.is_some() {
+        st.metrics.sample(&final_fields);
         writer.write_frame(&final_fields).map_err(out_err)?;
         history
             .row(&history_row(
@@ -210,25 +300,30 @@ pub fn run(mut scene: BuiltScene, opts: &RunOptions) -> Result<Summary, RunError
         "complete"
     };
     writer.finish(status).map_err(out_err)?;
+    crate::checkpoint::clear(&opts.out);
 
-    let wall = start.elapsed().as_secs_f64();
+    let wall = st.wall_before_s + start.elapsed().as_secs_f64();
     let steps = scene.model.steps();
     let e = scene.model.energy();
-    summary.status = status.into();
-    summary.reason = failure.clone();
-    summary.metrics = scene.metrics.finish(&final_fields);
-    summary.cost = Cost {
-        wall_s: wall,
-        steps,
-        threads: opts.threads,
-        elements,
-        ns_per_element_cycle: wall * 1e9 / (steps.max(1) as f64 * elements.max(1) as f64),
-        peak_rss_bytes: peak_rss_bytes(),
-    };
-    summary.energy = EnergySummary {
-        error_rel: e.error_rel(),
-        hourglass_over_internal: e.hourglass_over_internal(),
-        account: e,
+    let summary = Summary {
+        case: scene.case_name.clone(),
+        status: status.into(),
+        reason: failure.clone(),
+        metrics: st.metrics.finish(&final_fields),
+        cost: Cost {
+            wall_s: wall,
+            steps,
+            threads: opts.threads,
+            elements,
+            ns_per_element_cycle: wall * 1e9 / (steps.max(1) as f64 * elements.max(1) as f64),
+            peak_rss_bytes: peak_rss_bytes(),
+        },
+        energy: EnergySummary {
+            error_rel: e.error_rel(),
+            hourglass_over_internal: e.hourglass_over_internal(),
+            account: e,
+        },
+        plan: scene.plan.clone(),
     };
     summary.write(&opts.out).map_err(out_err)?;
     match failure {
@@ -237,8 +332,31 @@ pub fn run(mut scene: BuiltScene, opts: &RunOptions) -> Result<Summary, RunError
             final_fields.time,
             opts.out.join("fields.h5").display()
         ))),
-        None => Ok(summary),
+        None => Ok(Ended::Complete(Box::new(summary))),
     }
+}
+
+fn checkpoint_now(
+    scene: &BuiltScene,
+    opts: &RunOptions,
+    writer: &mut FieldWriter,
+    history: &mut History,
+    st: &LoopState,
+    start: Instant,
+) -> Result<PathBuf, RunError> {
+    writer.flush().map_err(out_err)?;
+    history.flush().map_err(out_err)?;
+    let model = scene.model.save_state().map_err(RunError::Output)?;
+    let mut state = st.clone();
+    state.wall_before_s += start.elapsed().as_secs_f64();
+    crate::checkpoint::write(
+        &opts.out,
+        scene.model.steps(),
+        scene.model.time(),
+        &model,
+        &state,
+    )
+    .map_err(out_err)
 }
 
 fn progress_bar(enabled: bool, end: f64) -> Option<indicatif::ProgressBar> {

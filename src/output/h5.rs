@@ -107,6 +107,51 @@ impl FieldWriter {
         })
     }
 
+    /// Reopen a partial file to continue a run: frames from `keep` on (written
+    /// after the checkpoint) are removed.
+    pub fn reopen(dir: &Path, keep: usize) -> H5Result<Self> {
+        let final_path = dir.join("fields.h5");
+        let partial = dir.join("fields.h5.partial");
+        let file = hdf5::File::open_rw(&partial)?;
+        let frames_g = file.group("frames")?;
+        let mut names = frames_g.member_names()?;
+        names.sort();
+        if names.len() < keep {
+            return Err(hdf5::Error::from(
+                format!(
+                    "it holds {} frames, the checkpoint expects {keep}",
+                    names.len()
+                )
+                .as_str(),
+            ));
+        }
+        for extra in &names[keep..] {
+            frames_g.unlink(extra)?;
+        }
+        let mut frames = Vec::new();
+        for n in &names[..keep] {
+            let t: f64 = frames_g.group(n)?.attr("time")?.read_scalar()?;
+            frames.push((n.clone(), t));
+        }
+        let mesh = file.group("mesh")?;
+        let cells = mesh.dataset("cells")?.shape();
+        let nodes = mesh.dataset("coords0")?.shape()[0];
+        Ok(FieldWriter {
+            file,
+            partial,
+            final_path,
+            frames,
+            nodes,
+            cells: cells[0],
+            nodes_per_cell: cells[1],
+        })
+    }
+
+    /// Push everything written so far to disk (before a checkpoint).
+    pub fn flush(&self) -> H5Result<()> {
+        self.file.flush()
+    }
+
     pub fn write_frame(&mut self, f: &Fields) -> H5Result<()> {
         let name = format!("{:06}", self.frames.len());
         let g = self.file.group("frames")?.create_group(&name)?;

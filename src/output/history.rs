@@ -24,6 +24,35 @@ impl History {
         })
     }
 
+    /// Reopen a partial history to continue a run, keeping the header and `rows` rows.
+    pub fn reopen(dir: &Path, rows: usize) -> std::io::Result<Self> {
+        let final_path = dir.join("history.csv");
+        let partial = dir.join("history.csv.partial");
+        let text = std::fs::read_to_string(&partial)?;
+        let lines: Vec<&str> = text.lines().collect();
+        if lines.len() < rows + 1 {
+            return Err(std::io::Error::other(format!(
+                "it holds {} rows, the checkpoint expects {rows}",
+                lines.len().saturating_sub(1)
+            )));
+        }
+        let columns = lines[0].split(',').count();
+        let kept = lines[..=rows].join("\n") + "\n";
+        std::fs::write(&partial, kept)?;
+        let out = BufWriter::new(std::fs::OpenOptions::new().append(true).open(&partial)?);
+        Ok(History {
+            out,
+            partial,
+            final_path,
+            columns,
+        })
+    }
+
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()?;
+        self.out.get_ref().sync_all()
+    }
+
     pub fn row(&mut self, values: &[f64]) -> std::io::Result<()> {
         debug_assert_eq!(values.len(), self.columns);
         let line: Vec<String> = values.iter().map(|v| format!("{v:.9e}")).collect();

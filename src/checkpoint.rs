@@ -1,0 +1,150 @@
+//! Checkpoints: `DIR/checkpoint-<step>.h5`, written to a temporary name and
+//! renamed when whole; the last two are kept. A checkpoint holds the model's
+//! state arrays bit for bit and the run loop's state, so a resumed run ends
+//! bitwise identical to an uninterrupted one.
+
+use crate::run::LoopState;
+use micro::StateBlob;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, OnceLock};
+
+/// Set by SIGINT or SIGTERM; the run loop checkpoints and stops when it sees it.
+pub fn stop_flag() -> Arc<AtomicBool> {
+    static FLAG: OnceLock<Arc<AtomicBool>> = OnceLock::new();
+    FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            let _ = signal_hook::flag::register(sig, Arc::clone(&flag));
+        }
+        flag
+    })
+    .clone()
+}
+
+pub struct Checkpoint {
+    pub model: StateBlob,
+    pub state: LoopState,
+}
+
+fn list(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                    n.starts_with("checkpoint-") && n.ends_with(".h5")
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// Remove all checkpoints (a fresh run, or a finished one).
+pub fn clear(dir: &Path) {
+    for p in list(dir) {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+pub fn write(
+    dir: &Path,
+    step: u64,
+    time: f64,
+    model: &StateBlob,
+    state: &LoopState,
+) -> hdf5::Result<PathBuf> {
+    let path = dir.join(format!("checkpoint-{step:012}.h5"));
+    let tmp = dir.join(format!("checkpoint-{step:012}.h5.tmp"));
+    {
+        let f = hdf5::File::create(&tmp)?;
+        f.new_attr::<f64>().create("time")?.write_scalar(&time)?;
+        f.new_attr::<u64>().create("step")?.write_scalar(&step)?;
+        let json =
+            serde_json::to_string(state).map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+        let bytes = json.as_bytes();
+        f.new_dataset::<u8>()
+            .shape(bytes.len())
+            .create("loop_state_json")?
+            .write_raw(bytes)?;
+        let g = f.create_group("model")?;
+        for (name, v) in &model.f64s {
+            g.new_dataset::<f64>()
+                .shape(v.len())
+                .create(format!("f64.{name}").as_str())?
+                .write_raw(&v[..])?;
+        }
+        for (name, v) in &model.u64s {
+            g.new_dataset::<u64>()
+                .shape(v.len())
+                .create(format!("u64.{name}").as_str())?
+                .write_raw(&v[..])?;
+        }
+        // Written last: a checkpoint without it was cut short.
+        f.new_attr::<u8>().create("complete")?.write_scalar(&1u8)?;
+        f.flush()?;
+    }
+    std::fs::File::open(&tmp)
+        .and_then(|f| f.sync_all())
+        .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+    std::fs::rename(&tmp, &path).map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+    let all = list(dir);
+    for old in all.iter().take(all.len().saturating_sub(2)) {
+        let _ = std::fs::remove_file(old);
+    }
+    Ok(path)
+}
+
+/// Read one checkpoint; any defect is an error naming the file.
+pub fn read(path: &Path) -> Result<Checkpoint, String> {
+    let e = |m: String| format!("{}: not a valid checkpoint: {m}", path.display());
+    let f = hdf5::File::open(path).map_err(|x| e(x.to_string()))?;
+    let complete: u8 = f
+        .attr("complete")
+        .and_then(|a| a.read_scalar())
+        .map_err(|_| e("it was cut short".into()))?;
+    if complete != 1 {
+        return Err(e("it was cut short".into()));
+    }
+    let json = f
+        .dataset("loop_state_json")
+        .and_then(|d| d.read_raw::<u8>())
+        .map_err(|x| e(x.to_string()))?;
+    let state: LoopState = serde_json::from_slice(&json).map_err(|x| e(x.to_string()))?;
+    let g = f.group("model").map_err(|x| e(x.to_string()))?;
+    let mut model = StateBlob::default();
+    let mut names = g.member_names().map_err(|x| e(x.to_string()))?;
+    names.sort();
+    for n in names {
+        let d = g.dataset(&n).map_err(|x| e(x.to_string()))?;
+        if let Some(name) = n.strip_prefix("f64.") {
+            model.put_f64(name, d.read_raw::<f64>().map_err(|x| e(x.to_string()))?);
+        } else if let Some(name) = n.strip_prefix("u64.") {
+            model.put_u64(name, d.read_raw::<u64>().map_err(|x| e(x.to_string()))?);
+        } else {
+            return Err(e(format!("unknown dataset '{n}'")));
+        }
+    }
+    Ok(Checkpoint { model, state })
+}
+
+/// The newest checkpoint that reads back whole, falling back to the older one.
+pub fn newest_valid(dir: &Path) -> Result<(PathBuf, Checkpoint), String> {
+    let all = list(dir);
+    if all.is_empty() {
+        return Err(format!(
+            "{}: no checkpoint to resume from (run with --checkpoint-every)",
+            dir.display()
+        ));
+    }
+    let mut errors = Vec::new();
+    for p in all.iter().rev() {
+        match read(p) {
+            Ok(c) => return Ok((p.clone(), c)),
+            Err(m) => errors.push(m),
+        }
+    }
+    Err(errors.join("; "))
+}
