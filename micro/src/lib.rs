@@ -7,6 +7,7 @@
 //!
 //! Material physics comes from the `materials` crate (`update_point`).
 
+pub mod axi;
 pub mod hex;
 pub mod model;
 

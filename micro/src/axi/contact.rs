@@ -13,6 +13,8 @@ pub struct Surface {
     pub segs: Vec<[u32; 2]>,
     /// Thickness of the segment's element normal to it (A/L, initial mesh).
     pub seg_h: Vec<f64>,
+    /// The element each segment bounds.
+    pub seg_elem: Vec<u32>,
     pub nodes: Vec<u32>,
     /// Up to two surface segments at each surface node (u32::MAX: none).
     pub node_segs: Vec<[u32; 2]>,
@@ -36,6 +38,7 @@ impl Surface {
             let l = ((r[0] - p[0]).powi(2) + (r[1] - p[1]).powi(2)).sqrt();
             s.segs.push(seg);
             s.seg_h.push(a / l);
+            s.seg_elem.push(e);
         }
         let mut nodes: Vec<u32> = s.segs.iter().flatten().copied().collect();
         nodes.sort_unstable();
@@ -54,7 +57,12 @@ impl Surface {
     }
 
     fn bbox(&self, x: &[[f64; 2]]) -> [f64; 4] {
-        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        let mut b = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
         for &n in &self.nodes {
             let p = x[n as usize];
             b[0] = b[0].min(p[0]);
@@ -69,8 +77,12 @@ impl Surface {
         self.seg_h.iter().fold(0.0, |a, &b| a.max(b))
     }
 
-    /// Per-radian tributary area of surface node `i`: Σ over its segments of L (2 r_i + r_other)/6.
-    fn tributary(&self, i: usize, x: &[[f64; 2]]) -> f64 {
+    /// Per-radian tributary area of surface node `i` facing a master normal
+    /// `nm`: Σ over its segments of ∫ N_i r ds = L (2 r_i + r_other)/6
+    /// (consistent with the element's volume gradient and the mass lumping,
+    /// so a uniform contact pressure gives a uniform acceleration), each
+    /// projected on `nm` so a side face meeting the contact edge adds nothing.
+    fn tributary(&self, i: usize, x: &[[f64; 2]], nm: [f64; 2]) -> f64 {
         let n = self.nodes[i];
         let mut w = 0.0;
         for &k in &self.node_segs[i] {
@@ -78,10 +90,13 @@ impl Surface {
                 continue;
             }
             let seg = self.segs[k as usize];
-            let other = if seg[0] == n { seg[1] } else { seg[0] };
-            let (p, q) = (x[n as usize], x[other as usize]);
-            let l = ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt();
-            w += l * (2.0 * p[0] + q[0]) / 6.0;
+            let (a, b) = (x[seg[0] as usize], x[seg[1] as usize]);
+            let t = [b[0] - a[0], b[1] - a[1]];
+            let l = (t[0] * t[0] + t[1] * t[1]).sqrt();
+            let facing = (-(t[1] * nm[0] - t[0] * nm[1]) / l).max(0.0);
+            let other = if seg[0] == n { b } else { a };
+            let p = x[n as usize];
+            w += facing * l * (2.0 * p[0] + other[0]) / 6.0;
         }
         w
     }
@@ -103,15 +118,28 @@ pub struct ContactScratch {
     pub touched: Vec<u32>,
 }
 
+/// Whether `p` lies inside the counter-clockwise quad `q`, allowing `tol` outside its edges.
+fn inside_quad(q: &[[f64; 2]; 4], p: [f64; 2], tol: f64) -> bool {
+    (0..4).all(|k| {
+        let (a, b) = (q[k], q[(k + 1) & 3]);
+        let t = [b[0] - a[0], b[1] - a[1]];
+        let l = (t[0] * t[0] + t[1] * t[1]).sqrt();
+        // Signed distance to the left of edge a→b (inside for a CCW quad).
+        (t[0] * (p[1] - a[1]) - t[1] * (p[0] - a[0])) / l >= -tol
+    })
+}
+
 fn overlaps(a: &[f64; 4], b: &[f64; 4], pad: f64) -> bool {
     a[0] - pad <= b[2] && b[0] - pad <= a[2] && a[1] - pad <= b[3] && b[1] - pad <= a[3]
 }
 
 /// Slave nodes of `slave` against segments of `master`: adds penalty forces
 /// to `force` and records touched nodes.
+#[allow(clippy::too_many_arguments)]
 pub fn node_to_segment(
     slave: &Surface,
     master: &Surface,
+    elems: &[[u32; 4]],
     k_scale: f64,
     x: &[[f64; 2]],
     force: &mut [[f64; 2]],
@@ -129,7 +157,12 @@ pub fn node_to_segment(
     scratch.cand.clear();
     for (k, seg) in master.segs.iter().enumerate() {
         let (p, q) = (x[seg[0] as usize], x[seg[1] as usize]);
-        let sb = [p[0].min(q[0]), p[1].min(q[1]), p[0].max(q[0]), p[1].max(q[1])];
+        let sb = [
+            p[0].min(q[0]),
+            p[1].min(q[1]),
+            p[0].max(q[0]),
+            p[1].max(q[1]),
+        ];
         if overlaps(&sb, &bs, master.seg_h[k]) {
             scratch.cand.push(k as u32);
         }
@@ -164,13 +197,19 @@ pub fn node_to_segment(
             if g >= 0.0 || g < -master.seg_h[k as usize] {
                 continue;
             }
+            // Only a node inside the segment's element has penetrated it
+            // (rejects nodes merely "behind" a side face of the other body).
+            let q = elems[master.seg_elem[k as usize] as usize].map(|i| x[i as usize]);
+            if !inside_quad(&q, s, 1e-6 * master.seg_h[k as usize]) {
+                continue;
+            }
             if best.is_none_or(|b| g > b.1) {
                 best = Some((k, g, xi.clamp(0.0, 1.0), nrm));
             }
         }
         if let Some((k, g, xi, nrm)) = best {
             let h = master.seg_h[k as usize];
-            let kk = k_scale * slave.tributary(i, x) / h;
+            let kk = k_scale * slave.tributary(i, x, nrm) / h;
             let fmag = -kk * g;
             let f = [fmag * nrm[0], fmag * nrm[1]];
             let seg = master.segs[k as usize];

@@ -1,19 +1,29 @@
 //! The 4-node axisymmetric quad with one-point integration.
 //!
-//! Quantities are per radian: volume V = r̄ A, mass ρ V, nodal forces and
-//! energies all refer to one radian of the revolved body. r̄ is the mean of
-//! the nodal radii (the isoparametric centre), so V B_ra + A/4 = ∂V/∂r_a
-//! exactly and the internal force is the exact gradient of the pressure
-//! work; the hoop rate v̄_r / r̄ never divides by zero on the axis.
+//! Quantities are per radian: volume V = ∫ r dA = r̄ A with r̄ the radius of
+//! the area centroid (exact for the straight-edged quad), mass ρ V, nodal
+//! forces and energies all refer to one radian of the revolved body.
+//!
+//! The in-plane rates use the centroid B-matrix; the hoop rate is what the
+//! exact volume rate leaves over, D_θθ = V̇/V − D_rr − D_zz (the
+//! volume-weighted mean of v_r/r, equal to a for v_r = a r). The internal
+//! force is the exact gradient of the stress work, so a uniform hydrostatic
+//! stress balances every interior node on any mesh, and nothing divides by
+//! a nodal radius (the axis is safe).
+
+// The kernels index several per-node arrays with one node counter.
+#![allow(clippy::needless_range_loop)]
 
 /// Centroid geometry of one quad.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Geom {
     pub area: f64,
-    /// Mean nodal radius.
+    /// Radius of the area centroid, V / A.
     pub rbar: f64,
-    /// Volume per radian, r̄ A.
+    /// Volume per radian, ∫ r dA.
     pub vol: f64,
+    /// ∂V/∂x_a, per node (r, z).
+    pub dvol: [[f64; 2]; 4],
     /// ∂N_a/∂r at the centre (Flanagan–Belytschko: (1/A) ∂A/∂r_a).
     pub br: [f64; 4],
     /// ∂N_a/∂z at the centre.
@@ -22,7 +32,10 @@ pub struct Geom {
 
 #[inline]
 pub fn geometry(x: &[[f64; 2]; 4]) -> Geom {
-    let (r, z) = ([x[0][0], x[1][0], x[2][0], x[3][0]], [x[0][1], x[1][1], x[2][1], x[3][1]]);
+    let (r, z) = (
+        [x[0][0], x[1][0], x[2][0], x[3][0]],
+        [x[0][1], x[1][1], x[2][1], x[3][1]],
+    );
     let a2 = (r[2] - r[0]) * (z[3] - z[1]) - (r[3] - r[1]) * (z[2] - z[0]);
     let area = 0.5 * a2;
     let inv = 1.0 / a2;
@@ -38,11 +51,26 @@ pub fn geometry(x: &[[f64; 2]; 4]) -> Geom {
         (r[1] - r[3]) * inv,
         (r[2] - r[0]) * inv,
     ];
-    let rbar = 0.25 * (r[0] + r[1] + r[2] + r[3]);
+    // V = (1/6) Σ (r_i + r_{i+1}) (r_i z_{i+1} − r_{i+1} z_i) over the edges.
+    let mut cr = [0.0; 4];
+    let mut sr = [0.0; 4];
+    for i in 0..4 {
+        let j = (i + 1) & 3;
+        cr[i] = r[i] * z[j] - r[j] * z[i];
+        sr[i] = r[i] + r[j];
+    }
+    let vol = (sr[0] * cr[0] + sr[1] * cr[1] + sr[2] * cr[2] + sr[3] * cr[3]) / 6.0;
+    let mut dvol = [[0.0; 2]; 4];
+    for a in 0..4 {
+        let (p, nx) = ((a + 3) & 3, (a + 1) & 3);
+        dvol[a][0] = (cr[a] + sr[a] * z[nx] + cr[p] - sr[p] * z[p]) / 6.0;
+        dvol[a][1] = (sr[p] * r[p] - sr[a] * r[nx]) / 6.0;
+    }
     Geom {
         area,
-        rbar,
-        vol: rbar * area,
+        rbar: vol / area,
+        vol,
+        dvol,
         br,
         bz,
     }
@@ -55,15 +83,15 @@ pub fn rates(g: &Geom, v: &[[f64; 2]; 4]) -> ([f64; 6], [f64; 3]) {
     let mut dzz = 0.0;
     let mut lrz = 0.0; // ∂v_r/∂z
     let mut lzr = 0.0; // ∂v_z/∂r
-    let mut vr = 0.0;
+    let mut vdot = 0.0;
     for a in 0..4 {
         drr += g.br[a] * v[a][0];
         dzz += g.bz[a] * v[a][1];
         lrz += g.bz[a] * v[a][0];
         lzr += g.br[a] * v[a][1];
-        vr += v[a][0];
+        vdot += g.dvol[a][0] * v[a][0] + g.dvol[a][1] * v[a][1];
     }
-    let dtt = 0.25 * vr / g.rbar;
+    let dtt = vdot / g.vol - drr - dzz;
     (
         [drr, dzz, dtt, 0.5 * (lrz + lzr), 0.0, 0.0],
         [0.5 * (lrz - lzr), 0.0, 0.0],
@@ -75,11 +103,12 @@ pub fn rates(g: &Geom, v: &[[f64; 2]; 4]) -> ([f64; 6], [f64; 3]) {
 #[inline]
 pub fn stress_forces(g: &Geom, sig: &[f64; 4]) -> [[f64; 2]; 4] {
     let [srr, szz, stt, srz] = *sig;
-    let hoop = 0.25 * g.area * stt;
+    // Power V[(σrr−σθθ) D_rr + (σzz−σθθ) D_zz + 2 σrz D_rz] + σθθ V̇.
+    let (arr, azz, arz) = (g.vol * (srr - stt), g.vol * (szz - stt), g.vol * srz);
     let mut f = [[0.0; 2]; 4];
     for a in 0..4 {
-        f[a][0] = -(g.vol * (srr * g.br[a] + srz * g.bz[a]) + hoop);
-        f[a][1] = -g.vol * (srz * g.br[a] + szz * g.bz[a]);
+        f[a][0] = -(arr * g.br[a] + arz * g.bz[a] + stt * g.dvol[a][0]);
+        f[a][1] = -(azz * g.bz[a] + arz * g.br[a] + stt * g.dvol[a][1]);
     }
     f
 }
@@ -145,4 +174,31 @@ pub fn element_dt(q_lin: f64, q_quad: f64, c: f64, l: f64, vol_rate: f64) -> f64
         0.0
     };
     l / (qv + (qv * qv + c * c).sqrt())
+}
+
+/// Lumped-mass weights ∫ N_a r dA (per radian; they sum to V). 2×2 Gauss is
+/// exact here. These weights match the exact volume gradient, so a uniform
+/// pressure accelerates a column uniformly even next to the axis.
+pub fn mass_weights(x: &[[f64; 2]; 4]) -> [f64; 4] {
+    let g = 1.0 / 3.0_f64.sqrt();
+    let xi_a = [-1.0, 1.0, 1.0, -1.0];
+    let eta_a = [-1.0, -1.0, 1.0, 1.0];
+    let mut w = [0.0; 4];
+    for (xi, eta) in [(-g, -g), (g, -g), (g, g), (-g, g)] {
+        let n: [f64; 4] =
+            std::array::from_fn(|a| 0.25 * (1.0 + xi_a[a] * xi) * (1.0 + eta_a[a] * eta));
+        let (mut r, mut drx, mut dre, mut dzx, mut dze) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for a in 0..4 {
+            r += n[a] * x[a][0];
+            drx += 0.25 * xi_a[a] * (1.0 + eta_a[a] * eta) * x[a][0];
+            dre += 0.25 * eta_a[a] * (1.0 + xi_a[a] * xi) * x[a][0];
+            dzx += 0.25 * xi_a[a] * (1.0 + eta_a[a] * eta) * x[a][1];
+            dze += 0.25 * eta_a[a] * (1.0 + xi_a[a] * xi) * x[a][1];
+        }
+        let jac = drx * dze - dre * dzx;
+        for a in 0..4 {
+            w[a] += n[a] * r * jac;
+        }
+    }
+    w
 }

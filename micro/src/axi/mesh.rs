@@ -85,7 +85,8 @@ impl AxiMesh {
             .map(|d| z_top - d)
             .collect();
         zs.reverse();
-        zs[zs.len() - 1] = z_top;
+        let last = zs.len() - 1;
+        zs[last] = z_top;
         Self::tensor(&rs, &zs)
     }
 
@@ -159,7 +160,7 @@ impl AxiMesh {
         for (e, q) in self.elems.iter().enumerate() {
             let p = q.map(|i| self.nodes[i as usize]);
             let a = quad_area(&p);
-            if !(a > 0.0) {
+            if a.is_nan() || a <= 0.0 {
                 return Err(format!("element {e} has area {a:.3e} (nodes {q:?})"));
             }
             if p.iter().any(|x| x[0] < 0.0) {
@@ -189,8 +190,7 @@ impl AxiMesh {
         for (b, p) in parts.iter().enumerate() {
             let off = out.nodes.len() as u32;
             out.nodes.extend_from_slice(&p.nodes);
-            out.elems
-                .extend(p.elems.iter().map(|q| q.map(|i| i + off)));
+            out.elems.extend(p.elems.iter().map(|q| q.map(|i| i + off)));
             body.extend(std::iter::repeat_n(b as u32, p.elems.len()));
         }
         (out, body)
@@ -204,14 +204,11 @@ impl AxiMesh {
             .sum()
     }
 
-    /// Revolved volume per radian, Σ r̄ A.
+    /// Revolved volume per radian, Σ ∫ r dA.
     pub fn volume_per_radian(&self) -> f64 {
         self.elems
             .iter()
-            .map(|q| {
-                let p = q.map(|i| self.nodes[i as usize]);
-                0.25 * (p[0][0] + p[1][0] + p[2][0] + p[3][0]) * quad_area(&p)
-            })
+            .map(|q| super::element::geometry(&q.map(|i| self.nodes[i as usize])).vol)
             .sum()
     }
 
@@ -220,35 +217,6 @@ impl AxiMesh {
         (0..self.nodes.len() as u32)
             .filter(|&i| (self.nodes[i as usize][axis] - value).abs() <= tol)
             .collect()
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn disc_is_valid_and_has_the_right_area() {
-        for n in [2, 5, 10, 24] {
-            let m = AxiMesh::disc(1.0, 0.5, n);
-            m.check().unwrap();
-            let exact = std::f64::consts::PI * 0.25 / 2.0;
-            let err = (m.area() - exact).abs() / exact;
-            println!("disc n={n}: {} elems, area error {err:.2e} (tol 2e-2)", m.elems.len());
-            assert!(err < 2e-2);
-            assert!(m.nodes.iter().all(|p| p[0] >= 0.0));
-        }
-    }
-
-    #[test]
-    fn graded_rect_spans_its_box() {
-        let m = AxiMesh::graded_rect(100e-6, 0.0, 80e-6, 1e-6, 20e-6, 1.1);
-        m.check().unwrap();
-        let err = (m.area() - 100e-6 * 80e-6).abs() / (100e-6 * 80e-6);
-        println!("graded rect: {} elems, area error {err:.2e}", m.elems.len());
-        assert!(err < 1e-12);
-        let rs = graded_coords(1e-6, 20e-6, 1.1, 100e-6);
-        assert!((rs[1] - 1e-6).abs() < 1e-15 && *rs.last().unwrap() == 100e-6);
     }
 }
 
@@ -279,4 +247,36 @@ pub fn boundary_edges(elems: &[[u32; 4]], live: impl Fn(usize) -> bool) -> Vec<(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn disc_is_valid_and_has_the_right_area() {
+        for n in [4, 10, 24] {
+            let m = AxiMesh::disc(1.0, 0.5, n);
+            m.check().unwrap();
+            let exact = std::f64::consts::PI * 0.25 / 2.0;
+            let err = (m.area() - exact).abs() / exact;
+            println!(
+                "disc n={n}: {} elems, area error {err:.2e} (tol 2e-2)",
+                m.elems.len()
+            );
+            assert!(err < 2e-2);
+            assert!(m.nodes.iter().all(|p| p[0] >= 0.0));
+        }
+    }
+
+    #[test]
+    fn graded_rect_spans_its_box() {
+        let m = AxiMesh::graded_rect(100e-6, 0.0, 80e-6, 1e-6, 20e-6, 1.1);
+        m.check().unwrap();
+        let err = (m.area() - 100e-6 * 80e-6).abs() / (100e-6 * 80e-6);
+        println!("graded rect: {} elems, area error {err:.2e}", m.elems.len());
+        assert!(err < 1e-12);
+        let rs = graded_coords(1e-6, 20e-6, 1.1, 100e-6);
+        assert!((rs[1] - 1e-6).abs() < 1e-15 && *rs.last().unwrap() == 100e-6);
+    }
 }

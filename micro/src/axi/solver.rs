@@ -1,0 +1,1057 @@
+//! The explicit axisymmetric model: central differences, lumped mass,
+//! one-point quads, gather assembly (bitwise identical for any thread count).
+//!
+//! One step, from (x^n, v^{n-1/2}, f^n):
+//! 1. contact and non-reflecting forces at x^n (serial, small);
+//! 2. node pass: v^{n+1/2}, x^{n+1}, constraints, then walls and prescribed
+//!    velocities, each booking its work exactly (dt_avg f · v_avg);
+//! 3. element pass (parallel): rates at x^{n+1/2}, `update_point`, forces at
+//!    x^{n+1}, hourglass, element dt;
+//! 4. checks (nothing is committed on failure), erosion, gather, commit.
+
+use super::contact::{node_to_segment, ContactPair, ContactScratch, Surface};
+use super::element::{
+    bulk_viscosity, char_length, element_dt, geometry, hourglass_coefficient, hourglass_gamma,
+    hourglass_velocity, mass_weights, rates, stress_forces,
+};
+use super::mesh::{boundary_edges, AxiMesh};
+use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StepError};
+use materials::{update_point, Material, PointInput, PointState, Strength};
+use rayon::prelude::*;
+
+const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
+const CHUNK_E: usize = 512;
+const CHUNK_N: usize = 1024;
+const FIX_R: u8 = 1;
+const FIX_Z: u8 = 2;
+
+/// One body: its material, initial velocity (v_r, v_z) and temperature.
+#[derive(Debug, Clone)]
+pub struct BodySpec {
+    pub name: String,
+    pub material: Material,
+    pub velocity: [f64; 2],
+    pub temperature: f64,
+}
+
+/// A straight line of the (r, z) plane: `R(r0)` is r = r0, `Z(z0)` is z = z0.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Line {
+    R(f64),
+    Z(f64),
+}
+
+impl Line {
+    fn contains(&self, p: [f64; 2], tol: f64) -> bool {
+        match *self {
+            Line::R(r) => (p[0] - r).abs() <= tol,
+            Line::Z(z) => (p[1] - z).abs() <= tol,
+        }
+    }
+}
+
+/// Rigid, frictionless, unilateral wall at z = `z`: nodes stay at z ≥ `z`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidWall {
+    pub z: f64,
+}
+
+/// Nodes driven at `velocity` (v_r, v_z) while t < `until_time`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PrescribedVelocity {
+    pub nodes: Vec<u32>,
+    pub velocity: [f64; 2],
+    pub until_time: f64,
+}
+
+/// Everything needed to build an [`AxiModel`].
+#[derive(Debug, Clone)]
+pub struct AxiModelSpec {
+    pub mesh: AxiMesh,
+    /// Body index of each element.
+    pub elem_body: Vec<u32>,
+    pub bodies: Vec<BodySpec>,
+    /// Nodes with both velocity components held at zero.
+    pub fixed_nodes: Vec<u32>,
+    pub rigid_walls: Vec<RigidWall>,
+    /// Rollers: `Line::Z` holds v_z = 0, `Line::R` holds v_r = 0 on the line.
+    pub symmetry: Vec<Line>,
+    /// Boundary edges on these lines get Lysmer tractions ρ c_p v_n, ρ c_s v_t.
+    pub non_reflecting: Vec<Line>,
+    pub prescribed: Vec<PrescribedVelocity>,
+    /// Pairs of body indices in frictionless penalty contact.
+    pub contact_pairs: Vec<(u32, u32)>,
+    pub params: Params,
+}
+
+impl AxiModelSpec {
+    /// A spec with one body per mesh part, no boundary conditions, default params.
+    pub fn new(parts: &[AxiMesh], bodies: Vec<BodySpec>) -> Self {
+        assert_eq!(parts.len(), bodies.len());
+        let (mesh, elem_body) = AxiMesh::merge(parts);
+        AxiModelSpec {
+            mesh,
+            elem_body,
+            bodies,
+            fixed_nodes: vec![],
+            rigid_walls: vec![],
+            symmetry: vec![],
+            non_reflecting: vec![],
+            prescribed: vec![],
+            contact_pairs: vec![],
+            params: Params::default(),
+        }
+    }
+}
+
+/// Per-element state carried between steps.
+#[derive(Debug, Clone, Copy, Default)]
+struct ElemState {
+    pt: PointState,
+    /// Volume per radian.
+    vol: f64,
+    /// Sound speed at the last update.
+    c: f64,
+}
+
+/// What the element pass produces for one element.
+#[derive(Debug, Clone, Copy, Default)]
+struct ElemOut {
+    f: [[f64; 2]; 4],
+    dt: f64,
+    hg_power: f64,
+    flag: u8,
+}
+
+const FLAG_INVERTED: u8 = 1;
+const FLAG_NONFINITE: u8 = 2;
+const FLAG_FAILED: u8 = 3;
+
+#[derive(Debug, Clone, Copy)]
+struct ElemPartial {
+    dt_min: f64,
+    dt_arg: usize,
+    hg_power: f64,
+    internal: f64,
+    /// Lowest flagged element in the chunk (usize::MAX: none).
+    first_flag: usize,
+}
+
+impl Default for ElemPartial {
+    fn default() -> Self {
+        ElemPartial {
+            dt_min: f64::INFINITY,
+            dt_arg: usize::MAX,
+            hg_power: 0.0,
+            internal: 0.0,
+            first_flag: usize::MAX,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct NodePartial {
+    kinetic: f64,
+    first_bad: Option<usize>,
+}
+
+/// The axisymmetric explicit model. All internal quantities are per radian;
+/// [`FeModel::energy`] and [`FeModel::fields`] report the full revolution.
+pub struct AxiModel {
+    elems: Vec<[u32; 4]>,
+    elem_body: Vec<u32>,
+    bodies: Vec<BodySpec>,
+    node_body: Vec<u32>,
+    csr_start: Vec<u32>,
+    /// Entries `4 e + local` of the elements around each node, in element order.
+    csr_entry: Vec<u32>,
+    x0: Vec<[f64; 2]>,
+    x: Vec<[f64; 2]>,
+    v: Vec<[f64; 2]>,
+    x_new: Vec<[f64; 2]>,
+    v_new: Vec<[f64; 2]>,
+    mass: Vec<f64>,
+    fix: Vec<u8>,
+    on_axis: Vec<bool>,
+    f_int: Vec<[f64; 2]>,
+    f_ext: Vec<[f64; 2]>,
+    node_contact: Vec<bool>,
+    st: Vec<ElemState>,
+    st_new: Vec<ElemState>,
+    eout: Vec<ElemOut>,
+    emass: Vec<f64>,
+    /// Each element's contribution to its nodes' lumped masses.
+    node_mass_share: Vec<[f64; 4]>,
+    vol0: Vec<f64>,
+    eroded: Vec<bool>,
+    walls: Vec<RigidWall>,
+    prescribed: Vec<PrescribedVelocity>,
+    /// (node, [c_rr, c_rz, c_zz]) damping of the non-reflecting boundary, per radian.
+    dampers: Vec<(u32, [f64; 3])>,
+    pairs: Vec<ContactPair>,
+    surfaces: Vec<Surface>,
+    surfaces_dirty: bool,
+    scratch: ContactScratch,
+    epart: Vec<ElemPartial>,
+    npart: Vec<NodePartial>,
+    params: Params,
+    time: f64,
+    steps: u64,
+    dt_prev: f64,
+    dt_next: f64,
+    dt0: f64,
+    /// Per radian.
+    account: EnergyAccount,
+    eroded_mass: f64,
+}
+
+impl AxiModel {
+    pub fn new(spec: AxiModelSpec) -> Result<AxiModel, String> {
+        let AxiModelSpec {
+            mesh,
+            elem_body,
+            bodies,
+            fixed_nodes,
+            rigid_walls,
+            symmetry,
+            non_reflecting,
+            prescribed,
+            contact_pairs,
+            params,
+        } = spec;
+        mesh.check()?;
+        let (nn, ne) = (mesh.nodes.len(), mesh.elems.len());
+        if elem_body.len() != ne {
+            return Err(format!(
+                "elem_body has {} entries for {ne} elements",
+                elem_body.len()
+            ));
+        }
+        if let Some(&b) = elem_body.iter().find(|&&b| b as usize >= bodies.len()) {
+            return Err(format!("element body {b} but only {} bodies", bodies.len()));
+        }
+        let x0 = mesh.nodes.clone();
+        let elems = mesh.elems.clone();
+        // Node adjacency (CSR), in element order: the fixed gather order.
+        let mut count = vec![0u32; nn + 1];
+        for q in &elems {
+            for &n in q {
+                count[n as usize + 1] += 1;
+            }
+        }
+        for i in 0..nn {
+            count[i + 1] += count[i];
+        }
+        let csr_start = count.clone();
+        let mut fill = count;
+        let mut csr_entry = vec![0u32; csr_start[nn] as usize];
+        for (e, q) in elems.iter().enumerate() {
+            for (a, &n) in q.iter().enumerate() {
+                csr_entry[fill[n as usize] as usize] = (4 * e + a) as u32;
+                fill[n as usize] += 1;
+            }
+        }
+        let mut node_body = vec![u32::MAX; nn];
+        for (e, q) in elems.iter().enumerate() {
+            for &n in q {
+                node_body[n as usize] = elem_body[e];
+            }
+        }
+        if let Some(n) = node_body.iter().position(|&b| b == u32::MAX) {
+            return Err(format!("node {n} belongs to no element"));
+        }
+        // Elements: mass, initial state, sound speed.
+        let mut mass = vec![0.0; nn];
+        let mut st = Vec::with_capacity(ne);
+        let mut emass = Vec::with_capacity(ne);
+        let mut node_mass_share = Vec::with_capacity(ne);
+        let mut vol0 = Vec::with_capacity(ne);
+        let mut dt_min = f64::INFINITY;
+        for (e, q) in elems.iter().enumerate() {
+            let body = &bodies[elem_body[e] as usize];
+            let mat = &body.material;
+            let xe = q.map(|i| x0[i as usize]);
+            let g = geometry(&xe);
+            let m = mat.density * g.vol;
+            let w = mass_weights(&xe);
+            let share = w.map(|wa| wa / g.vol * m);
+            for (a, &n) in q.iter().enumerate() {
+                mass[n as usize] += share[a];
+            }
+            node_mass_share.push(share);
+            let c = mat.wave_speed(mat.density, 0.0);
+            dt_min = dt_min.min(element_dt(
+                params.bulk_q_linear,
+                params.bulk_q_quadratic,
+                c,
+                char_length(&xe, g.area),
+                0.0,
+            ));
+            st.push(ElemState {
+                pt: PointState::new(body.temperature),
+                vol: g.vol,
+                c,
+            });
+            emass.push(m);
+            vol0.push(g.vol);
+        }
+        let size = mesh
+            .nodes
+            .iter()
+            .fold(0.0_f64, |s, p| s.max(p[0].abs()).max(p[1].abs()));
+        let tol = 1e-9 * size.max(1e-300);
+        let on_axis: Vec<bool> = x0.iter().map(|p| p[0].abs() <= tol).collect();
+        let mut fix = vec![0u8; nn];
+        for (i, p) in x0.iter().enumerate() {
+            if on_axis[i] {
+                fix[i] |= FIX_R;
+            }
+            for l in &symmetry {
+                if l.contains(*p, tol) {
+                    fix[i] |= match l {
+                        Line::R(_) => FIX_R,
+                        Line::Z(_) => FIX_Z,
+                    };
+                }
+            }
+        }
+        for &n in &fixed_nodes {
+            fix[n as usize] = FIX_R | FIX_Z;
+        }
+        let mut v: Vec<[f64; 2]> = (0..nn)
+            .map(|i| bodies[node_body[i] as usize].velocity)
+            .collect();
+        for (i, vi) in v.iter_mut().enumerate() {
+            if fix[i] & FIX_R != 0 {
+                vi[0] = 0.0;
+            }
+            if fix[i] & FIX_Z != 0 {
+                vi[1] = 0.0;
+            }
+        }
+        // Non-reflecting boundary: lumped Lysmer dampers, ∫ N_a r ds weights
+        // (consistent with the volume gradient and the mass lumping).
+        let mut damp = vec![[0.0; 3]; nn];
+        for (seg, e) in boundary_edges(&elems, |_| true) {
+            let (pa, pb) = (x0[seg[0] as usize], x0[seg[1] as usize]);
+            if !non_reflecting
+                .iter()
+                .any(|l| l.contains(pa, tol) && l.contains(pb, tol))
+            {
+                continue;
+            }
+            let mat = &bodies[elem_body[e as usize] as usize].material;
+            let rho = mat.density;
+            let cp = mat.wave_speed(rho, 0.0);
+            let cs = match mat.strength {
+                Strength::Hydrodynamic => 0.0,
+                _ => (mat.elastic.shear / rho).sqrt(),
+            };
+            let t = [pb[0] - pa[0], pb[1] - pa[1]];
+            let l = (t[0] * t[0] + t[1] * t[1]).sqrt();
+            let nrm = [t[1] / l, -t[0] / l];
+            let (zn, zt) = (rho * cp, rho * cs);
+            let c = [
+                zn * nrm[0] * nrm[0] + zt * (1.0 - nrm[0] * nrm[0]),
+                (zn - zt) * nrm[0] * nrm[1],
+                zn * nrm[1] * nrm[1] + zt * (1.0 - nrm[1] * nrm[1]),
+            ];
+            let w = [
+                l * (2.0 * pa[0] + pb[0]) / 6.0,
+                l * (pa[0] + 2.0 * pb[0]) / 6.0,
+            ];
+            for (k, &n) in seg.iter().enumerate() {
+                for j in 0..3 {
+                    damp[n as usize][j] += w[k] * c[j];
+                }
+            }
+        }
+        let dampers: Vec<(u32, [f64; 3])> = damp
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.iter().any(|&x| x != 0.0))
+            .map(|(i, c)| (i as u32, *c))
+            .collect();
+        let pairs = contact_pairs
+            .iter()
+            .map(|&(a, b)| {
+                let ka = bodies[a as usize].material.elastic.bulk;
+                let kb = bodies[b as usize].material.elastic.bulk;
+                ContactPair {
+                    body_a: a,
+                    body_b: b,
+                    k_scale: params.contact_penalty * ka.min(kb),
+                }
+            })
+            .collect();
+        let initial_ke: f64 = (0..nn)
+            .map(|i| 0.5 * mass[i] * (v[i][0] * v[i][0] + v[i][1] * v[i][1]))
+            .sum();
+        let account = EnergyAccount {
+            kinetic: initial_ke,
+            initial: initial_ke,
+            ..Default::default()
+        };
+        let dt_next = params.dt_safety * dt_min;
+        let mut model = AxiModel {
+            node_body,
+            csr_start,
+            csr_entry,
+            x: x0.clone(),
+            x_new: x0.clone(),
+            v_new: v.clone(),
+            v,
+            x0,
+            mass,
+            fix,
+            on_axis,
+            f_int: vec![[0.0; 2]; nn],
+            f_ext: vec![[0.0; 2]; nn],
+            node_contact: vec![false; nn],
+            st_new: st.clone(),
+            st,
+            eout: vec![ElemOut::default(); ne],
+            emass,
+            node_mass_share,
+            vol0,
+            eroded: vec![false; ne],
+            walls: rigid_walls,
+            prescribed,
+            dampers,
+            pairs,
+            surfaces: vec![],
+            surfaces_dirty: true,
+            scratch: ContactScratch::default(),
+            epart: vec![ElemPartial::default(); ne.div_ceil(CHUNK_E)],
+            npart: vec![NodePartial::default(); nn.div_ceil(CHUNK_N)],
+            params,
+            time: 0.0,
+            steps: 0,
+            dt_prev: 0.0,
+            dt_next,
+            dt0: dt_next,
+            account,
+            eroded_mass: 0.0,
+            elems,
+            elem_body,
+            bodies,
+        };
+        model.rebuild_surfaces();
+        Ok(model)
+    }
+
+    fn rebuild_surfaces(&mut self) {
+        if !self.surfaces_dirty {
+            return;
+        }
+        self.surfaces = (0..self.bodies.len() as u32)
+            .map(|b| {
+                if self.pairs.iter().any(|p| p.body_a == b || p.body_b == b) {
+                    Surface::build(&self.elems, &self.x0, &self.on_axis, |e| {
+                        self.elem_body[e] == b && !self.eroded[e]
+                    })
+                } else {
+                    Surface::default()
+                }
+            })
+            .collect();
+        self.surfaces_dirty = false;
+    }
+
+    /// Mass removed with eroded elements, kg (full revolution).
+    pub fn eroded_mass(&self) -> f64 {
+        TWO_PI * self.eroded_mass
+    }
+
+    /// Current node positions (r, z).
+    pub fn positions(&self) -> &[[f64; 2]] {
+        &self.x
+    }
+
+    /// Current node velocities (v_r, v_z), at the last half step.
+    pub fn velocities(&self) -> &[[f64; 2]] {
+        &self.v
+    }
+
+    /// Contact plus non-reflecting boundary forces of the last step (per radian).
+    pub fn external_node_forces(&self) -> &[[f64; 2]] {
+        &self.f_ext
+    }
+
+    pub fn node_body(&self) -> &[u32] {
+        &self.node_body
+    }
+
+    pub fn elements(&self) -> &[[u32; 4]] {
+        &self.elems
+    }
+
+    pub fn elem_body(&self) -> &[u32] {
+        &self.elem_body
+    }
+
+    /// Material point state of element `e`.
+    pub fn point(&self, e: usize) -> &PointState {
+        &self.st[e].pt
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Run until `t_end` (or the first error).
+    pub fn run_to(&mut self, t_end: f64) -> Result<(), StepError> {
+        while self.time < t_end {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Contact and non-reflecting forces at x^n into `f_ext`.
+    fn external_forces(&mut self) {
+        for &n in &self.scratch.touched {
+            self.f_ext[n as usize] = [0.0; 2];
+            self.node_contact[n as usize] = false;
+        }
+        self.scratch.touched.clear();
+        for &(n, _) in &self.dampers {
+            self.f_ext[n as usize] = [0.0; 2];
+        }
+        if !self.pairs.is_empty() {
+            self.rebuild_surfaces();
+            for p in &self.pairs {
+                let (sa, sb) = (
+                    &self.surfaces[p.body_a as usize],
+                    &self.surfaces[p.body_b as usize],
+                );
+                node_to_segment(
+                    sa,
+                    sb,
+                    &self.elems,
+                    p.k_scale,
+                    &self.x,
+                    &mut self.f_ext,
+                    &mut self.scratch,
+                );
+                node_to_segment(
+                    sb,
+                    sa,
+                    &self.elems,
+                    p.k_scale,
+                    &self.x,
+                    &mut self.f_ext,
+                    &mut self.scratch,
+                );
+            }
+            for &n in &self.scratch.touched {
+                self.node_contact[n as usize] = true;
+            }
+        }
+        for &(n, c) in &self.dampers {
+            let v = self.v[n as usize];
+            let f = &mut self.f_ext[n as usize];
+            f[0] -= c[0] * v[0] + c[1] * v[1];
+            f[1] -= c[1] * v[0] + c[2] * v[1];
+        }
+    }
+
+    fn node_pass(&mut self, dt: f64, dt_avg: f64) {
+        let (x, v, f_int, f_ext, mass, fix) = (
+            &self.x,
+            &self.v,
+            &self.f_int,
+            &self.f_ext,
+            &self.mass,
+            &self.fix,
+        );
+        self.x_new
+            .par_chunks_mut(CHUNK_N)
+            .zip(self.v_new.par_chunks_mut(CHUNK_N))
+            .zip(self.npart.par_iter_mut())
+            .enumerate()
+            .for_each(|(c, ((xn, vn), part))| {
+                let base = c * CHUNK_N;
+                let mut ke = 0.0;
+                let mut bad = None;
+                for k in 0..xn.len() {
+                    let i = base + k;
+                    let m = mass[i];
+                    let mut u = v[i];
+                    if m > 0.0 {
+                        let inv = dt_avg / m;
+                        u[0] += (f_int[i][0] + f_ext[i][0]) * inv;
+                        u[1] += (f_int[i][1] + f_ext[i][1]) * inv;
+                    }
+                    if fix[i] & FIX_R != 0 {
+                        u[0] = 0.0;
+                    }
+                    if fix[i] & FIX_Z != 0 {
+                        u[1] = 0.0;
+                    }
+                    vn[k] = u;
+                    xn[k] = [x[i][0] + dt * u[0], x[i][1] + dt * u[1]];
+                    ke += 0.5 * m * (u[0] * u[0] + u[1] * u[1]);
+                    if bad.is_none() && !(xn[k][0].is_finite() && xn[k][1].is_finite()) {
+                        bad = Some(i);
+                    }
+                }
+                *part = NodePartial {
+                    kinetic: ke,
+                    first_bad: bad,
+                };
+            });
+    }
+
+    /// Walls and prescribed velocities (serial; they override the node pass).
+    /// Returns (work by prescribed velocities, work absorbed by walls, ΔKE).
+    fn constraints(&mut self, dt: f64) -> (f64, f64, f64) {
+        let mut w_ext = 0.0;
+        let mut w_wall = 0.0;
+        let mut d_ke = 0.0;
+        let t_mid = self.time + 0.5 * dt;
+        for pv in &self.prescribed {
+            if t_mid >= pv.until_time {
+                continue;
+            }
+            for &n in &pv.nodes {
+                let i = n as usize;
+                let (old, pred) = (self.v[i], self.v_new[i]);
+                let u = pv.velocity;
+                let m = self.mass[i];
+                w_ext += m
+                    * ((u[0] - pred[0]) * 0.5 * (old[0] + u[0])
+                        + (u[1] - pred[1]) * 0.5 * (old[1] + u[1]));
+                d_ke +=
+                    0.5 * m * (u[0] * u[0] + u[1] * u[1] - pred[0] * pred[0] - pred[1] * pred[1]);
+                self.v_new[i] = u;
+                self.x_new[i] = [self.x[i][0] + dt * u[0], self.x[i][1] + dt * u[1]];
+            }
+        }
+        for w in &self.walls {
+            for i in 0..self.x.len() {
+                if self.mass[i] <= 0.0 || self.x_new[i][1] >= w.z {
+                    continue;
+                }
+                let (old, pred) = (self.v[i][1], self.v_new[i][1]);
+                let u = (w.z - self.x[i][1]) / dt;
+                let m = self.mass[i];
+                w_wall -= m * (u - pred) * 0.5 * (old + u);
+                d_ke += 0.5 * m * (u * u - pred * pred);
+                self.v_new[i][1] = u;
+                self.x_new[i][1] = w.z;
+            }
+        }
+        (w_ext, w_wall, d_ke)
+    }
+
+    fn element_pass(&mut self, dt: f64) {
+        let (elems, x, xn, vn, st, emass, eroded, vol0) = (
+            &self.elems,
+            &self.x,
+            &self.x_new,
+            &self.v_new,
+            &self.st,
+            &self.emass,
+            &self.eroded,
+            &self.vol0,
+        );
+        let (elem_body, bodies, p) = (&self.elem_body, &self.bodies, &self.params);
+        self.st_new
+            .par_chunks_mut(CHUNK_E)
+            .zip(self.eout.par_chunks_mut(CHUNK_E))
+            .zip(self.epart.par_iter_mut())
+            .enumerate()
+            .for_each(|(c, ((stn, out), part))| {
+                let base = c * CHUNK_E;
+                let mut acc = ElemPartial::default();
+                for k in 0..stn.len() {
+                    let e = base + k;
+                    if eroded[e] {
+                        stn[k] = st[e];
+                        out[k] = ElemOut {
+                            dt: f64::INFINITY,
+                            ..Default::default()
+                        };
+                        continue;
+                    }
+                    let q = elems[e];
+                    let xo = q.map(|i| x[i as usize]);
+                    let xe = q.map(|i| xn[i as usize]);
+                    let ve = q.map(|i| vn[i as usize]);
+                    let xm = std::array::from_fn(|a| {
+                        [0.5 * (xo[a][0] + xe[a][0]), 0.5 * (xo[a][1] + xe[a][1])]
+                    });
+                    let mat = &bodies[elem_body[e] as usize].material;
+                    let (o, s) = element_update(mat, p, &st[e], emass[e], &xm, &xe, &ve, dt);
+                    stn[k] = s;
+                    out[k] = o;
+                    if o.flag != 0 && acc.first_flag == usize::MAX {
+                        acc.first_flag = e;
+                    }
+                    if o.dt < acc.dt_min {
+                        acc.dt_min = o.dt;
+                        acc.dt_arg = e;
+                    }
+                    acc.hg_power += o.hg_power;
+                    acc.internal += s.pt.e_int * vol0[e];
+                }
+                *part = acc;
+            });
+    }
+
+    fn gather(&mut self) {
+        let (start, entry, eout) = (&self.csr_start, &self.csr_entry, &self.eout);
+        self.f_int
+            .par_chunks_mut(CHUNK_N)
+            .enumerate()
+            .for_each(|(c, f)| {
+                let base = c * CHUNK_N;
+                for (k, fk) in f.iter_mut().enumerate() {
+                    let i = base + k;
+                    let mut s = [0.0; 2];
+                    for &en in &entry[start[i] as usize..start[i + 1] as usize] {
+                        let fe = eout[(en >> 2) as usize].f[(en & 3) as usize];
+                        s[0] += fe[0];
+                        s[1] += fe[1];
+                    }
+                    *fk = s;
+                }
+            });
+    }
+
+    /// Remove element `e` (state `st_new`, velocities `v_new`): book its energy and mass.
+    /// Returns the kinetic energy removed.
+    fn erode(&mut self, e: usize) -> f64 {
+        let mut ke = 0.0;
+        for (a, &n) in self.elems[e].iter().enumerate() {
+            let i = n as usize;
+            let u = self.v_new[i];
+            let ma = self.node_mass_share[e][a];
+            ke += 0.5 * ma * (u[0] * u[0] + u[1] * u[1]);
+            self.mass[i] = (self.mass[i] - ma).max(0.0);
+            if self.mass[i] < 1e-9 * ma {
+                self.mass[i] = 0.0;
+            }
+        }
+        self.account.eroded += ke + self.st_new[e].pt.e_int * self.vol0[e];
+        self.eroded_mass += self.emass[e];
+        self.eroded[e] = true;
+        self.eout[e] = ElemOut {
+            dt: f64::INFINITY,
+            ..Default::default()
+        };
+        self.surfaces_dirty = true;
+        ke
+    }
+}
+
+/// One element's update: rates at mid-step geometry `xm`, material update,
+/// forces and dt at end geometry `xe` with mid-step velocities `ve`.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn element_update(
+    mat: &Material,
+    p: &Params,
+    old: &ElemState,
+    emass: f64,
+    xm: &[[f64; 2]; 4],
+    xe: &[[f64; 2]; 4],
+    ve: &[[f64; 2]; 4],
+    dt: f64,
+) -> (ElemOut, ElemState) {
+    let gm = geometry(xm);
+    let gn = geometry(xe);
+    let mut out = ElemOut::default();
+    if !(gn.area > 0.0 && gn.rbar > 0.0 && gm.area > 0.0) {
+        out.flag = if gn.area.is_finite() {
+            FLAG_INVERTED
+        } else {
+            FLAG_NONFINITE
+        };
+        out.dt = f64::INFINITY;
+        return (
+            out,
+            ElemState {
+                vol: gn.vol,
+                ..*old
+            },
+        );
+    }
+    let (d, spin) = rates(&gm, ve);
+    let vol_rate = d[0] + d[1] + d[2];
+    let rho_old = emass / old.vol;
+    let rho_new = emass / gn.vol;
+    let q = bulk_viscosity(
+        p.bulk_q_linear,
+        p.bulk_q_quadratic,
+        rho_new,
+        old.c,
+        gn.area.sqrt(),
+        vol_rate,
+    );
+    let mut pt = old.pt;
+    let outcome = update_point(
+        mat,
+        &mut pt,
+        &PointInput {
+            d,
+            spin,
+            dt,
+            rho_old,
+            rho_new,
+            q,
+        },
+    );
+    let c = mat.wave_speed(rho_new, pt.e_int);
+    let s = pt.stress();
+    let mut f = stress_forces(&gn, &[s[0] - q, s[1] - q, s[2] - q, s[3]]);
+    let gam = hourglass_gamma(&gn, xe);
+    let qh = hourglass_velocity(&gam, ve);
+    let ah = hourglass_coefficient(p.hourglass, rho_new, c, &gn);
+    for a in 0..4 {
+        f[a][0] -= ah * gam[a] * qh[0];
+        f[a][1] -= ah * gam[a] * qh[1];
+    }
+    out.hg_power = ah * (qh[0] * qh[0] + qh[1] * qh[1]);
+    out.dt = element_dt(
+        p.bulk_q_linear,
+        p.bulk_q_quadratic,
+        c,
+        char_length(xe, gn.area),
+        vol_rate,
+    );
+    out.f = f;
+    let finite = pt.p.is_finite()
+        && pt.e_int.is_finite()
+        && pt.s.iter().all(|v| v.is_finite())
+        && out.dt.is_finite()
+        && f.iter().all(|fa| fa[0].is_finite() && fa[1].is_finite());
+    if !finite {
+        out.flag = FLAG_NONFINITE;
+        out.dt = f64::INFINITY;
+        out.hg_power = 0.0;
+        out.f = [[0.0; 2]; 4];
+    } else if outcome.failed && p.erosion {
+        out.flag = FLAG_FAILED;
+    }
+    (out, ElemState { pt, vol: gn.vol, c })
+}
+
+impl FeModel for AxiModel {
+    fn time(&self) -> f64 {
+        self.time
+    }
+
+    fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    fn stable_dt(&self) -> f64 {
+        self.dt_next
+    }
+
+    fn step(&mut self) -> Result<(), StepError> {
+        let dt = self.dt_next;
+        let dt_avg = 0.5 * (self.dt_prev + dt);
+        let t_new = self.time + dt;
+        self.external_forces();
+        self.node_pass(dt, dt_avg);
+        if let Some(n) = self.npart.iter().find_map(|p| p.first_bad) {
+            return Err(StepError::NonFiniteNode {
+                node: n,
+                time: t_new,
+                cause: "position or velocity is not finite".into(),
+            });
+        }
+        let (w_ext, w_wall, d_ke) = self.constraints(dt);
+        // Work of the contact and non-reflecting forces, dt_avg f · v_avg.
+        let work = |nodes: &mut dyn Iterator<Item = u32>, s: &Self| -> f64 {
+            let mut w = 0.0;
+            for n in nodes {
+                let i = n as usize;
+                let (f, a, b) = (s.f_ext[i], s.v[i], s.v_new[i]);
+                w += dt_avg * 0.5 * (f[0] * (a[0] + b[0]) + f[1] * (a[1] + b[1]));
+            }
+            w
+        };
+        let mut touched = std::mem::take(&mut self.scratch.touched);
+        touched.sort_unstable();
+        touched.dedup();
+        let contact_nodes: Vec<u32> = touched
+            .iter()
+            .copied()
+            .filter(|n| self.dampers.binary_search_by_key(n, |d| d.0).is_err())
+            .collect();
+        let w_contact_and_damp = work(&mut contact_nodes.iter().copied(), self)
+            + work(&mut self.dampers.iter().map(|d| d.0), self);
+        // Split: the damper share is the work of −C v; the rest is contact.
+        let w_damp: f64 = self
+            .dampers
+            .iter()
+            .map(|&(n, c)| {
+                let i = n as usize;
+                let (a, b) = (self.v[i], self.v_new[i]);
+                let fd = [-(c[0] * a[0] + c[1] * a[1]), -(c[1] * a[0] + c[2] * a[1])];
+                dt_avg * 0.5 * (fd[0] * (a[0] + b[0]) + fd[1] * (a[1] + b[1]))
+            })
+            .sum();
+        let w_contact = w_contact_and_damp - w_damp;
+        self.scratch.touched = touched;
+
+        self.element_pass(dt);
+        let mut dt_min = f64::INFINITY;
+        let mut dt_arg = 0;
+        let mut hg_power = 0.0;
+        let mut internal = 0.0;
+        let mut first_flag = usize::MAX;
+        for p in &self.epart {
+            if p.dt_min < dt_min {
+                dt_min = p.dt_min;
+                dt_arg = p.dt_arg;
+            }
+            hg_power += p.hg_power;
+            internal += p.internal;
+            first_flag = first_flag.min(p.first_flag);
+        }
+        // Failures: stop (nothing committed) or erode.
+        let mut to_erode: Vec<(usize, bool)> = Vec::new();
+        if first_flag != usize::MAX {
+            for e in first_flag..self.elems.len() {
+                let flag = self.eout[e].flag;
+                if flag == 0 {
+                    continue;
+                }
+                let bad = flag == FLAG_INVERTED || flag == FLAG_NONFINITE;
+                if bad && !self.params.erode_on_failure {
+                    let cause = if flag == FLAG_INVERTED {
+                        "non-positive area or centroid radius at the end of the step"
+                    } else {
+                        "stress, energy or force is not finite"
+                    };
+                    return Err(if flag == FLAG_INVERTED {
+                        StepError::InvertedElement {
+                            element: e,
+                            time: t_new,
+                            volume: TWO_PI * self.st_new[e].vol,
+                            cause: cause.into(),
+                        }
+                    } else {
+                        StepError::NonFiniteElement {
+                            element: e,
+                            time: t_new,
+                            cause: cause.into(),
+                        }
+                    });
+                }
+                to_erode.push((e, bad));
+            }
+        }
+        if !to_erode.is_empty() {
+            // Recompute dt without the eroded elements.
+            let eroding: Vec<usize> = to_erode.iter().map(|t| t.0).collect();
+            dt_min = f64::INFINITY;
+            for (e, o) in self.eout.iter().enumerate() {
+                if o.dt < dt_min && !self.eroded[e] && eroding.binary_search(&e).is_err() {
+                    dt_min = o.dt;
+                    dt_arg = e;
+                }
+            }
+        }
+        let dt_next = self.params.dt_safety * dt_min;
+        if (dt_next.is_nan() || dt_next < self.params.dt_collapse_ratio * self.dt0)
+            && self.live_elements() > to_erode.len()
+        {
+            return Err(StepError::DtCollapse {
+                element: dt_arg,
+                time: t_new,
+                dt: dt_next,
+                dt0: self.dt0,
+                cause: "element stable time step fell below the collapse ratio".into(),
+            });
+        }
+        // Commit.
+        let eroding_any = !to_erode.is_empty();
+        let mut kinetic: f64 = self.npart.iter().map(|p| p.kinetic).sum::<f64>() + d_ke;
+        for (e, bad) in to_erode {
+            if bad {
+                // Keep the last good state for output and booking.
+                self.st_new[e] = self.st[e];
+            }
+            kinetic -= self.erode(e);
+        }
+        if eroding_any {
+            // A failed element's partial sum may be non-finite: recount serially.
+            internal = (0..self.elems.len())
+                .filter(|&e| !self.eroded[e])
+                .map(|e| self.st_new[e].pt.e_int * self.vol0[e])
+                .sum();
+        }
+        self.gather();
+        std::mem::swap(&mut self.x, &mut self.x_new);
+        std::mem::swap(&mut self.v, &mut self.v_new);
+        std::mem::swap(&mut self.st, &mut self.st_new);
+        self.time = t_new;
+        self.steps += 1;
+        self.dt_prev = dt;
+        self.dt_next = dt_next;
+        let a = &mut self.account;
+        a.kinetic = kinetic;
+        a.internal = internal;
+        a.hourglass += dt * hg_power;
+        a.contact -= w_contact;
+        a.boundary += w_wall - w_damp;
+        a.external_work += w_ext;
+        Ok(())
+    }
+
+    fn energy(&self) -> EnergyAccount {
+        let a = &self.account;
+        EnergyAccount {
+            kinetic: TWO_PI * a.kinetic,
+            internal: TWO_PI * a.internal,
+            hourglass: TWO_PI * a.hourglass,
+            contact: TWO_PI * a.contact,
+            eroded: TWO_PI * a.eroded,
+            boundary: TWO_PI * a.boundary,
+            external_work: TWO_PI * a.external_work,
+            initial: TWO_PI * a.initial,
+        }
+    }
+
+    fn fields(&self) -> Fields {
+        let ne = self.elems.len();
+        let mut f = Fields {
+            time: self.time,
+            step: self.steps,
+            kind: Some(CellKind::AxiQuad4),
+            coords0: self.x0.iter().map(|p| [p[0], p[1], 0.0]).collect(),
+            coords: self.x.iter().map(|p| [p[0], p[1], 0.0]).collect(),
+            velocity: self.v.iter().map(|p| [p[0], p[1], 0.0]).collect(),
+            node_mass: self.mass.iter().map(|m| TWO_PI * m).collect(),
+            node_body: self.node_body.clone(),
+            node_contact: self.node_contact.clone(),
+            cells: self
+                .elems
+                .iter()
+                .map(|q| [q[0], q[1], q[2], q[3], 0, 0, 0, 0])
+                .collect(),
+            cell_body: self.elem_body.clone(),
+            eroded: self.eroded.clone(),
+            ..Default::default()
+        };
+        f.eps_p.reserve(ne);
+        for s in &self.st {
+            f.eps_p.push(s.pt.eps_p);
+            f.temperature.push(s.pt.temp);
+            f.damage.push(s.pt.damage);
+            f.pressure.push(s.pt.p);
+            f.von_mises.push(s.pt.von_mises());
+            f.volume.push(TWO_PI * s.vol);
+        }
+        f
+    }
+
+    fn live_elements(&self) -> usize {
+        self.eroded.iter().filter(|&&e| !e).count()
+    }
+}
