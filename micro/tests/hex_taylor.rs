@@ -1,6 +1,8 @@
 //! 3D Taylor bar (DynELA/Abaqus code-to-code benchmark, references.md §4):
 //! quarter model, two symmetry planes, rigid frictionless wall at z = 0.
 
+#![allow(clippy::needless_range_loop)]
+
 use materials::MaterialLibrary;
 use micro::hex::{cylinder, BodySpec, HexModel, HexModelSpec, Part, RigidWall, SymmetryPlane};
 use micro::FeModel;

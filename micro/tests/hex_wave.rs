@@ -1,6 +1,8 @@
 //! Wave propagation in uniaxial strain: elastic wave speed and the
 //! hydrodynamic plate-impact Hugoniot state.
 
+#![allow(clippy::needless_range_loop)]
+
 use materials::{Eos, MaterialLibrary, Strength};
 use micro::hex::{box_mesh, BodySpec, HexModel, HexModelSpec, PrescribedVelocity, SymmetryPlane};
 use micro::FeModel;

@@ -386,8 +386,8 @@ fn quad_weights(q: &[[f64; 3]; 4], p: [f64; 3]) -> [f64; 4] {
     std::array::from_fn(|i| 0.25 * (1.0 + S[i][0] * xi) * (1.0 + S[i][1] * eta))
 }
 
-/// The penetrated face nearest to slave node `s` (smallest penetration among
-/// faces whose projection contains the node), as a contact hit.
+/// Contact of slave node `s` with the nearest candidate face whose
+/// projection contains it, if the node is behind that face.
 fn best_hit(s: u32, p: [f64; 3], cands: &[u32], faces: &[Face], x: &[[f64; 3]]) -> Option<Hit> {
     let mut best: Option<(f64, u32, [f64; 3])> = None;
     for &fi in cands {
@@ -401,7 +401,7 @@ fn best_hit(s: u32, p: [f64; 3], cands: &[u32], faces: &[Face], x: &[[f64; 3]]) 
         }
         let n = nrm.map(|v| v / len);
         let g = dot(sub(p, c), n);
-        if g >= 0.0 || g < -f.depth {
+        if g.abs() > f.depth {
             continue;
         }
         // Inside test on the projected point, with a small tolerance.
@@ -415,11 +415,17 @@ fn best_hit(s: u32, p: [f64; 3], cands: &[u32], faces: &[Face], x: &[[f64; 3]]) 
         if !inside {
             continue;
         }
-        if best.is_none_or(|(bg, _, _)| -g < bg) {
-            best = Some((-g, fi, n));
+        // The nearest face decides: a node just outside one face is not in
+        // contact even if it lies behind a neighbouring face's plane.
+        if best.is_none_or(|(bg, _, _)| g.abs() < bg.abs()) {
+            best = Some((g, fi, n));
         }
     }
-    let (pen, fi, n) = best?;
+    let (g, fi, n) = best?;
+    if g >= 0.0 {
+        return None;
+    }
+    let pen = -g;
     let f = &faces[fi as usize];
     let q = f.nodes.map(|k| x[k as usize]);
     let proj: [f64; 3] = std::array::from_fn(|k| p[k] + pen * n[k]);

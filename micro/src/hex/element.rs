@@ -243,6 +243,9 @@ pub fn update_element(
     } else {
         0.0
     };
+    // The nodes moved over this step under the forces of t^n (with the
+    // previous q) and t^{n+1} (with this q): book the mean, as the EOS
+    // update does for the pressure, so q's work matches the nodal work.
     let out = update_point(
         mat,
         &mut new.pt,
@@ -252,7 +255,7 @@ pub fn update_element(
             dt,
             rho_old,
             rho_new,
-            q,
+            q: 0.5 * (old.q + q),
         },
     );
     new.vol = vol;

@@ -9,9 +9,11 @@
 //! 4. checks, erosion, energy account, commit (buffers are swapped, so an
 //!    error leaves the model at the last good step).
 //!
-//! Kinetic energy is taken with the half-step velocities; every force's work
-//! is booked as f·(v^{n−½} + v^{n+½})/2·Δt_avg, which makes the kinetic
-//! energy balance exact for contact, boundaries and constraints.
+//! The energy account lives at the half step t − Δt/2, where the velocities
+//! are: kinetic energy from v^{n+½}, internal energy and hourglass work as
+//! the mean of the two neighbouring full steps, and every other force's work
+//! booked as f·(v^{n−½} + v^{n+½})/2·Δt_avg, which makes the kinetic energy
+//! balance exact for contact, boundaries and constraints.
 
 use materials::{Material, PointState, Strength};
 use rayon::prelude::*;
@@ -168,6 +170,9 @@ pub struct HexModel {
     dt0: f64,
     energy: EnergyAccount,
     eroded_mass: f64,
+    /// Internal energy and hourglass work at the last full step, J.
+    internal_full: f64,
+    hourglass_full: f64,
     node_sums: Vec<NodeSums>,
     elem_sums: Vec<ElemSums>,
     bad: Vec<usize>,
@@ -370,6 +375,8 @@ impl HexModel {
                 ..Default::default()
             },
             eroded_mass: 0.0,
+            internal_full: 0.0,
+            hourglass_full: 0.0,
             node_sums: Vec::new(),
             elem_sums: Vec::new(),
             bad: Vec::new(),
@@ -653,7 +660,12 @@ impl HexModel {
         } else {
             self.elems_next[e]
         };
-        self.energy.eroded += st.pt.e_int * self.vol0[e];
+        // The account lives at the half step: the element leaves with the
+        // mean of its old and new energy, and the old energy leaves the
+        // full-step internal sum.
+        let e_old = self.elems[e].pt.e_int * self.vol0[e];
+        self.energy.eroded += 0.5 * (e_old + st.pt.e_int * self.vol0[e]);
+        self.internal_full -= e_old;
         let mut next = st;
         next.status = Status::Eroded;
         if use_old_state {
@@ -702,7 +714,9 @@ impl HexModel {
             self.elems_next.copy_from_slice(&self.elems);
             self.forces_next.copy_from_slice(&self.forces);
             self.v_next.copy_from_slice(&self.v);
+            let internal_before = self.internal_full;
             let ke = self.erode(e, true);
+            self.energy.internal -= internal_before - self.internal_full;
             self.energy.kinetic -= ke;
             self.energy.eroded += ke;
             std::mem::swap(&mut self.elems, &mut self.elems_next);
@@ -755,6 +769,7 @@ impl HexModel {
         let mut eroded_now = Vec::new();
         let mut ke_removed = 0.0;
         let eroded_before = self.energy.eroded;
+        let internal_before = self.internal_full;
         let mass_before = self.eroded_mass;
         let live_before = self.live;
         for &e in &bad {
@@ -775,6 +790,7 @@ impl HexModel {
                     } else {
                         self.rollback_erosion(&eroded_now);
                         self.energy.eroded = eroded_before;
+                        self.internal_full = internal_before;
                         self.eroded_mass = mass_before;
                         self.live = live_before;
                         self.bad = bad;
@@ -869,8 +885,12 @@ impl HexModel {
         let en = &mut self.energy;
         en.kinetic = sums.kinetic - ke_removed;
         en.eroded += ke_removed;
-        en.internal = internal;
-        en.hourglass += hourglass;
+        // Velocities live at t − dt/2; internal energy and hourglass work are
+        // taken at the same instant (mean of the two full steps).
+        en.internal = 0.5 * (self.internal_full + internal);
+        en.hourglass = self.hourglass_full + 0.5 * hourglass;
+        self.internal_full = internal;
+        self.hourglass_full += hourglass;
         en.contact -= w_contact;
         en.boundary -= w_nr + sums.wall;
         en.external_work += sums.external;
