@@ -2,7 +2,7 @@
 //! names the file, the field (with line and column where there is one) and
 //! what is allowed, and the CLI exits 2 on it.
 
-use crate::units::{Length, Speed, Temperature, Time};
+use crate::units::{Length, Speed, SurfaceEnergy, Temperature, Time};
 use materials::library::{line_col, MaterialLibrary};
 use materials::Material;
 use serde::{Deserialize, Serialize};
@@ -43,6 +43,8 @@ pub enum Kind {
     PlateImpact,
     /// Elastic wave in a column in uniaxial strain.
     ElasticWave,
+    /// SPH agglomerate onto a wall (state 2 stand-in) or a disperse bed (state 3).
+    AgglomerateImpact,
 }
 
 /// Model reduction: the cheapest geometry the scene's symmetry allows.
@@ -95,6 +97,14 @@ pub struct Case {
     pub target: Option<PlateInput>,
     #[serde(default)]
     pub column: Option<ColumnInput>,
+    #[serde(default)]
+    pub agglomerate: Option<AgglomerateInput>,
+    #[serde(default)]
+    pub bed: Option<BedInput>,
+    #[serde(default)]
+    pub wall: Option<WallInput>,
+    #[serde(default)]
+    pub sph: SphInput,
     #[serde(default)]
     pub probes: Vec<ProbeInput>,
     /// Acceptance checks a test (or `splat check --expect`) applies to summary metrics.
@@ -221,6 +231,78 @@ pub struct ColumnInput {
 
 fn elastic_strength() -> StrengthOverride {
     StrengthOverride::Elastic
+}
+
+/// The agglomerate: a seeded cluster of primary nanoparticles.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgglomerateInput {
+    pub material: String,
+    pub diameter: Length,
+    pub primary_mean_diameter: Length,
+    /// Standard deviation of ln(primary diameter).
+    #[serde(default = "sigma_default")]
+    pub primary_sigma_ln: f64,
+    pub porosity: f64,
+    #[serde(default = "seed_default")]
+    pub seed: u64,
+    /// SPH particles across each primary: 1 is the DEM limit.
+    pub particles_across_primary: usize,
+    pub velocity: Speed,
+    pub temperature: Temperature,
+    #[serde(default)]
+    pub gap: Length,
+}
+
+fn sigma_default() -> f64 {
+    0.25
+}
+
+fn seed_default() -> u64 {
+    1
+}
+
+/// A disperse substrate: a packed bed of primaries (seed state 3).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BedInput {
+    pub material: String,
+    pub temperature: Temperature,
+    pub half_width: Length,
+    pub depth: Length,
+    pub primary_mean_diameter: Length,
+    #[serde(default = "sigma_default")]
+    pub primary_sigma_ln: f64,
+    pub porosity: f64,
+    #[serde(default = "seed_default")]
+    pub seed: u64,
+    pub particles_across_primary: usize,
+}
+
+/// A continuous substrate as an elastic half-space wall (Hertz contact with
+/// the wall material's E and ν), until the SPH–FE coupling provides the FE surface.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallInput {
+    pub material: String,
+}
+
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SphInput {
+    /// Only "cubic_spline" (seed Eq 7).
+    pub kernel: Option<String>,
+    pub cfl: Option<f64>,
+    pub av_alpha: Option<f64>,
+    pub av_beta: Option<f64>,
+    pub artificial_stress: Option<f64>,
+    pub xsph: Option<f64>,
+    /// "continuity" or "summation" (seed Eq 6).
+    pub density: Option<String>,
+    /// h / particle spacing.
+    pub h_factor: Option<f64>,
+    pub restitution: Option<f64>,
+    pub surface_energy: Option<SurfaceEnergy>,
 }
 
 /// A named point whose element history goes to history.csv.

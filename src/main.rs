@@ -7,6 +7,8 @@ mod metrics;
 mod output;
 mod run;
 mod scene;
+mod scene_sph;
+mod sim;
 mod units;
 mod validate;
 

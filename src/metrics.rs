@@ -4,6 +4,7 @@
 //! x = y = 0 (r = 0 for axisymmetric models), and the substrate's top
 //! surface is at z = 0 at t = 0.
 
+use crate::sim::Snapshot;
 use micro::Fields;
 use std::collections::BTreeMap;
 
@@ -22,6 +23,14 @@ pub enum MetricKind {
     Wave {
         gauges: [(usize, f64); 2],
         shock: bool,
+    },
+    /// SPH agglomerate on a wall or a bed (metrics from `nano::metrics`).
+    Agglomerate {
+        particle_body: u32,
+        substrate_body: Option<u32>,
+        substrate_z: f64,
+        r0: f64,
+        spacing: f64,
     },
 }
 
@@ -72,7 +81,48 @@ impl MetricsTracker {
     }
 
     /// Fold one snapshot into the running maxima and gauge histories.
-    pub fn sample(&mut self, f: &Fields) {
+    pub fn sample(&mut self, snap: &Snapshot) {
+        if let Snapshot::Fe(f) = snap {
+            self.sample_fe(f);
+        }
+    }
+
+    /// Final metrics from the last snapshot and the running values.
+    pub fn finish(&self, snap: &Snapshot, neighbours_mean: f64) -> BTreeMap<String, f64> {
+        match (snap, &self.kind) {
+            (Snapshot::Fe(f), _) => self.finish_fe(f),
+            (
+                Snapshot::Sph(p),
+                MetricKind::Agglomerate {
+                    particle_body,
+                    substrate_body,
+                    substrate_z,
+                    r0,
+                    spacing,
+                },
+            ) => {
+                let mut spec = nano::MetricsSpec::new(*particle_body, *substrate_z, *r0, *spacing);
+                spec.substrate_body = *substrate_body;
+                let m = nano::metrics::compute(p, &spec, neighbours_mean);
+                let mut out = BTreeMap::new();
+                out.insert("area_ratio".into(), m.area_ratio);
+                out.insert("splash_fraction".into(), m.splash_fraction);
+                out.insert(
+                    "interface_layer_thickness_m".into(),
+                    m.interface_layer_thickness_m,
+                );
+                out.insert("max_plastic_strain".into(), m.max_plastic_strain);
+                out.insert("mean_plastic_strain".into(), m.mean_plastic_strain);
+                out.insert("fragment_count".into(), m.fragment_count as f64);
+                out.insert("particles".into(), m.particles as f64);
+                out.insert("neighbours_mean".into(), m.neighbours_mean);
+                out
+            }
+            (Snapshot::Sph(_), _) => BTreeMap::new(),
+        }
+    }
+
+    fn sample_fe(&mut self, f: &Fields) {
         let axi = is_axi(f);
         match self.kind.clone() {
             MetricKind::Impact { particle_body, .. } => {
@@ -97,7 +147,7 @@ impl MetricsTracker {
                     }
                 }
             }
-            MetricKind::Taylor { .. } => {}
+            MetricKind::Taylor { .. } | MetricKind::Agglomerate { .. } => {}
             MetricKind::Wave { gauges, shock } => {
                 for (k, (cell, _)) in gauges.iter().enumerate() {
                     let v = if shock {
@@ -112,8 +162,7 @@ impl MetricsTracker {
         }
     }
 
-    /// Final metrics from the last snapshot and the running values.
-    pub fn finish(&self, f: &Fields) -> BTreeMap<String, f64> {
+    fn finish_fe(&self, f: &Fields) -> BTreeMap<String, f64> {
         let axi = is_axi(f);
         let mut m = BTreeMap::new();
         match &self.kind {
@@ -213,6 +262,7 @@ impl MetricsTracker {
                     m.insert("peak_pressure_pa".into(), self.max_pressure);
                 }
             }
+            MetricKind::Agglomerate { .. } => {}
         }
         m
     }

@@ -5,7 +5,7 @@ use crate::metrics::MetricsTracker;
 use crate::output::h5::FieldWriter;
 use crate::output::history::History;
 use crate::output::summary::{peak_rss_bytes, Cost, EnergySummary, Summary};
-use micro::{FeModel, Fields};
+use crate::sim::{Simulation, Snapshot};
 use std::collections::BTreeMap;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -21,7 +21,7 @@ pub struct Probe {
 /// A model ready to run, with what the output needs to know about it.
 pub struct BuiltScene {
     pub case_name: String,
-    pub model: Box<dyn FeModel>,
+    pub model: Box<dyn Simulation>,
     pub metrics: MetricsTracker,
     pub probes: Vec<Probe>,
     pub end_time: f64,
@@ -106,7 +106,7 @@ fn history_columns(probes: &[Probe]) -> Vec<String> {
     c
 }
 
-fn history_row(model: &dyn FeModel, f: &Fields, probes: &[Probe]) -> Vec<f64> {
+fn history_row(model: &dyn Simulation, snap: &Snapshot, probes: &[Probe]) -> Vec<f64> {
     let e = model.energy();
     let mut r = vec![
         model.time(),
@@ -120,10 +120,12 @@ fn history_row(model: &dyn FeModel, f: &Fields, probes: &[Probe]) -> Vec<f64> {
         e.boundary,
         e.external_work,
         e.error_rel(),
-        model.live_elements() as f64,
+        model.live() as f64,
     ];
-    for p in probes {
-        r.extend([f.temperature[p.cell], f.pressure[p.cell], f.eps_p[p.cell]]);
+    if let Some(f) = snap.fe() {
+        for p in probes {
+            r.extend([f.temperature[p.cell], f.pressure[p.cell], f.eps_p[p.cell]]);
+        }
     }
     r
 }
@@ -160,7 +162,7 @@ pub fn run(scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> {
         ..Default::default()
     };
     summary.write(&opts.out).map_err(out_err)?;
-    let f0 = scene.model.fields();
+    let f0 = scene.model.snapshot();
     let mut writer = FieldWriter::create(&opts.out, &scene.case_name, &f0).map_err(out_err)?;
     writer.write_frame(&f0).map_err(out_err)?;
     let mut history =
@@ -225,7 +227,7 @@ fn drive(
     mut st: LoopState,
 ) -> Result<Ended, RunError> {
     let start = Instant::now();
-    let elements = scene.model.live_elements();
+    let elements = scene.model.live();
     let end = scene.end_time;
     let bar = progress_bar(opts.progress, end);
     let stop = crate::checkpoint::stop_flag();
@@ -250,7 +252,7 @@ fn drive(
         let steps = scene.model.steps();
         let frame_due = t >= st.next_frame * (1.0 - 1e-12);
         if steps % st.sample_every == 0 || frame_due || t >= end {
-            let f = scene.model.fields();
+            let f = scene.model.snapshot();
             st.metrics.sample(&f);
             history
                 .row(&history_row(scene.model.as_ref(), &f, &scene.probes))
@@ -281,8 +283,8 @@ fn drive(
         b.finish_and_clear();
     }
     // The model is still at its last good step: write it as the final frame.
-    let final_fields = scene.model.fields();
-    if final_fields.step != st.last_sampled_step || failure.is_some() {
+    let final_fields = scene.model.snapshot();
+    if final_fields.step() != st.last_sampled_step || failure.is_some() {
         st.metrics.sample(&final_fields);
         writer.write_frame(&final_fields).map_err(out_err)?;
         history
@@ -305,11 +307,13 @@ fn drive(
     let wall = st.wall_before_s + start.elapsed().as_secs_f64();
     let steps = scene.model.steps();
     let e = scene.model.energy();
-    let summary = Summary {
+    let mut summary = Summary {
         case: scene.case_name.clone(),
         status: status.into(),
         reason: failure.clone(),
-        metrics: st.metrics.finish(&final_fields),
+        metrics: st
+            .metrics
+            .finish(&final_fields, scene.model.neighbours_mean()),
         cost: Cost {
             wall_s: wall,
             steps,
@@ -325,11 +329,15 @@ fn drive(
         },
         plan: scene.plan.clone(),
     };
+    if scene.model.unit() == "particle" {
+        let ns = summary.cost.ns_per_element_cycle;
+        summary.metrics.insert("ns_per_particle_step".into(), ns);
+    }
     summary.write(&opts.out).map_err(out_err)?;
     match failure {
         Some(reason) => Err(RunError::Numerical(format!(
             "{reason}; the last good state (t = {:.6e} s) is in {}",
-            final_fields.time,
+            final_fields.time(),
             opts.out.join("fields.h5").display()
         ))),
         None => Ok(Ended::Complete(Box::new(summary))),

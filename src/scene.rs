@@ -4,6 +4,7 @@
 use crate::case::{Case, CaseError, Geometry, Kind, LoadedCase, StrengthOverride};
 use crate::metrics::{MetricKind, MetricsTracker};
 use crate::run::{BuiltScene, Probe};
+use crate::sim::{fe, Simulation};
 use materials::{Material, Strength};
 use micro::axi::mesh::AxiMesh;
 use micro::axi::solver::{
@@ -67,6 +68,28 @@ pub fn estimate_elements(case: &Case) -> usize {
                 + case.target.as_ref().map_or(0, |t| t.elements)
         }
         Kind::ElasticWave => case.column.as_ref().map_or(0, |c| c.elements),
+        Kind::AgglomerateImpact => {
+            // Particles: solid volume / spacing³; the memory check treats them like elements.
+            let solid = |d: f64, phi: f64, across: usize, dp: f64| {
+                let n = (across as f64).powi(3);
+                (1.0 - phi) * d * d * d / (dp * dp * dp) * n
+            };
+            let a = case.agglomerate.as_ref().map_or(0.0, |a| {
+                solid(
+                    a.diameter.0,
+                    a.porosity,
+                    a.particles_across_primary,
+                    a.primary_mean_diameter.0,
+                ) * 0.52
+            });
+            let b = case.bed.as_ref().map_or(0.0, |b| {
+                let v = 4.0 * b.half_width.0 * b.half_width.0 * b.depth.0;
+                (1.0 - b.porosity) * v / b.primary_mean_diameter.0.powi(3)
+                    * 1.9
+                    * (b.particles_across_primary as f64).powi(3)
+            });
+            (a + b) as usize
+        }
     }
 }
 
@@ -124,11 +147,11 @@ fn symmetry_planes(g: Geometry) -> Vec<SymmetryPlane> {
 }
 
 /// A built model plus the facts the plan reports.
-struct Assembled {
-    model: Box<dyn FeModel>,
-    metrics: MetricKind,
-    plan: BTreeMap<String, String>,
-    sample_every_step: bool,
+pub(crate) struct Assembled {
+    pub model: Box<dyn Simulation>,
+    pub metrics: MetricKind,
+    pub plan: BTreeMap<String, String>,
+    pub sample_every_step: bool,
 }
 
 pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
@@ -140,21 +163,29 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
         (Kind::Taylor, Geometry::Axisymmetric) => taylor_axi(lc)?,
         (Kind::Taylor, g) => taylor_hex(lc, g)?,
         (Kind::PlateImpact, g) | (Kind::ElasticWave, g) => column(lc, g)?,
+        (Kind::AgglomerateImpact, _) => crate::scene_sph::agglomerate_impact(lc)?,
     };
     let mut plan = a.plan;
     let model = a.model;
-    let f0 = model.fields();
+    let f0 = match model.snapshot() {
+        crate::sim::Snapshot::Fe(f) => f,
+        crate::sim::Snapshot::Sph(_) => micro::Fields::default(),
+    };
     let probes = probes(lc, &f0).map_err(|m| bad("probes", m))?;
     let dt = model.stable_dt();
     let steps = (case.end_time.0 / dt).ceil();
-    let elements = model.live_elements();
-    let ns = if f0.kind == Some(CellKind::AxiQuad4) {
-        60.0
-    } else {
-        150.0
+    let elements = model.live();
+    let unit = model.unit();
+    // Planning figures measured by `splat bench` on the 2-core reference machine.
+    let ns = match (unit, f0.kind) {
+        ("particle", _) => 700.0,
+        (_, Some(CellKind::AxiQuad4)) => 60.0,
+        _ => 150.0,
     };
-    plan.insert("elements".into(), elements.to_string());
-    plan.insert("nodes".into(), f0.coords0.len().to_string());
+    if unit == "element" {
+        plan.insert("elements".into(), elements.to_string());
+        plan.insert("nodes".into(), f0.coords0.len().to_string());
+    }
     plan.insert("dt_initial".into(), format!("{dt:.3e} s"));
     plan.insert(
         "steps_estimated".into(),
@@ -163,7 +194,7 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     plan.insert(
         "run_time_estimated".into(),
         format!(
-            "{:.1} s at {ns} ns per element-cycle",
+            "{:.1} s at {ns} ns per {unit}-step",
             steps * elements as f64 * ns * 1e-9
         ),
     );
@@ -186,7 +217,7 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     })
 }
 
-fn plan_base(geometry: &str, why: &str) -> BTreeMap<String, String> {
+pub(crate) fn plan_base(geometry: &str, why: &str) -> BTreeMap<String, String> {
     let mut p = BTreeMap::new();
     p.insert("geometry".into(), geometry.into());
     p.insert("geometry_reason".into(), why.into());
@@ -244,7 +275,7 @@ fn impact_axi(lc: &LoadedCase) -> Result<Assembled, CaseError> {
     plan.insert("elements_substrate".into(), ns.to_string());
     plan.insert("substrate_bounds".into(), bounds_reason(s));
     Ok(Assembled {
-        model: Box::new(model),
+        model: fe(model),
         metrics: MetricKind::Impact {
             particle_body: 0,
             substrate_body: 1,
@@ -380,7 +411,7 @@ fn impact_hex(lc: &LoadedCase, g: Geometry) -> Result<Assembled, CaseError> {
     }
     plan.insert("substrate_bounds".into(), bounds_reason(s));
     Ok(Assembled {
-        model: Box::new(model),
+        model: fe(model),
         metrics: MetricKind::Impact {
             particle_body: 0,
             substrate_body: 1,
@@ -408,7 +439,7 @@ fn taylor_axi(lc: &LoadedCase) -> Result<Assembled, CaseError> {
     let model =
         AxiModel::new(spec).map_err(|e| CaseError::new(lc.file(), "mesh", e.to_string()))?;
     Ok(Assembled {
-        model: Box::new(model),
+        model: fe(model),
         metrics: MetricKind::Taylor { bar_body: 0 },
         plan: plan_base(
             "axisymmetric (4-node quads in r-z)",
@@ -446,7 +477,7 @@ fn taylor_hex(lc: &LoadedCase, g: Geometry) -> Result<Assembled, CaseError> {
     spec.params = params(case);
     let model = HexModel::new(spec).map_err(|e| CaseError::new(lc.file(), "mesh", e))?;
     Ok(Assembled {
-        model: Box::new(model),
+        model: fe(model),
         metrics: MetricKind::Taylor { bar_body: 0 },
         plan: plan_base(
             &format!("3D {g:?} model (hex)"),
@@ -656,7 +687,7 @@ fn column(lc: &LoadedCase, g: Geometry) -> Result<Assembled, CaseError> {
         ),
     );
     Ok(Assembled {
-        model,
+        model: Box::new(model),
         metrics: MetricKind::Wave { gauges, shock },
         plan,
         sample_every_step: true,

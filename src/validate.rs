@@ -250,6 +250,7 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
                 ));
             }
         }
+        Kind::AgglomerateImpact => validate_agglomerate(lc, &c)?,
     }
     let need = crate::scene::estimate_elements(case) as f64 * BYTES_PER_ELEMENT;
     let have = machine_memory_bytes();
@@ -291,4 +292,153 @@ fn temperature(c: &Checker, field: &str, t: f64, melt: Option<f64>) -> Result<()
             format!("{t} K is out of range; allowed: 0 < T < {hi} K (melt)"),
         ))
     }
+}
+
+fn validate_agglomerate(lc: &LoadedCase, c: &Checker) -> Result<(), CaseError> {
+    let case = &lc.case;
+    let file = c.file;
+    if case.geometry != Geometry::Full {
+        return Err(CaseError::new(
+            file,
+            "geometry",
+            "SPH agglomerate cases are full 3D; allowed: \"full\"",
+        ));
+    }
+    let a = case
+        .agglomerate
+        .as_ref()
+        .ok_or_else(|| c.missing("agglomerate", "agglomerate_impact"))?;
+    let m = lc.material(&a.material, "agglomerate.material")?;
+    c.range("agglomerate.diameter", a.diameter.0, 1e-9, 1e-2, "m")?;
+    c.range(
+        "agglomerate.primary_mean_diameter",
+        a.primary_mean_diameter.0,
+        1e-10,
+        0.5 * a.diameter.0,
+        "m (≤ half the agglomerate)",
+    )?;
+    c.range(
+        "agglomerate.primary_sigma_ln",
+        a.primary_sigma_ln,
+        0.0,
+        1.0,
+        "",
+    )?;
+    c.range(
+        "agglomerate.porosity",
+        a.porosity,
+        0.0,
+        0.7,
+        "(0 ≤ porosity ≤ 0.7; random packings stop near 0.64 solid)",
+    )?;
+    c.count(
+        "agglomerate.particles_across_primary",
+        a.particles_across_primary,
+        1,
+        20,
+    )?;
+    c.range("agglomerate.velocity", a.velocity.0, 1.0, 5000.0, "m/s")?;
+    temperature(
+        c,
+        "agglomerate.temperature",
+        a.temperature.0,
+        m.melt_temperature(),
+    )?;
+    if a.gap.0 < 0.0 {
+        return Err(CaseError::new(
+            file,
+            "agglomerate.gap",
+            "the agglomerate overlaps the substrate at t = 0; allowed: gap ≥ 0",
+        ));
+    }
+    match (&case.bed, &case.wall) {
+        (Some(_), Some(_)) => {
+            return Err(CaseError::new(
+                file,
+                "bed",
+                "give either [bed] (disperse) or [wall] (continuous), not both",
+            ))
+        }
+        (None, None) => {
+            return Err(CaseError::new(
+                file,
+                "bed",
+                "missing: an agglomerate_impact case needs a [bed] or a [wall] table",
+            ))
+        }
+        (Some(b), None) => {
+            let bm = lc.material(&b.material, "bed.material")?;
+            temperature(c, "bed.temperature", b.temperature.0, bm.melt_temperature())?;
+            c.positive("bed.half_width", b.half_width.0, "m")?;
+            c.positive("bed.depth", b.depth.0, "m")?;
+            c.range(
+                "bed.primary_mean_diameter",
+                b.primary_mean_diameter.0,
+                1e-10,
+                b.depth.0,
+                "m (≤ the bed depth)",
+            )?;
+            c.range("bed.primary_sigma_ln", b.primary_sigma_ln, 0.0, 1.0, "")?;
+            c.range("bed.porosity", b.porosity, 0.0, 0.7, "(0 ≤ porosity ≤ 0.7)")?;
+            c.count(
+                "bed.particles_across_primary",
+                b.particles_across_primary,
+                1,
+                20,
+            )?;
+        }
+        (None, Some(w)) => {
+            lc.material(&w.material, "wall.material")?;
+        }
+    }
+    let s = &case.sph;
+    if let Some(k) = &s.kernel {
+        if k != "cubic_spline" {
+            return Err(CaseError::new(
+                file,
+                "sph.kernel",
+                format!("unknown kernel '{k}'; allowed: \"cubic_spline\""),
+            ));
+        }
+    }
+    if let Some(d) = &s.density {
+        if d != "continuity" && d != "summation" {
+            return Err(CaseError::new(
+                file,
+                "sph.density",
+                format!("unknown density mode '{d}'; allowed: \"continuity\", \"summation\""),
+            ));
+        }
+    }
+    if let Some(v) = s.h_factor {
+        c.range(
+            "sph.h_factor",
+            v,
+            1.0,
+            3.0,
+            "× particle spacing (below 1 the kernel sees too few neighbours)",
+        )?;
+    }
+    if let Some(v) = s.cfl {
+        c.range("sph.cfl", v, 0.01, 1.0, "")?;
+    }
+    if let Some(v) = s.av_alpha {
+        c.range("sph.av_alpha", v, 0.0, 5.0, "")?;
+    }
+    if let Some(v) = s.av_beta {
+        c.range("sph.av_beta", v, 0.0, 5.0, "")?;
+    }
+    if let Some(v) = s.artificial_stress {
+        c.range("sph.artificial_stress", v, 0.0, 1.0, "")?;
+    }
+    if let Some(v) = s.xsph {
+        c.range("sph.xsph", v, 0.0, 1.0, "")?;
+    }
+    if let Some(v) = s.restitution {
+        c.range("sph.restitution", v, 0.01, 1.0, "")?;
+    }
+    if let Some(v) = s.surface_energy {
+        c.range("sph.surface_energy", v.0, 0.0, 100.0, "J/m²")?;
+    }
+    Ok(())
 }

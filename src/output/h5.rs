@@ -8,7 +8,9 @@
 //!   `displacement`, `velocity` (N×3), `node_contact` (N, u8), `eps_p`,
 //!   `temperature`, `damage`, `pressure`, `von_mises`, `eroded` (E; u8)
 
+use crate::sim::Snapshot;
 use micro::{CellKind, Fields};
+use nano::ParticleFields;
 use std::path::{Path, PathBuf};
 
 pub type H5Result<T> = Result<T, hdf5::Error>;
@@ -60,8 +62,8 @@ fn write_u8(g: &hdf5::Group, name: &str, v: impl Iterator<Item = bool>) -> H5Res
 }
 
 impl FieldWriter {
-    /// Create `dir/fields.h5.partial` and write the mesh.
-    pub fn create(dir: &Path, case: &str, f: &Fields) -> H5Result<Self> {
+    /// Create `dir/fields.h5.partial` and write the mesh (or the particles' fixed data).
+    pub fn create(dir: &Path, case: &str, snap: &Snapshot) -> H5Result<Self> {
         let final_path = dir.join("fields.h5");
         let partial = dir.join("fields.h5.partial");
         let file = hdf5::File::create(&partial)?;
@@ -69,40 +71,18 @@ impl FieldWriter {
         str_attr(&file, "case", case)?;
         str_attr(&file, "units", "SI (m, s, kg, K, Pa)")?;
         str_attr(&file, "status", "running")?;
-        let kind = f.kind.unwrap_or(CellKind::Hex8);
-        let k = if kind == CellKind::Hex8 { 8 } else { 4 };
-        str_attr(
-            &file,
-            "cell_kind",
-            if k == 8 {
-                "hex8"
-            } else {
-                "axisymmetric_quad4 (r, z)"
-            },
-        )?;
-        let mesh = file.create_group("mesh")?;
-        write_vec3(&mesh, "coords0", &f.coords0)?;
-        let cells: Vec<u32> = f.cells.iter().flat_map(|c| c[..k].to_vec()).collect();
-        mesh.new_dataset::<u32>()
-            .shape((f.cells.len(), k))
-            .create("cells")?
-            .write_raw(&cells[..])?;
-        mesh.new_dataset::<u32>()
-            .shape(f.cell_body.len())
-            .create("cell_body")?
-            .write_raw(&f.cell_body[..])?;
-        mesh.new_dataset::<u32>()
-            .shape(f.node_body.len())
-            .create("node_body")?
-            .write_raw(&f.node_body[..])?;
+        let (nodes, cells, k) = match snap {
+            Snapshot::Fe(f) => write_mesh(&file, f)?,
+            Snapshot::Sph(p) => write_particles(&file, p)?,
+        };
         file.create_group("frames")?;
         Ok(FieldWriter {
             file,
             partial,
             final_path,
             frames: Vec::new(),
-            nodes: f.coords0.len(),
-            cells: f.cells.len(),
+            nodes,
+            cells,
             nodes_per_cell: k,
         })
     }
@@ -152,28 +132,18 @@ impl FieldWriter {
         self.file.flush()
     }
 
-    pub fn write_frame(&mut self, f: &Fields) -> H5Result<()> {
+    pub fn write_frame(&mut self, snap: &Snapshot) -> H5Result<()> {
         let name = format!("{:06}", self.frames.len());
         let g = self.file.group("frames")?.create_group(&name)?;
-        f64_attr(&g, "time", f.time)?;
-        g.new_attr::<u64>().create("step")?.write_scalar(&f.step)?;
-        write_vec3(&g, "coords", &f.coords)?;
-        let disp: Vec<[f64; 3]> = f
-            .coords
-            .iter()
-            .zip(&f.coords0)
-            .map(|(x, x0)| [x[0] - x0[0], x[1] - x0[1], x[2] - x0[2]])
-            .collect();
-        write_vec3(&g, "displacement", &disp)?;
-        write_vec3(&g, "velocity", &f.velocity)?;
-        write_u8(&g, "node_contact", f.node_contact.iter().copied())?;
-        write_f64(&g, "eps_p", &f.eps_p)?;
-        write_f64(&g, "temperature", &f.temperature)?;
-        write_f64(&g, "damage", &f.damage)?;
-        write_f64(&g, "pressure", &f.pressure)?;
-        write_f64(&g, "von_mises", &f.von_mises)?;
-        write_u8(&g, "eroded", f.eroded.iter().copied())?;
-        self.frames.push((name, f.time));
+        f64_attr(&g, "time", snap.time())?;
+        g.new_attr::<u64>()
+            .create("step")?
+            .write_scalar(&snap.step())?;
+        match snap {
+            Snapshot::Fe(f) => write_fe_frame(&g, f)?,
+            Snapshot::Sph(p) => write_sph_frame(&g, p)?,
+        }
+        self.frames.push((name, snap.time()));
         Ok(())
     }
 
@@ -195,6 +165,90 @@ impl FieldWriter {
             .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
         Ok(self.final_path)
     }
+}
+
+/// The FE mesh: returns (nodes, cells, nodes per cell).
+fn write_mesh(file: &hdf5::File, f: &Fields) -> H5Result<(usize, usize, usize)> {
+    let kind = f.kind.unwrap_or(CellKind::Hex8);
+    let k = if kind == CellKind::Hex8 { 8 } else { 4 };
+    str_attr(
+        file,
+        "cell_kind",
+        if k == 8 {
+            "hex8"
+        } else {
+            "axisymmetric_quad4 (r, z)"
+        },
+    )?;
+    let mesh = file.create_group("mesh")?;
+    write_vec3(&mesh, "coords0", &f.coords0)?;
+    let cells: Vec<u32> = f.cells.iter().flat_map(|c| c[..k].to_vec()).collect();
+    mesh.new_dataset::<u32>()
+        .shape((f.cells.len(), k))
+        .create("cells")?
+        .write_raw(&cells[..])?;
+    mesh.new_dataset::<u32>()
+        .shape(f.cell_body.len())
+        .create("cell_body")?
+        .write_raw(&f.cell_body[..])?;
+    mesh.new_dataset::<u32>()
+        .shape(f.node_body.len())
+        .create("node_body")?
+        .write_raw(&f.node_body[..])?;
+    Ok((f.coords0.len(), f.cells.len(), k))
+}
+
+/// SPH particles: `/particles/{mass, body, primary, material, radius, coords0}`;
+/// returns (particles, particles, 1) so XDMF shows them as a polyvertex set.
+fn write_particles(file: &hdf5::File, p: &ParticleFields) -> H5Result<(usize, usize, usize)> {
+    str_attr(file, "cell_kind", "sph_particles")?;
+    let g = file.create_group("particles")?;
+    write_f64(&g, "mass", &p.mass)?;
+    write_f64(&g, "radius", &p.radius)?;
+    write_f64(&g, "spacing", &p.spacing)?;
+    write_vec3(&g, "coords0", &p.positions)?;
+    for (name, v) in [
+        ("body", &p.body),
+        ("primary", &p.primary),
+        ("material", &p.material),
+    ] {
+        g.new_dataset::<u32>()
+            .shape(v.len())
+            .create(name)?
+            .write_raw(&v[..])?;
+    }
+    let n = p.positions.len();
+    Ok((n, n, 1))
+}
+
+fn write_fe_frame(g: &hdf5::Group, f: &Fields) -> H5Result<()> {
+    write_vec3(g, "coords", &f.coords)?;
+    let disp: Vec<[f64; 3]> = f
+        .coords
+        .iter()
+        .zip(&f.coords0)
+        .map(|(x, x0)| [x[0] - x0[0], x[1] - x0[1], x[2] - x0[2]])
+        .collect();
+    write_vec3(g, "displacement", &disp)?;
+    write_vec3(g, "velocity", &f.velocity)?;
+    write_u8(g, "node_contact", f.node_contact.iter().copied())?;
+    write_f64(g, "eps_p", &f.eps_p)?;
+    write_f64(g, "temperature", &f.temperature)?;
+    write_f64(g, "damage", &f.damage)?;
+    write_f64(g, "pressure", &f.pressure)?;
+    write_f64(g, "von_mises", &f.von_mises)?;
+    write_u8(g, "eroded", f.eroded.iter().copied())
+}
+
+fn write_sph_frame(g: &hdf5::Group, p: &ParticleFields) -> H5Result<()> {
+    write_vec3(g, "coords", &p.positions)?;
+    write_vec3(g, "velocity", &p.velocity)?;
+    write_f64(g, "density", &p.density)?;
+    write_f64(g, "eps_p", &p.eps_p)?;
+    write_f64(g, "temperature", &p.temperature)?;
+    write_f64(g, "damage", &p.damage)?;
+    write_f64(g, "pressure", &p.pressure)?;
+    write_f64(g, "von_mises", &p.von_mises)
 }
 
 /// Read the named frame datasets back (for tests, replay and comparisons).

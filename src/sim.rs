@@ -1,0 +1,142 @@
+//! One stepping contract for the CLI over both scales: FE models
+//! (`micro::FeModel`) and SPH models (`nano::SphModel`).
+
+use micro::{EnergyAccount, FeModel, Fields, StateBlob};
+use nano::ParticleFields;
+
+/// A snapshot for output and metrics.
+pub enum Snapshot {
+    Fe(Fields),
+    Sph(ParticleFields),
+}
+
+impl Snapshot {
+    pub fn time(&self) -> f64 {
+        match self {
+            Snapshot::Fe(f) => f.time,
+            Snapshot::Sph(p) => p.time,
+        }
+    }
+
+    pub fn step(&self) -> u64 {
+        match self {
+            Snapshot::Fe(f) => f.step,
+            Snapshot::Sph(p) => p.step,
+        }
+    }
+
+    pub fn fe(&self) -> Option<&Fields> {
+        match self {
+            Snapshot::Fe(f) => Some(f),
+            Snapshot::Sph(_) => None,
+        }
+    }
+}
+
+pub trait Simulation: Send {
+    fn time(&self) -> f64;
+    fn steps(&self) -> u64;
+    fn stable_dt(&self) -> f64;
+    /// One step; on error the state stays at the last good step.
+    fn step(&mut self) -> Result<(), String>;
+    /// The energy account. For SPH the `hourglass` slot holds the work of the
+    /// artificial stress, the analogous numerical stabilisation term.
+    fn energy(&self) -> EnergyAccount;
+    /// Live elements or particles.
+    fn live(&self) -> usize;
+    fn snapshot(&self) -> Snapshot;
+    fn save_state(&self) -> Result<StateBlob, String>;
+    fn restore_state(&mut self, s: &StateBlob) -> Result<(), String>;
+    /// "element" or "particle", for cost figures.
+    fn unit(&self) -> &'static str;
+    /// Mean neighbour count (SPH); 0 for FE.
+    fn neighbours_mean(&self) -> f64 {
+        0.0
+    }
+}
+
+/// Wrap an FE model as a [`Simulation`].
+pub fn fe<M: FeModel + 'static>(m: M) -> Box<dyn Simulation> {
+    Box::new(Box::new(m) as Box<dyn FeModel>)
+}
+
+impl Simulation for Box<dyn FeModel> {
+    fn time(&self) -> f64 {
+        self.as_ref().time()
+    }
+    fn steps(&self) -> u64 {
+        self.as_ref().steps()
+    }
+    fn stable_dt(&self) -> f64 {
+        self.as_ref().stable_dt()
+    }
+    fn step(&mut self) -> Result<(), String> {
+        self.as_mut().step().map_err(|e| e.to_string())
+    }
+    fn energy(&self) -> EnergyAccount {
+        self.as_ref().energy()
+    }
+    fn live(&self) -> usize {
+        self.as_ref().live_elements()
+    }
+    fn snapshot(&self) -> Snapshot {
+        Snapshot::Fe(self.as_ref().fields())
+    }
+    fn save_state(&self) -> Result<StateBlob, String> {
+        self.as_ref().save_state()
+    }
+    fn restore_state(&mut self, s: &StateBlob) -> Result<(), String> {
+        self.as_mut().restore_state(s)
+    }
+    fn unit(&self) -> &'static str {
+        "element"
+    }
+}
+
+/// An SPH model as a [`Simulation`].
+pub struct Sph(pub nano::SphModel);
+
+impl Simulation for Sph {
+    fn time(&self) -> f64 {
+        self.0.time()
+    }
+    fn steps(&self) -> u64 {
+        self.0.steps()
+    }
+    fn stable_dt(&self) -> f64 {
+        self.0.stable_dt()
+    }
+    fn step(&mut self) -> Result<(), String> {
+        self.0.step().map_err(|e| e.to_string())
+    }
+    fn energy(&self) -> EnergyAccount {
+        let e = self.0.energy();
+        EnergyAccount {
+            kinetic: e.kinetic,
+            internal: e.internal,
+            hourglass: e.artificial,
+            contact: e.contact,
+            boundary: e.boundary,
+            initial: e.initial,
+            ..Default::default()
+        }
+    }
+    fn live(&self) -> usize {
+        self.0.len()
+    }
+    fn snapshot(&self) -> Snapshot {
+        Snapshot::Sph(self.0.fields())
+    }
+    fn save_state(&self) -> Result<StateBlob, String> {
+        Err("SPH checkpoints are not supported yet".into())
+    }
+    fn restore_state(&mut self, _s: &StateBlob) -> Result<(), String> {
+        Err("SPH checkpoints are not supported yet".into())
+    }
+    fn unit(&self) -> &'static str {
+        "particle"
+    }
+    fn neighbours_mean(&self) -> f64 {
+        self.0.neighbours_mean()
+    }
+}
