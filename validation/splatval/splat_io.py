@@ -1,0 +1,82 @@
+"""Readers for a splat run folder: summary.json, history.csv, fields.h5.
+
+fields.h5 holds either an FE mesh (`/mesh`, `/frames/NNNNNN/{coords, eps_p, ...}`)
+or SPH particles (`/particles/{mass, body, primary, radius}`, `/frames/NNNNNN/...`);
+see src/output/h5.rs for the FE layout.
+"""
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def read_summary(run_dir):
+    with open(Path(run_dir) / "summary.json") as f:
+        return json.load(f)
+
+
+def read_history(run_dir):
+    """history.csv as a dict of column name -> numpy array."""
+    with open(Path(run_dir) / "history.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    cols = {}
+    for k, name in enumerate(header):
+        vals = []
+        for r in body:
+            try:
+                vals.append(float(r[k]))
+            except (ValueError, IndexError):
+                vals.append(np.nan)
+        cols[name.strip()] = np.array(vals)
+    return cols
+
+
+def probe_names(history):
+    return sorted({k.rsplit(".", 1)[0] for k in history if k.endswith(".temperature_k")})
+
+
+def frame_names(h5):
+    return sorted(h5["frames"].keys())
+
+
+def read_frame(path, frame=-1):
+    """One frame of fields.h5 as a dict of numpy arrays (plus `time`, `step`)
+    and the static groups (`mesh` or `particles`)."""
+    import h5py
+
+    with h5py.File(path, "r") as h5:
+        names = frame_names(h5)
+        g = h5["frames"][names[frame]]
+        out = {k: np.array(g[k]) for k in g.keys()}
+        out["time"] = float(g.attrs.get("time", np.nan))
+        out["step"] = int(g.attrs.get("step", -1))
+        for static in ("mesh", "particles"):
+            if static in h5:
+                out[static] = {k: np.array(h5[static][k]) for k in h5[static].keys()}
+        out["attrs"] = {k: _attr(v) for k, v in h5.attrs.items()}
+    return out
+
+
+def _attr(v):
+    if isinstance(v, bytes):
+        return v.decode()
+    return v.decode() if hasattr(v, "decode") else (str(v) if not np.isscalar(v) else v)
+
+
+def sph_cloud(path, frame=-1):
+    """A splat SPH frame as a metrics.Cloud (positions, volume, body, primary,
+    mass, velocity). Volume is mass / density."""
+    from .metrics import Cloud
+
+    fr = read_frame(path, frame)
+    p = fr["particles"]
+    return Cloud(
+        positions=fr["coords"],
+        volume=p["mass"] / fr["density"],
+        body=p["body"].astype(int),
+        primary=p["primary"].astype(int),
+        mass=p["mass"],
+        velocity=fr["velocity"],
+    )
