@@ -417,16 +417,9 @@ fn toml_case_error(file: &str, text: &str, e: &toml::de::Error) -> CaseError {
         }
         None => file.to_string(),
     };
-    // The toml message names the key ("unknown field `x`, expected one of …").
     let field = e
         .span()
-        .map(|s| {
-            text[s.start..s.end.min(text.len())]
-                .trim()
-                .trim_matches('"')
-                .to_string()
-        })
-        .filter(|s| s.len() < 60 && !s.contains('\n'))
+        .map(|sp| field_at(text, sp.start))
         .unwrap_or_default();
     CaseError::new(location, field, e.message().trim().to_string())
 }
@@ -448,6 +441,33 @@ fn builtin_library() -> Result<MaterialLibrary, CaseError> {
             .map_err(|e| CaseError::new(e.file.clone(), e.field.clone(), e.message.clone()))?;
     }
     Ok(lib)
+}
+
+/// The dotted key path (`table.key`) of the line holding byte `offset`.
+fn field_at(text: &str, offset: usize) -> String {
+    let before = &text[..offset.min(text.len())];
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("");
+    let key = match line.split_once('=') {
+        Some((k, _)) if !line.trim_start().starts_with('[') => {
+            k.trim().trim_matches('"').to_string()
+        }
+        _ => {
+            return line
+                .trim()
+                .trim_matches(|c| c == '[' || c == ']')
+                .to_string()
+        }
+    };
+    let table = before[..line_start]
+        .lines()
+        .rev()
+        .find(|l| l.trim_start().starts_with('['))
+        .map(|l| l.trim().trim_matches(|c| c == '[' || c == ']').to_string());
+    match table {
+        Some(t) if !t.is_empty() => format!("{t}.{key}"),
+        _ => key,
+    }
 }
 
 /// Load a case file, apply overrides, resolve and validate materials and ranges.

@@ -6,6 +6,20 @@ use crate::case::{CaseError, Geometry, Kind, LoadedCase};
 /// resolutions that cannot fit before any allocation happens.
 pub const BYTES_PER_ELEMENT: f64 = 1024.0;
 
+/// Short, readable numbers in messages: 2e-5 rather than 0.000019999999999999998.
+pub fn num(v: f64) -> String {
+    if v != 0.0 && (v.abs() < 1e-3 || v.abs() >= 1e6) {
+        let s = format!("{v:.4e}");
+        // Trim trailing zeros of the mantissa: 2.0000e-5 → 2e-5.
+        match s.split_once('e') {
+            Some((m, e)) => format!("{}e{e}", m.trim_end_matches('0').trim_end_matches('.')),
+            None => s,
+        }
+    } else {
+        format!("{}", (v * 1e6).round() / 1e6)
+    }
+}
+
 struct Checker<'a> {
     file: &'a str,
 }
@@ -18,7 +32,12 @@ impl Checker<'_> {
             Err(CaseError::new(
                 self.file,
                 field,
-                format!("{v} is out of range; allowed: {lo} ≤ value ≤ {hi} {unit}"),
+                format!(
+                    "{} is out of range; allowed: {} ≤ value ≤ {} {unit}",
+                    num(v),
+                    num(lo),
+                    num(hi)
+                ),
             ))
         }
     }
@@ -30,7 +49,7 @@ impl Checker<'_> {
             Err(CaseError::new(
                 self.file,
                 field,
-                format!("{v} is out of range; allowed: > 0 {unit}"),
+                format!("{} is out of range; allowed: > 0 {unit}", num(v)),
             ))
         }
     }
