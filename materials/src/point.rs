@@ -110,9 +110,16 @@ pub fn update_point(mat: &Material, st: &mut PointState, inp: &PointInput) -> Po
     let w_dev = inp.dt * ddot(&s_mid, &d_dev) * v_ratio_mid;
     let dv = rho0 / inp.rho_new - rho0 / inp.rho_old;
     let (f1, g1) = mat.eos.coefficients(inp.rho_new);
-    let e1 = (st.e_int + w_dev - (0.5 * st.p + 0.5 * f1 + inp.q) * dv) / (1.0 + 0.5 * g1 * dv);
+    let mut e1 = (st.e_int + w_dev - (0.5 * st.p + 0.5 * f1 + inp.q) * dv) / (1.0 + 0.5 * g1 * dv);
+    let mut p1 = f1 + g1 * e1;
+    if p1 < mat.pressure_cutoff {
+        // Spalled: the stress that acts (and does work) is the cutoff, so the
+        // energy update must use it too, or expansion creates energy.
+        p1 = mat.pressure_cutoff;
+        e1 = st.e_int + w_dev - (0.5 * st.p + 0.5 * p1 + inp.q) * dv;
+    }
     st.e_int = e1;
-    st.p = (f1 + g1 * e1).max(mat.pressure_cutoff);
+    st.p = p1;
     st.s = s_new;
 
     st.eps_p += d_eps_p;
@@ -197,6 +204,47 @@ mod tests {
                 st.temp
             );
         }
+    }
+
+    /// Spall: past the cutoff, the energy change equals the work of the
+    /// clipped pressure (expansion must not create energy).
+    #[test]
+    fn spalled_expansion_books_the_work_of_the_cutoff_pressure() {
+        let lib = lib();
+        let mat = lib
+            .get("paper.fe")
+            .unwrap()
+            .clone()
+            .with_strength(Strength::Hydrodynamic);
+        let mut st = PointState::new(300.0);
+        let (dt, rate) = (1e-9, 1e6);
+        let mut rho = mat.density;
+        let mut work = 0.0;
+        for _ in 0..100 {
+            let rho_new = rho / (1.0 + rate * dt);
+            let p_old = st.p;
+            update_point(
+                &mat,
+                &mut st,
+                &PointInput {
+                    d: [rate / 3.0, rate / 3.0, rate / 3.0, 0.0, 0.0, 0.0],
+                    spin: [0.0; 3],
+                    dt,
+                    rho_old: rho,
+                    rho_new,
+                    q: 0.0,
+                },
+            );
+            work -= 0.5 * (p_old + st.p) * (mat.density / rho_new - mat.density / rho);
+            rho = rho_new;
+        }
+        let err = (st.e_int - work).abs() / work.abs();
+        println!(
+            "spall: p = {:.3e} (cutoff {:.3e}), E = {:.4e} vs work {:.4e} J/m3, rel err {err:.1e} (tol 1e-9)",
+            st.p, mat.pressure_cutoff, st.e_int, work
+        );
+        assert_eq!(st.p, mat.pressure_cutoff);
+        assert!(err < 1e-9);
     }
 
     /// Energy: a closed elastic cycle returns to zero internal energy.
