@@ -117,7 +117,6 @@ struct ElemState {
 /// What the element pass produces for one element.
 #[derive(Debug, Clone, Copy, Default)]
 struct ElemOut {
-    f: [[f64; 2]; 4],
     dt: f64,
     hg_power: f64,
     flag: u8,
@@ -179,6 +178,8 @@ pub struct AxiModel {
     st: Vec<ElemState>,
     st_new: Vec<ElemState>,
     eout: Vec<ElemOut>,
+    /// Element nodal forces (stress + hourglass), per radian, at x^{n+1}.
+    eforce: Vec<[[f64; 2]; 4]>,
     emass: Vec<f64>,
     /// Each element's contribution to its nodes' lumped masses.
     node_mass_share: Vec<[f64; 4]>,
@@ -203,6 +204,8 @@ pub struct AxiModel {
     /// Per radian.
     account: EnergyAccount,
     eroded_mass: f64,
+    /// Wall time spent in (external forces, node pass, element pass, gather), s.
+    phase_time: [f64; 4],
 }
 
 impl AxiModel {
@@ -411,6 +414,7 @@ impl AxiModel {
             st_new: st.clone(),
             st,
             eout: vec![ElemOut::default(); ne],
+            eforce: vec![[[0.0; 2]; 4]; ne],
             emass,
             node_mass_share,
             vol0,
@@ -432,6 +436,7 @@ impl AxiModel {
             dt0: dt_next,
             account,
             eroded_mass: 0.0,
+            phase_time: [0.0; 4],
             elems,
             elem_body,
             bodies,
@@ -461,6 +466,12 @@ impl AxiModel {
     /// Mass removed with eroded elements, kg (full revolution).
     pub fn eroded_mass(&self) -> f64 {
         TWO_PI * self.eroded_mass
+    }
+
+    /// Accumulated wall time of the step phases: external forces (contact,
+    /// boundaries), node pass, element pass, force gather; seconds.
+    pub fn phase_times(&self) -> [f64; 4] {
+        self.phase_time
     }
 
     /// Current node positions (r, z).
@@ -659,9 +670,10 @@ impl AxiModel {
         self.st_new
             .par_chunks_mut(CHUNK_E)
             .zip(self.eout.par_chunks_mut(CHUNK_E))
+            .zip(self.eforce.par_chunks_mut(CHUNK_E))
             .zip(self.epart.par_iter_mut())
             .enumerate()
-            .for_each(|(c, ((stn, out), part))| {
+            .for_each(|(c, (((stn, out), fout), part))| {
                 let base = c * CHUNK_E;
                 let mut acc = ElemPartial::default();
                 for k in 0..stn.len() {
@@ -672,6 +684,7 @@ impl AxiModel {
                             dt: f64::INFINITY,
                             ..Default::default()
                         };
+                        fout[k] = [[0.0; 2]; 4];
                         continue;
                     }
                     let q = elems[e];
@@ -682,7 +695,8 @@ impl AxiModel {
                         [0.5 * (xo[a][0] + xe[a][0]), 0.5 * (xo[a][1] + xe[a][1])]
                     });
                     let mat = &bodies[elem_body[e] as usize].material;
-                    let (o, s) = element_update(mat, p, &st[e], emass[e], &xm, &xe, &ve, dt);
+                    let (o, s) =
+                        element_update(mat, p, &st[e], emass[e], &xm, &xe, &ve, dt, &mut fout[k]);
                     stn[k] = s;
                     out[k] = o;
                     if o.flag != 0 && acc.first_flag == usize::MAX {
@@ -700,7 +714,7 @@ impl AxiModel {
     }
 
     fn gather(&mut self) {
-        let (start, entry, eout) = (&self.csr_start, &self.csr_entry, &self.eout);
+        let (start, entry, eforce) = (&self.csr_start, &self.csr_entry, &self.eforce);
         self.f_int
             .par_chunks_mut(CHUNK_N)
             .enumerate()
@@ -710,7 +724,7 @@ impl AxiModel {
                     let i = base + k;
                     let mut s = [0.0; 2];
                     for &en in &entry[start[i] as usize..start[i + 1] as usize] {
-                        let fe = eout[(en >> 2) as usize].f[(en & 3) as usize];
+                        let fe = eforce[(en >> 2) as usize][(en & 3) as usize];
                         s[0] += fe[0];
                         s[1] += fe[1];
                     }
@@ -740,6 +754,7 @@ impl AxiModel {
             dt: f64::INFINITY,
             ..Default::default()
         };
+        self.eforce[e] = [[0.0; 2]; 4];
         self.surfaces_dirty = true;
         ke
     }
@@ -758,6 +773,7 @@ fn element_update(
     xe: &[[f64; 2]; 4],
     ve: &[[f64; 2]; 4],
     dt: f64,
+    force: &mut [[f64; 2]; 4],
 ) -> (ElemOut, ElemState) {
     let gm = geometry(xm);
     let gn = geometry(xe);
@@ -769,6 +785,7 @@ fn element_update(
             FLAG_NONFINITE
         };
         out.dt = f64::INFINITY;
+        *force = [[0.0; 2]; 4];
         return (
             out,
             ElemState {
@@ -820,7 +837,7 @@ fn element_update(
         char_length(xe, gn.area),
         vol_rate,
     );
-    out.f = f;
+    *force = f;
     let finite = pt.p.is_finite()
         && pt.e_int.is_finite()
         && pt.s.iter().all(|v| v.is_finite())
@@ -830,7 +847,7 @@ fn element_update(
         out.flag = FLAG_NONFINITE;
         out.dt = f64::INFINITY;
         out.hg_power = 0.0;
-        out.f = [[0.0; 2]; 4];
+        *force = [[0.0; 2]; 4];
     } else if outcome.failed && p.erosion {
         out.flag = FLAG_FAILED;
     }
@@ -854,8 +871,11 @@ impl FeModel for AxiModel {
         let dt = self.dt_next;
         let dt_avg = 0.5 * (self.dt_prev + dt);
         let t_new = self.time + dt;
+        let clock = std::time::Instant::now();
         self.external_forces();
+        let t1 = clock.elapsed().as_secs_f64();
         self.node_pass(dt, dt_avg);
+        let t2 = clock.elapsed().as_secs_f64();
         if let Some(n) = self.npart.iter().find_map(|p| p.first_bad) {
             return Err(StepError::NonFiniteNode {
                 node: n,
@@ -898,7 +918,9 @@ impl FeModel for AxiModel {
         let w_contact = w_contact_and_damp - w_damp;
         self.scratch.touched = touched;
 
+        let t3 = clock.elapsed().as_secs_f64();
         self.element_pass(dt);
+        let t4 = clock.elapsed().as_secs_f64();
         let mut dt_min = f64::INFINITY;
         let mut dt_arg = 0;
         let mut hg_power = 0.0;
@@ -986,7 +1008,13 @@ impl FeModel for AxiModel {
                 .map(|e| self.st_new[e].pt.e_int * self.vol0[e])
                 .sum();
         }
+        let t5 = clock.elapsed().as_secs_f64();
         self.gather();
+        let t6 = clock.elapsed().as_secs_f64();
+        self.phase_time[0] += t1 + (t3 - t2);
+        self.phase_time[1] += t2 - t1;
+        self.phase_time[2] += t4 - t3;
+        self.phase_time[3] += t6 - t5;
         std::mem::swap(&mut self.x, &mut self.x_new);
         std::mem::swap(&mut self.v, &mut self.v_new);
         std::mem::swap(&mut self.st, &mut self.st_new);
