@@ -109,3 +109,43 @@ fn unstable_step_reports_element_and_time() {
         .all(|p| p[0].is_finite() && p[1].is_finite()));
     assert!(m.fields().pressure.iter().all(|p| p.is_finite()));
 }
+
+#[test]
+fn checkpoint_restart_is_bitwise() {
+    let lib = lib();
+    let mut scene = SphereImpact::new(
+        lib.get("paper.fe").unwrap().clone(),
+        lib.get("paper.al2024").unwrap().clone(),
+        20e-6,
+        700.0,
+    );
+    scene.elems_per_radius = 8;
+    let mut a = AxiModel::new(scene.spec()).unwrap();
+    for _ in 0..600 {
+        a.step().unwrap();
+    }
+    let blob = a.save_state().unwrap();
+    let mut b = AxiModel::new(scene.spec()).unwrap();
+    b.restore_state(&blob).unwrap();
+    for _ in 0..300 {
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    let (fa, fb) = (a.fields(), b.fields());
+    let bits = |v: &[[f64; 3]]| {
+        v.iter()
+            .flat_map(|p| p.map(f64::to_bits))
+            .collect::<Vec<_>>()
+    };
+    let same = bits(&fa.coords) == bits(&fb.coords)
+        && bits(&fa.velocity) == bits(&fb.velocity)
+        && fa
+            .temperature
+            .iter()
+            .map(|x| x.to_bits())
+            .eq(fb.temperature.iter().map(|x| x.to_bits()))
+        && a.energy() == b.energy()
+        && a.steps() == b.steps();
+    println!("checkpoint at step 600, 300 more steps: restarted run bitwise identical = {same} ({} eroded)", fa.eroded.iter().filter(|&&e| e).count());
+    assert!(same);
+}

@@ -15,7 +15,7 @@ use super::element::{
     hourglass_velocity, mass_weights, rates, stress_forces,
 };
 use super::mesh::{boundary_edges, AxiMesh};
-use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StepError};
+use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
 use materials::{update_point, Material, PointInput, PointState, Strength};
 use rayon::prelude::*;
 
@@ -121,6 +121,9 @@ struct ElemOut {
     hg_power: f64,
     flag: u8,
 }
+
+/// Floats per element in a checkpoint: deviator (6), p, εp, ε̇p, T, D, E, σy, V, c.
+const ELEM_STATE_LEN: usize = 15;
 
 const FLAG_INVERTED: u8 = 1;
 const FLAG_NONFINITE: u8 = 2;
@@ -1077,6 +1080,115 @@ impl FeModel for AxiModel {
             f.volume.push(TWO_PI * s.vol);
         }
         f
+    }
+
+    fn save_state(&self) -> Result<StateBlob, String> {
+        let mut b = StateBlob::default();
+        let flat = |v: &[[f64; 2]]| v.iter().flatten().copied().collect::<Vec<f64>>();
+        b.put_f64("axi.x", flat(&self.x));
+        b.put_f64("axi.v", flat(&self.v));
+        b.put_f64("axi.f_int", flat(&self.f_int));
+        b.put_f64("axi.mass", self.mass.clone());
+        let mut el = Vec::with_capacity(ELEM_STATE_LEN * self.st.len());
+        for s in &self.st {
+            let p = &s.pt;
+            el.extend_from_slice(&p.s);
+            el.extend_from_slice(&[
+                p.p,
+                p.eps_p,
+                p.eps_dot_p,
+                p.temp,
+                p.damage,
+                p.e_int,
+                p.yield_stress,
+                s.vol,
+                s.c,
+            ]);
+        }
+        b.put_f64("axi.elements", el);
+        let a = &self.account;
+        b.put_f64(
+            "axi.scalars",
+            vec![
+                self.time,
+                self.dt_prev,
+                self.dt_next,
+                self.dt0,
+                self.eroded_mass,
+                a.kinetic,
+                a.internal,
+                a.hourglass,
+                a.contact,
+                a.eroded,
+                a.boundary,
+                a.external_work,
+                a.initial,
+            ],
+        );
+        b.put_u64("axi.steps", vec![self.steps]);
+        b.put_u64(
+            "axi.eroded",
+            self.eroded.iter().map(|&e| e as u64).collect(),
+        );
+        Ok(b)
+    }
+
+    fn restore_state(&mut self, b: &StateBlob) -> Result<(), String> {
+        let (nn, ne) = (self.x.len(), self.elems.len());
+        let pairs = |v: &[f64]| v.chunks_exact(2).map(|c| [c[0], c[1]]).collect::<Vec<_>>();
+        let x = pairs(b.f64("axi.x", 2 * nn)?);
+        let v = pairs(b.f64("axi.v", 2 * nn)?);
+        let f_int = pairs(b.f64("axi.f_int", 2 * nn)?);
+        let mass = b.f64("axi.mass", nn)?.to_vec();
+        let el = b.f64("axi.elements", ELEM_STATE_LEN * ne)?;
+        let sc = b.f64("axi.scalars", 13)?;
+        let steps = b.u64("axi.steps", 1)?[0];
+        let eroded: Vec<bool> = b.u64("axi.eroded", ne)?.iter().map(|&e| e != 0).collect();
+        for (s, c) in self.st.iter_mut().zip(el.chunks_exact(ELEM_STATE_LEN)) {
+            s.pt.s.copy_from_slice(&c[0..6]);
+            s.pt.p = c[6];
+            s.pt.eps_p = c[7];
+            s.pt.eps_dot_p = c[8];
+            s.pt.temp = c[9];
+            s.pt.damage = c[10];
+            s.pt.e_int = c[11];
+            s.pt.yield_stress = c[12];
+            s.vol = c[13];
+            s.c = c[14];
+        }
+        self.x = x;
+        self.v = v;
+        self.f_int = f_int;
+        self.mass = mass;
+        self.eroded = eroded;
+        self.time = sc[0];
+        self.dt_prev = sc[1];
+        self.dt_next = sc[2];
+        self.dt0 = sc[3];
+        self.eroded_mass = sc[4];
+        self.account = EnergyAccount {
+            kinetic: sc[5],
+            internal: sc[6],
+            hourglass: sc[7],
+            contact: sc[8],
+            eroded: sc[9],
+            boundary: sc[10],
+            external_work: sc[11],
+            initial: sc[12],
+        };
+        self.steps = steps;
+        for (e, f) in self.eforce.iter_mut().enumerate() {
+            if self.eroded[e] {
+                *f = [[0.0; 2]; 4];
+            }
+        }
+        for f in &mut self.f_ext {
+            *f = [0.0; 2];
+        }
+        self.scratch.touched.clear();
+        self.node_contact.iter_mut().for_each(|c| *c = false);
+        self.surfaces_dirty = true;
+        Ok(())
     }
 
     fn live_elements(&self) -> usize {
