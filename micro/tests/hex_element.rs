@@ -158,7 +158,8 @@ fn rigid_rotation_is_objective() {
             let v: [[f64; 3]; 8] =
                 std::array::from_fn(|i| std::array::from_fn(|c| (xb[i][c] - xa[i][c]) / dt));
             let mut f = [[0.0; 3]; 8];
-            st = update_element(&mat, &prm, vol0, &st, &xb, &v, dt, &mut f);
+            let prev = st;
+            update_element(&mat, &prm, vol0, &prev, &mut st, &xb, &v, dt, &mut f);
             if s0 == [0.0; 6] {
                 fmax = fmax.max(f.iter().flatten().fold(0.0_f64, |a, b| a.max(b.abs())));
             }

@@ -8,6 +8,7 @@ use crate::hex::mesh::{HEX_CORNERS, HEX_FACES};
 
 /// FB node permutations: row I lists the nodes that play the roles of
 /// 1..8 when evaluating the volume derivative of node I.
+#[cfg_attr(not(test), allow(dead_code))]
 const PERM: [[usize; 8]; 8] = [
     [0, 1, 2, 3, 4, 5, 6, 7],
     [1, 2, 3, 0, 5, 6, 7, 4],
@@ -20,7 +21,7 @@ const PERM: [[usize; 8]; 8] = [
 ];
 
 /// ∂V/∂(first coordinate) of node `p[0]` from the other two coordinates.
-#[inline(always)]
+#[cfg(test)]
 fn fb_term(y: &[f64; 8], z: &[f64; 8], p: &[usize; 8]) -> f64 {
     let (y2, y3, y4, y5, y6, y8) = (y[p[1]], y[p[2]], y[p[3]], y[p[4]], y[p[5]], y[p[7]]);
     let (z2, z3, z4, z5, z6, z8) = (z[p[1]], z[p[2]], z[p[3]], z[p[4]], z[p[5]], z[p[7]]);
@@ -34,21 +35,178 @@ fn fb_term(y: &[f64; 8], z: &[f64; 8], p: &[usize; 8]) -> f64 {
 }
 
 /// FB uniform-gradient matrix `B[I][a] = ∂V/∂x_aI` and the exact volume of
-/// the trilinear hexahedron, `V = Σ_I x_I B[I][0]`.
+/// the trilinear hexahedron, `V = Σ_I x_I B[I][0]`. Written out per node
+/// (generated from the FB node permutations in [`PERM`]) so that the hot
+/// loop has no indexed gathers.
 #[inline]
-pub fn b_matrix(x: &[[f64; 3]; 8]) -> ([[f64; 3]; 8], f64) {
-    let xs: [f64; 8] = std::array::from_fn(|i| x[i][0]);
-    let ys: [f64; 8] = std::array::from_fn(|i| x[i][1]);
-    let zs: [f64; 8] = std::array::from_fn(|i| x[i][2]);
-    let mut b = [[0.0; 3]; 8];
-    for (i, p) in PERM.iter().enumerate() {
-        b[i] = [
-            fb_term(&ys, &zs, p),
-            fb_term(&zs, &xs, p),
-            fb_term(&xs, &ys, p),
-        ];
-    }
-    let vol = (0..8).map(|i| xs[i] * b[i][0]).sum();
+pub fn b_matrix(p: &[[f64; 3]; 8]) -> ([[f64; 3]; 8], f64) {
+    const K: f64 = 1.0 / 12.0;
+    let x: [f64; 8] = std::array::from_fn(|i| p[i][0]);
+    let y: [f64; 8] = std::array::from_fn(|i| p[i][1]);
+    let z: [f64; 8] = std::array::from_fn(|i| p[i][2]);
+    let b = [
+        [
+            K * (y[1] * ((z[5] - z[2]) - (z[3] - z[4]))
+                + y[2] * (z[1] - z[3])
+                + y[3] * ((z[2] - z[7]) - (z[4] - z[1]))
+                + y[4] * ((z[7] - z[5]) - (z[1] - z[3]))
+                + y[5] * (z[4] - z[1])
+                + y[7] * (z[3] - z[4])),
+            K * (z[1] * ((x[5] - x[2]) - (x[3] - x[4]))
+                + z[2] * (x[1] - x[3])
+                + z[3] * ((x[2] - x[7]) - (x[4] - x[1]))
+                + z[4] * ((x[7] - x[5]) - (x[1] - x[3]))
+                + z[5] * (x[4] - x[1])
+                + z[7] * (x[3] - x[4])),
+            K * (x[1] * ((y[5] - y[2]) - (y[3] - y[4]))
+                + x[2] * (y[1] - y[3])
+                + x[3] * ((y[2] - y[7]) - (y[4] - y[1]))
+                + x[4] * ((y[7] - y[5]) - (y[1] - y[3]))
+                + x[5] * (y[4] - y[1])
+                + x[7] * (y[3] - y[4])),
+        ],
+        [
+            K * (y[2] * ((z[6] - z[3]) - (z[0] - z[5]))
+                + y[3] * (z[2] - z[0])
+                + y[0] * ((z[3] - z[4]) - (z[5] - z[2]))
+                + y[5] * ((z[4] - z[6]) - (z[2] - z[0]))
+                + y[6] * (z[5] - z[2])
+                + y[4] * (z[0] - z[5])),
+            K * (z[2] * ((x[6] - x[3]) - (x[0] - x[5]))
+                + z[3] * (x[2] - x[0])
+                + z[0] * ((x[3] - x[4]) - (x[5] - x[2]))
+                + z[5] * ((x[4] - x[6]) - (x[2] - x[0]))
+                + z[6] * (x[5] - x[2])
+                + z[4] * (x[0] - x[5])),
+            K * (x[2] * ((y[6] - y[3]) - (y[0] - y[5]))
+                + x[3] * (y[2] - y[0])
+                + x[0] * ((y[3] - y[4]) - (y[5] - y[2]))
+                + x[5] * ((y[4] - y[6]) - (y[2] - y[0]))
+                + x[6] * (y[5] - y[2])
+                + x[4] * (y[0] - y[5])),
+        ],
+        [
+            K * (y[3] * ((z[7] - z[0]) - (z[1] - z[6]))
+                + y[0] * (z[3] - z[1])
+                + y[1] * ((z[0] - z[5]) - (z[6] - z[3]))
+                + y[6] * ((z[5] - z[7]) - (z[3] - z[1]))
+                + y[7] * (z[6] - z[3])
+                + y[5] * (z[1] - z[6])),
+            K * (z[3] * ((x[7] - x[0]) - (x[1] - x[6]))
+                + z[0] * (x[3] - x[1])
+                + z[1] * ((x[0] - x[5]) - (x[6] - x[3]))
+                + z[6] * ((x[5] - x[7]) - (x[3] - x[1]))
+                + z[7] * (x[6] - x[3])
+                + z[5] * (x[1] - x[6])),
+            K * (x[3] * ((y[7] - y[0]) - (y[1] - y[6]))
+                + x[0] * (y[3] - y[1])
+                + x[1] * ((y[0] - y[5]) - (y[6] - y[3]))
+                + x[6] * ((y[5] - y[7]) - (y[3] - y[1]))
+                + x[7] * (y[6] - y[3])
+                + x[5] * (y[1] - y[6])),
+        ],
+        [
+            K * (y[0] * ((z[4] - z[1]) - (z[2] - z[7]))
+                + y[1] * (z[0] - z[2])
+                + y[2] * ((z[1] - z[6]) - (z[7] - z[0]))
+                + y[7] * ((z[6] - z[4]) - (z[0] - z[2]))
+                + y[4] * (z[7] - z[0])
+                + y[6] * (z[2] - z[7])),
+            K * (z[0] * ((x[4] - x[1]) - (x[2] - x[7]))
+                + z[1] * (x[0] - x[2])
+                + z[2] * ((x[1] - x[6]) - (x[7] - x[0]))
+                + z[7] * ((x[6] - x[4]) - (x[0] - x[2]))
+                + z[4] * (x[7] - x[0])
+                + z[6] * (x[2] - x[7])),
+            K * (x[0] * ((y[4] - y[1]) - (y[2] - y[7]))
+                + x[1] * (y[0] - y[2])
+                + x[2] * ((y[1] - y[6]) - (y[7] - y[0]))
+                + x[7] * ((y[6] - y[4]) - (y[0] - y[2]))
+                + x[4] * (y[7] - y[0])
+                + x[6] * (y[2] - y[7])),
+        ],
+        [
+            K * (y[7] * ((z[3] - z[6]) - (z[5] - z[0]))
+                + y[6] * (z[7] - z[5])
+                + y[5] * ((z[6] - z[1]) - (z[0] - z[7]))
+                + y[0] * ((z[1] - z[3]) - (z[7] - z[5]))
+                + y[3] * (z[0] - z[7])
+                + y[1] * (z[5] - z[0])),
+            K * (z[7] * ((x[3] - x[6]) - (x[5] - x[0]))
+                + z[6] * (x[7] - x[5])
+                + z[5] * ((x[6] - x[1]) - (x[0] - x[7]))
+                + z[0] * ((x[1] - x[3]) - (x[7] - x[5]))
+                + z[3] * (x[0] - x[7])
+                + z[1] * (x[5] - x[0])),
+            K * (x[7] * ((y[3] - y[6]) - (y[5] - y[0]))
+                + x[6] * (y[7] - y[5])
+                + x[5] * ((y[6] - y[1]) - (y[0] - y[7]))
+                + x[0] * ((y[1] - y[3]) - (y[7] - y[5]))
+                + x[3] * (y[0] - y[7])
+                + x[1] * (y[5] - y[0])),
+        ],
+        [
+            K * (y[4] * ((z[0] - z[7]) - (z[6] - z[1]))
+                + y[7] * (z[4] - z[6])
+                + y[6] * ((z[7] - z[2]) - (z[1] - z[4]))
+                + y[1] * ((z[2] - z[0]) - (z[4] - z[6]))
+                + y[0] * (z[1] - z[4])
+                + y[2] * (z[6] - z[1])),
+            K * (z[4] * ((x[0] - x[7]) - (x[6] - x[1]))
+                + z[7] * (x[4] - x[6])
+                + z[6] * ((x[7] - x[2]) - (x[1] - x[4]))
+                + z[1] * ((x[2] - x[0]) - (x[4] - x[6]))
+                + z[0] * (x[1] - x[4])
+                + z[2] * (x[6] - x[1])),
+            K * (x[4] * ((y[0] - y[7]) - (y[6] - y[1]))
+                + x[7] * (y[4] - y[6])
+                + x[6] * ((y[7] - y[2]) - (y[1] - y[4]))
+                + x[1] * ((y[2] - y[0]) - (y[4] - y[6]))
+                + x[0] * (y[1] - y[4])
+                + x[2] * (y[6] - y[1])),
+        ],
+        [
+            K * (y[5] * ((z[1] - z[4]) - (z[7] - z[2]))
+                + y[4] * (z[5] - z[7])
+                + y[7] * ((z[4] - z[3]) - (z[2] - z[5]))
+                + y[2] * ((z[3] - z[1]) - (z[5] - z[7]))
+                + y[1] * (z[2] - z[5])
+                + y[3] * (z[7] - z[2])),
+            K * (z[5] * ((x[1] - x[4]) - (x[7] - x[2]))
+                + z[4] * (x[5] - x[7])
+                + z[7] * ((x[4] - x[3]) - (x[2] - x[5]))
+                + z[2] * ((x[3] - x[1]) - (x[5] - x[7]))
+                + z[1] * (x[2] - x[5])
+                + z[3] * (x[7] - x[2])),
+            K * (x[5] * ((y[1] - y[4]) - (y[7] - y[2]))
+                + x[4] * (y[5] - y[7])
+                + x[7] * ((y[4] - y[3]) - (y[2] - y[5]))
+                + x[2] * ((y[3] - y[1]) - (y[5] - y[7]))
+                + x[1] * (y[2] - y[5])
+                + x[3] * (y[7] - y[2])),
+        ],
+        [
+            K * (y[6] * ((z[2] - z[5]) - (z[4] - z[3]))
+                + y[5] * (z[6] - z[4])
+                + y[4] * ((z[5] - z[0]) - (z[3] - z[6]))
+                + y[3] * ((z[0] - z[2]) - (z[6] - z[4]))
+                + y[2] * (z[3] - z[6])
+                + y[0] * (z[4] - z[3])),
+            K * (z[6] * ((x[2] - x[5]) - (x[4] - x[3]))
+                + z[5] * (x[6] - x[4])
+                + z[4] * ((x[5] - x[0]) - (x[3] - x[6]))
+                + z[3] * ((x[0] - x[2]) - (x[6] - x[4]))
+                + z[2] * (x[3] - x[6])
+                + z[0] * (x[4] - x[3])),
+            K * (x[6] * ((y[2] - y[5]) - (y[4] - y[3]))
+                + x[5] * (y[6] - y[4])
+                + x[4] * ((y[5] - y[0]) - (y[3] - y[6]))
+                + x[3] * ((y[0] - y[2]) - (y[6] - y[4]))
+                + x[2] * (y[3] - y[6])
+                + x[0] * (y[4] - y[3])),
+        ],
+    ];
+    let vol = (0..8).map(|i| x[i] * b[i][0]).sum();
     (b, vol)
 }
 
@@ -131,10 +289,22 @@ pub fn velocity_gradient(v: &[[f64; 3]; 8], b: &[[f64; 3]; 8], vol: f64) -> [[f6
     l.map(|row| row.map(|x| x * inv))
 }
 
+/// `(v^(1/3), v^(2/3))` for positive finite `v`: a bit-level guess of
+/// v^(−1/3) and four division-free Newton steps (a libm `cbrt`, or Newton on
+/// the cube root itself, costs a chain of divisions in the hot loop).
+#[inline]
+pub fn cbrt_and_square(v: f64) -> (f64, f64) {
+    let mut r = f64::from_bits(0x553e_eeee_eeee_f000 - v.to_bits() / 3);
+    for _ in 0..4 {
+        r *= (4.0 - v * r * r * r) * (1.0 / 3.0);
+    }
+    (v * r * r, v * r)
+}
+
 /// Largest face area (diagonal cross product; exact for planar faces).
 #[inline]
 pub fn max_face_area(x: &[[f64; 3]; 8]) -> f64 {
-    let mut amax = 0.0_f64;
+    let mut a2max = 0.0_f64;
     for f in &HEX_FACES {
         let d1 = [0, 1, 2].map(|c| x[f[2]][c] - x[f[0]][c]);
         let d2 = [0, 1, 2].map(|c| x[f[3]][c] - x[f[1]][c]);
@@ -143,9 +313,9 @@ pub fn max_face_area(x: &[[f64; 3]; 8]) -> f64 {
             d1[2] * d2[0] - d1[0] * d2[2],
             d1[0] * d2[1] - d1[1] * d2[0],
         ];
-        amax = amax.max(0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt());
+        a2max = a2max.max(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
     }
-    amax
+    0.5 * a2max.sqrt()
 }
 
 /// Per-element state carried between steps.
@@ -198,12 +368,18 @@ pub fn update_element(
     prm: &ElemParams,
     vol0: f64,
     old: &ElemState,
+    new: &mut ElemState,
     x: &[[f64; 3]; 8],
     v: &[[f64; 3]; 8],
     dt: f64,
     force: &mut [[f64; 3]; 8],
-) -> ElemState {
-    let mut new = *old;
+) {
+    // Field by field: a whole-struct copy compiles to a memmove call.
+    new.pt = old.pt;
+    new.c = old.c;
+    new.q = old.q;
+    new.dt = old.dt;
+    new.hg_work = 0.0;
     let x_mid: [[f64; 3]; 8] =
         std::array::from_fn(|i| std::array::from_fn(|c| x[i][c] - 0.5 * dt * v[i][c]));
     let (b_mid, vol_mid) = b_matrix(&x_mid);
@@ -216,7 +392,7 @@ pub fn update_element(
         };
         new.vol = vol.min(vol_mid);
         *force = [[0.0; 3]; 8];
-        return new;
+        return;
     }
     let l = velocity_gradient(v, &b_mid, vol_mid);
     let d = [
@@ -237,7 +413,7 @@ pub fn update_element(
     let rho_new = rho0 * vol0 / vol;
     // Bulk viscosity, compression only (LS-DYNA form, l = V^(1/3)).
     let ev = d[0] + d[1] + d[2];
-    let len = vol.cbrt();
+    let (len, vol23) = cbrt_and_square(vol);
     let q = if ev < 0.0 {
         rho_new * len * (prm.q_quad * len * ev * ev - prm.q_lin * old.c * ev)
     } else {
@@ -278,7 +454,6 @@ pub fn update_element(
     new.hg_work = 0.0;
     if prm.hourglass > 0.0 {
         let gamma = gamma_vectors(x, &b, vol);
-        let vol23 = len * len;
         let a_h = prm.hourglass * rho_new * c * vol23 / 4.0;
         new.hg_work = dt * add_hourglass(&gamma, v, a_h, force);
     }
@@ -302,7 +477,6 @@ pub fn update_element(
     } else {
         Status::Ok
     };
-    new
 }
 
 /// Stable dt of an element at rest in its initial state.
@@ -364,6 +538,46 @@ mod tests {
             }
         }
         x
+    }
+
+    /// The permutation-table form of the FB formula.
+    fn b_generic(x: &[[f64; 3]; 8]) -> [[f64; 3]; 8] {
+        let xs: [f64; 8] = std::array::from_fn(|i| x[i][0]);
+        let ys: [f64; 8] = std::array::from_fn(|i| x[i][1]);
+        let zs: [f64; 8] = std::array::from_fn(|i| x[i][2]);
+        std::array::from_fn(|i| {
+            let p = &PERM[i];
+            [
+                fb_term(&ys, &zs, p),
+                fb_term(&zs, &xs, p),
+                fb_term(&xs, &ys, p),
+            ]
+        })
+    }
+
+    #[test]
+    fn unrolled_b_matches_permutation_table() {
+        let x = distorted();
+        let (b, _) = b_matrix(&x);
+        let g = b_generic(&x);
+        for i in 0..8 {
+            for a in 0..3 {
+                assert!((b[i][a] - g[i][a]).abs() < 1e-15, "{i} {a}");
+            }
+        }
+    }
+
+    #[test]
+    fn fast_cbrt_is_accurate() {
+        let mut worst = 0.0_f64;
+        for k in -300..300 {
+            let v = 1.7_f64 * 10f64.powf(k as f64 / 10.0);
+            let (c, c2) = cbrt_and_square(v);
+            worst = worst.max((c / v.cbrt() - 1.0).abs());
+            worst = worst.max((c2 / v.cbrt().powi(2) - 1.0).abs());
+        }
+        println!("fast cbrt: worst relative error {worst:.2e} (tol 1e-11)");
+        assert!(worst < 1e-11);
     }
 
     #[test]

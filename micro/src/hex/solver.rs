@@ -639,11 +639,12 @@ impl HexModel {
                 let el = &conn[e];
                 let xe: [[f64; 3]; 8] = std::array::from_fn(|i| x[el[i] as usize]);
                 let ve: [[f64; 3]; 8] = std::array::from_fn(|i| v[el[i] as usize]);
-                *st = update_element(
+                update_element(
                     &mats[body[e] as usize],
                     prm,
                     vol0[e],
                     &old[e],
+                    st,
                     &xe,
                     &ve,
                     dt,
