@@ -8,9 +8,10 @@ so compare with splat run with `solver.thermal_softening=false`.
 Contact between the bodies is `smd/hertz` (contact radius l0/2, scale 1, so
 the bodies touch when their particles are one spacing apart).
 
-Metrics, from particle centres (corrected by half a spacing where a surface is
-meant): flattening ratio 2 (max lateral radius of Fe + l0/2) / D0, and crater
-depth = largest downward displacement of the Al particles of the top layer.
+Metrics, from particle centres: flattening ratio (max lateral radius of Fe +
+l0/2) / (the same for the undeformed sphere), and crater depth by
+metrics.crater_floor_depth (initial top minus the highest Al centre left in the
+central column of radius D0/8), the definition also applied to splat's nodes.
 """
 import math
 import time
@@ -21,6 +22,7 @@ import numpy as np
 
 from . import materials
 from .lammps_granular import new_lammps
+from .metrics import crater_floor_depth
 
 
 @dataclass
@@ -128,17 +130,24 @@ def run(case: MachdynCase):
     f1 = read_dump(out / "dump_end.txt")[0]
     fe1 = f1["type"] == 1
     al0 = f0["type"] == 2
+    fe0 = f0["type"] == 1
     rlat = np.hypot(f1["x"][fe1], f1["y"][fe1])
+    rlat0 = np.hypot(f0["x"][fe0], f0["y"][fe0])
+    al1 = f1["type"] == 2
+    crater = crater_floor_depth(f0["z"][al0].max(), np.hypot(f1["x"][al1], f1["y"][al1]),
+                                f1["z"][al1], case.diameter / 8)
     top = al0 & (np.abs(f0["z"] - f0["z"][al0].max()) < 0.25 * l0)
-    crater = float(np.max(f0["z"][top] - f1["z"][top]))
     zf = f1["z"][fe1]
     return {
         "velocity": case.velocity, "spacing": l0, "atoms": natoms, "steps": steps,
         "end_time": tend, "wall_s": wall,
         "ns_per_particle_step": 1e9 * wall / (natoms * steps),
-        "flattening_ratio": 2.0 * (rlat.max() + 0.5 * l0) / case.diameter,
+        # the staircase sphere's outer radius: outermost centre + l0/2, scaled so
+        # that the undeformed sphere gives exactly 1
+        "flattening_ratio": (rlat.max() + 0.5 * l0) / (rlat0.max() + 0.5 * l0),
         "flattening_ratio_centres": 2.0 * rlat.max() / case.diameter,
         "crater_depth_m": crater,
+        "crater_depth_top_layer_m": float(np.max(f0["z"][top] - f1["z"][top])),
         "compression_ratio": 1.0 - (zf.max() - zf.min() + l0) / case.diameter,
         "max_plastic_strain": float(f1["c_eps"][fe1].max()),
         "mean_plastic_strain": float(f1["c_eps"][fe1].mean()),

@@ -143,3 +143,15 @@ def all_metrics(cloud, substrate_z, r0, spacing, substrate_body=1, **kw):
         ),
         "splash_fraction": splash_fraction(cloud, substrate_z, r0, **kw),
     }
+
+
+def crater_floor_depth(z0_top, lateral_r, z, column_radius):
+    """Crater depth, the same for FE nodes and SPH particle centres: the
+    initial substrate top z0_top minus the highest substrate point left in the
+    central column lateral_r < column_radius. Taking the highest point ignores
+    isolated downward spikes (distorted axis elements, orphaned nodes); eroded
+    material is simply absent, so the floor is what remains under the particle."""
+    sel = lateral_r < column_radius
+    if not np.any(sel):
+        return float("nan")
+    return float(z0_top - z[sel].max())

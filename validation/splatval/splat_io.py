@@ -80,3 +80,37 @@ def sph_cloud(path, frame=-1):
         mass=p["mass"],
         velocity=fr["velocity"],
     )
+
+
+def fe_shape_metrics(path, d0, frame=-1, particle_body=0, substrate_body=1):
+    """Flattening ratio and crater depth of an FE run, measured like the MACHDYN
+    reference: only nodes that still belong to a live (non-eroded) element
+    count (nodes of eroded elements fly free), flattening = 2 max lateral
+    radius / D0, crater = metrics.crater_floor_depth over a central column of
+    radius D0/8, compression = 1 - particle height / D0.
+    Returns (flattening_ratio, crater_depth_m, compression_ratio)."""
+    import h5py
+
+    from .metrics import crater_floor_depth
+
+    with h5py.File(path, "r") as h5:
+        kind = _attr(h5.attrs.get("cell_kind", "hex8"))
+        zi = 1 if str(kind).startswith("axisymmetric") else 2
+        mesh = h5["mesh"]
+        c0 = np.array(mesh["coords0"])
+        cells = np.array(mesh["cells"])
+        nb = np.array(mesh["node_body"])
+        g = h5["frames"][frame_names(h5)[frame]]
+        c = np.array(g["coords"])
+        eroded = np.array(g["eroded"]).astype(bool)
+    live = np.zeros(len(c0), bool)
+    live[np.unique(cells[~eroded].ravel())] = True
+
+    def lat(x):
+        return np.abs(x[:, 0]) if zi == 1 else np.hypot(x[:, 0], x[:, 1])
+
+    sub = (nb == substrate_body) & live
+    crater = crater_floor_depth(c0[nb == substrate_body, zi].max(), lat(c[sub]), c[sub, zi], d0 / 8)
+    par = (nb == particle_body) & live
+    height = float(c[par, zi].max() - c[par, zi].min())
+    return 2.0 * float(lat(c[par]).max()) / d0, crater, 1.0 - height / d0

@@ -11,6 +11,10 @@ COARSE = ["particle.elements_across=16", 'substrate.fine_size="1.25 um"']
 
 
 def binary():
+    import os
+
+    if os.environ.get("SPLAT_BIN") and Path(os.environ["SPLAT_BIN"]).exists():
+        return Path(os.environ["SPLAT_BIN"])
     for d in ("target", "target-val"):
         p = REPO / d / "release" / "splat"
         if p.exists():
