@@ -81,3 +81,63 @@ fn elastic_wave_speed_in_uniaxial_strain() {
     assert!(err.abs() <= 0.01);
     assert!(e.error_rel() <= 0.01);
 }
+
+/// A pulse leaving through a non-reflecting base: what stays in the column
+/// after the pulse has passed is small (Lysmer dashpot, normal incidence).
+#[test]
+fn non_reflecting_base_absorbs_a_pulse() {
+    let lib = materials::MaterialLibrary::load_dir(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../cases/materials"
+    ))
+    .unwrap();
+    let mat = lib
+        .get("literature.crmo4_42")
+        .unwrap()
+        .clone()
+        .with_strength(Strength::Elastic);
+    let (h, nz, nr) = (50e-6, 200, 2);
+    let len = h * nz as f64;
+    let mesh = AxiMesh::rect(nr, nz, nr as f64 * h, 0.0, len);
+    let top = mesh.nodes_on(1, len, 1e-12);
+    let mut spec = AxiModelSpec::new(
+        std::slice::from_ref(&mesh),
+        vec![BodySpec {
+            name: "column".into(),
+            material: mat.clone(),
+            velocity: [0.0; 2],
+            temperature: 293.15,
+        }],
+    );
+    spec.symmetry = vec![Line::R(nr as f64 * h)];
+    spec.non_reflecting = vec![Line::Z(0.0)];
+    // 0.3 µs pulse (about 36 elements long), then the top is free.
+    spec.prescribed = vec![PrescribedVelocity {
+        nodes: top,
+        velocity: [0.0, -1.0],
+        until_time: 0.3e-6,
+    }];
+    let mut m = AxiModel::new(spec).unwrap();
+    let c = mat.wave_speed(mat.density, 0.0);
+    let mut peak = 0.0_f64;
+    while m.time() < 0.3e-6 + 2.0 * len / c {
+        m.step().unwrap();
+        let e = m.energy();
+        peak = peak.max(e.kinetic + e.internal);
+    }
+    let e = m.energy();
+    // What stays is the bulk-viscosity heat of the pulse fronts (internal
+    // energy at rest); the wave itself must leave through the base.
+    let absorbed = e.boundary / e.external_work;
+    let ke_left = e.kinetic / peak;
+    println!(
+        "non-reflecting base: absorbed {:.2} % of the injected work (tol >= 90 %), kinetic energy left {:.1e} of peak (tol 1e-3), heat left {:.2} %, error {:.1e}",
+        100.0 * absorbed,
+        ke_left,
+        100.0 * e.internal / e.external_work,
+        e.error_rel()
+    );
+    assert!(absorbed >= 0.9);
+    assert!(ke_left < 1e-3);
+    assert!(e.error_rel() < 0.01);
+}
