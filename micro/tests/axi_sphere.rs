@@ -47,6 +47,13 @@ fn sphere_on_substrate_is_stable() {
         e.error_rel(),
         e.hourglass_over_internal()
     );
+    let eroded = f.eroded.iter().filter(|&&x| x).count();
+    println!(
+        "  eroded {eroded} elements: {:.3e} kg, {:.3e} J booked",
+        m.eroded_mass(),
+        e.eroded
+    );
+    assert!(eroded == 0 || (e.eroded > 0.0 && m.eroded_mass() > 0.0));
     assert!(e.error_rel() <= 0.02);
     assert!(rmax / r0 > 1.0 && rmax / r0 < 2.0);
     assert!(in_contact > 0);
