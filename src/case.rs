@@ -470,6 +470,11 @@ fn field_at(text: &str, offset: usize) -> String {
     }
 }
 
+/// The built-in material library (for the fuzz entry points).
+pub fn builtin_library_for_fuzz() -> MaterialLibrary {
+    builtin_library().unwrap_or_default()
+}
+
 /// Load a case file, apply overrides, resolve and validate materials and ranges.
 /// `None` loads the built-in default case.
 pub fn load_case(path: Option<&Path>, sets: &[String]) -> Result<LoadedCase, CaseError> {

@@ -1,7 +1,12 @@
 //! Checkpoints: `DIR/checkpoint-<step>.h5`, written to a temporary name and
 //! renamed when whole; the last two are kept. A checkpoint holds the model's
 //! state arrays bit for bit and the run loop's state, so a resumed run ends
-//! bitwise identical to an uninterrupted one.
+//! bitwise identical to an uninterrupted one. Beside it, a copy of the
+//! partial fields file as it was at that moment (`….fields.h5`).
+//!
+//! Every checkpoint file has a `.sum` sidecar (length and FNV-1a 64 hash),
+//! verified before any HDF5 call: fuzzing found that libhdf5 1.10 can crash
+//! (a memcpy in H5Dread) on a corrupt file, so corrupt bytes must never reach it.
 
 use crate::run::LoopState;
 use micro::StateBlob;
@@ -27,13 +32,56 @@ pub struct Checkpoint {
     pub state: LoopState,
 }
 
+/// FNV-1a 64-bit hash: enough to detect a truncated or damaged file.
+fn fnv1a64(data: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for &b in data {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+fn sum_path(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".sum");
+    PathBuf::from(s)
+}
+
+/// Write the `.sum` sidecar of a finished file.
+pub fn write_sum(path: &Path) -> std::io::Result<()> {
+    let data = std::fs::read(path)?;
+    let line = format!("fnv1a64 {:016x} {}\n", fnv1a64(&data), data.len());
+    crate::output::write_atomic(&sum_path(path), line.as_bytes())
+}
+
+/// Check a file against its `.sum` sidecar; only then may HDF5 open it.
+pub fn verify_sum(path: &Path) -> Result<(), String> {
+    let sum = std::fs::read_to_string(sum_path(path)).map_err(|e| format!("no checksum ({e})"))?;
+    let mut it = sum.split_whitespace();
+    let (algo, hash, len) = (it.next(), it.next(), it.next());
+    let data = std::fs::read(path).map_err(|e| e.to_string())?;
+    match (
+        algo,
+        hash.and_then(|h| u64::from_str_radix(h, 16).ok()),
+        len.and_then(|l| l.parse::<usize>().ok()),
+    ) {
+        (Some("fnv1a64"), Some(h), Some(l)) if l == data.len() && h == fnv1a64(&data) => Ok(()),
+        (Some("fnv1a64"), Some(_), Some(l)) => Err(format!(
+            "damaged or truncated ({} bytes, checksum made for {l})",
+            data.len()
+        )),
+        _ => Err("unreadable checksum".into()),
+    }
+}
+
 fn list(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .map(|rd| {
             rd.filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|p| {
                     let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-                    n.starts_with("checkpoint-") && n.ends_with(".h5")
+                    n.starts_with("checkpoint-") && n.ends_with(".h5") && !n.ends_with(".fields.h5")
                 })
                 .collect()
         })
@@ -42,10 +90,26 @@ fn list(dir: &Path) -> Vec<PathBuf> {
     v
 }
 
+/// The copy of the partial fields file kept with a checkpoint.
+pub fn fields_copy(ckpt: &Path) -> PathBuf {
+    ckpt.with_extension("fields.h5")
+}
+
+fn remove(ckpt: &Path) {
+    for p in [
+        ckpt.to_path_buf(),
+        sum_path(ckpt),
+        fields_copy(ckpt),
+        sum_path(&fields_copy(ckpt)),
+    ] {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
 /// Remove all checkpoints (a fresh run, or a finished one).
 pub fn clear(dir: &Path) {
     for p in list(dir) {
-        let _ = std::fs::remove_file(p);
+        remove(&p);
     }
 }
 
@@ -86,13 +150,22 @@ pub fn write(
         f.new_attr::<u8>().create("complete")?.write_scalar(&1u8)?;
         f.flush()?;
     }
+    let io = |e: std::io::Error| hdf5::Error::from(e.to_string().as_str());
     std::fs::File::open(&tmp)
         .and_then(|f| f.sync_all())
-        .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
-    std::fs::rename(&tmp, &path).map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+        .map_err(io)?;
+    // The fields file as it stands now (flushed by the caller), with its sum.
+    let partial = dir.join("fields.h5.partial");
+    if partial.is_file() {
+        let copy = fields_copy(&path);
+        std::fs::copy(&partial, &copy).map_err(io)?;
+        write_sum(&copy).map_err(io)?;
+    }
+    std::fs::rename(&tmp, &path).map_err(io)?;
+    write_sum(&path).map_err(io)?;
     let all = list(dir);
     for old in all.iter().take(all.len().saturating_sub(2)) {
-        let _ = std::fs::remove_file(old);
+        remove(old);
     }
     Ok(path)
 }
@@ -100,6 +173,7 @@ pub fn write(
 /// Read one checkpoint; any defect is an error naming the file.
 pub fn read(path: &Path) -> Result<Checkpoint, String> {
     let e = |m: String| format!("{}: not a valid checkpoint: {m}", path.display());
+    verify_sum(path).map_err(e)?;
     let f = hdf5::File::open(path).map_err(|x| e(x.to_string()))?;
     let complete: u8 = f
         .attr("complete")

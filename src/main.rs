@@ -1,16 +1,6 @@
 //! `splat`: multiscale simulation of metal particle deposition in thermal spraying.
 
-mod bench;
-mod case;
-mod checkpoint;
-mod metrics;
-mod output;
-mod run;
-mod scene;
-mod scene_sph;
-mod sim;
-mod units;
-mod validate;
+use splat::{bench, case, output, run, scene, units};
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;

@@ -198,6 +198,12 @@ pub fn resume(mut scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunErro
         .model
         .restore_state(&ck.model)
         .map_err(|e| RunError::Input(format!("{}: {e}", path.display())))?;
+    // The fields file as it was at the checkpoint, checked before HDF5 sees it.
+    let copy = crate::checkpoint::fields_copy(&path);
+    crate::checkpoint::verify_sum(&copy)
+        .map_err(|e| RunError::Input(format!("{}: cannot resume: {e}", copy.display())))?;
+    std::fs::copy(&copy, opts.out.join("fields.h5.partial"))
+        .map_err(|e| RunError::Input(format!("{}: {e}", copy.display())))?;
     let writer = FieldWriter::reopen(&opts.out, ck.state.frames_written).map_err(|e| {
         RunError::Input(format!(
             "{}: cannot resume: {e}",

@@ -147,7 +147,7 @@ fn symmetry_planes(g: Geometry) -> Vec<SymmetryPlane> {
 }
 
 /// A built model plus the facts the plan reports.
-pub(crate) struct Assembled {
+pub struct Assembled {
     pub model: Box<dyn Simulation>,
     pub metrics: MetricKind,
     pub plan: BTreeMap<String, String>,
@@ -217,7 +217,7 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     })
 }
 
-pub(crate) fn plan_base(geometry: &str, why: &str) -> BTreeMap<String, String> {
+pub fn plan_base(geometry: &str, why: &str) -> BTreeMap<String, String> {
     let mut p = BTreeMap::new();
     p.insert("geometry".into(), geometry.into());
     p.insert("geometry_reason".into(), why.into());

@@ -1,0 +1,40 @@
+//! Entry points shared by the cargo-fuzz targets (`fuzz/`) and the bounded
+//! fuzz pass CI runs (`tests/fuzz.rs`): each takes arbitrary bytes and must
+//! return, never panic.
+
+use crate::case::{parse_case, LoadedCase};
+use std::path::Path;
+
+/// Parse and validate arbitrary bytes as a case file (with the built-in materials).
+pub fn case_bytes(data: &[u8]) {
+    let text = String::from_utf8_lossy(data);
+    if let Ok(case) = parse_case("fuzz.toml", &text, &[]) {
+        let lc = LoadedCase {
+            case,
+            path: "fuzz.toml".into(),
+            library: crate::case::builtin_library_for_fuzz(),
+        };
+        let _ = crate::validate::validate(&lc);
+    }
+}
+
+/// Read arbitrary bytes as a checkpoint file (the reader `--resume` uses).
+pub fn checkpoint_bytes(data: &[u8], scratch: &Path) {
+    if std::fs::write(scratch, data).is_ok() {
+        let _ = crate::checkpoint::read(scratch);
+    }
+}
+
+/// Read arbitrary bytes as a partial fields.h5 to resume into.
+pub fn fields_bytes(data: &[u8], dir: &Path) {
+    if std::fs::create_dir_all(dir).is_ok()
+        && std::fs::write(dir.join("fields.h5.partial"), data).is_ok()
+    {
+        let _ = crate::output::h5::FieldWriter::reopen(dir, 1);
+    }
+}
+
+/// Silence HDF5's error-stack printing for the fuzz loops.
+pub fn quiet_hdf5() {
+    hdf5::silence_errors(true);
+}
