@@ -4,8 +4,10 @@ type 2 = substrate bed (Al)).
 
 This stands in for splat's own export of an agglomerate's primaries until the
 nano CLI writes one; `lammps_granular` takes either through `--data FILE`.
-Defaults mirror nano's AgglomerateSpec: a 20 µm sphere of log-normal primaries
-(arithmetic mean diameter 2 µm, σ_ln 0.25) at porosity 0.4.
+Defaults follow nano's AgglomerateSpec (a 20 µm sphere of log-normal primaries,
+arithmetic mean diameter 2 µm, σ_ln 0.25) except the porosity: 0.45 instead of
+0.4, because this simple relaxation does not remove the overlaps at 0.4 (the
+largest left is 15 % of a radius); at 0.45 it stops below 0.5 %.
 """
 from dataclasses import dataclass
 

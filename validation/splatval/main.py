@@ -96,8 +96,17 @@ def main(argv=None):
     ap.add_argument("--metric-spacing", type=float, default=1e-6)
     ap.add_argument("--work", default=str(HERE / "work"))
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--report-only", action="store_true",
+                    help="rewrite the report from work/<mode>/results.json without running anything")
     a = ap.parse_args(argv)
     mode = "full" if a.full else "quick"
+    if a.report_only:
+        res = json.loads((Path(a.work) / mode / "results.json").read_text())
+        for k in ("seed", "fe_nosoft"):
+            res[k] = {int(v): r for v, r in res[k].items()}
+        ok = report.write(res, HERE / "report")
+        print("validation: " + ("all tolerances met" if ok else "a tolerance FAILED"))
+        return 0 if ok else 1
     prof = PROFILES[mode]
     work = Path(a.work) / mode
     work.mkdir(parents=True, exist_ok=True)

@@ -172,6 +172,29 @@ def write(res, outdir):
     L += ["", f"![Fig 3]({figs['fig3']}) ![Fig 4]({figs['fig4']}) ![Fig 5]({figs['fig5']})", ""]
     L += ["### Case by case: where splat agrees with the seed and where it departs", ""]
     L += _seed_notes(vs, met, hist, v5, {v: seed[v]["shape"] for v in vs})
+    L += ["", "### FE diagnostics (from fields.h5)", "",
+          "| run | v m/s | eroded particle / substrate elements | particle bottom, top vs original surface µm | "
+          "mean axial v at 3/4 of the run, at the end m/s | tunnelling |", "|---|---|---|---|---|---|"]
+    tun = []
+    runs = [("seed", v, seed[v]) for v in vs] + [("no softening", v, r) for v, r in sorted(res["fe_nosoft"].items())]
+    for tag, v, run in runs:
+        dg = splat_io.fe_diagnostics(Path(run["dir"]) / "fields.h5", 20e-6)
+        f = dg["frames"][-1]
+        if dg["tunnelling"]:
+            tun.append(f"{v} ({tag})")
+        L.append(f"| {tag} | {v} | {f['eroded_particle']} / {f['eroded_substrate']} | "
+                 f"{f['particle_bottom']*1e6:.3g}, {f['particle_top']*1e6:.3g} | "
+                 f"{dg['vz_3q']:.0f}, {dg['vz_end']:.0f} | {'**yes**' if dg['tunnelling'] else 'no'} |")
+    if tun:
+        L += ["", f"**splat defect found:** at {', '.join(map(str, tun))} m/s the particle is wholly below the "
+              "original surface and keeps sinking at constant speed over the last quarter of the run: nothing "
+              "decelerates it, although the substrate ahead of it should (hydrodynamic resistance alone, "
+              "ρ_Al v² over the particle's areal density, would slow it by hundreds of m/s in 10 ns). The "
+              "substrate elements under it have eroded and contact is evidently not found on the faces that "
+              "erosion exposes, so the particle passes through the remaining substrate. The crater, "
+              "compression and rebound numbers at these velocities describe that artefact, not the physics; "
+              "`crater_depth_m` and `compression_ratio` in summary.json additionally count nodes that no live "
+              "element holds any more (see the live-node columns)."]
     # ---- Table 4
     L += ["", "### Table 4: cost", "",
           "| v m/s | splat elements | steps | wall s | ns per element-cycle | threads | seed CPU s | seed ns per zone-cycle |",

@@ -114,3 +114,44 @@ def fe_shape_metrics(path, d0, frame=-1, particle_body=0, substrate_body=1):
     par = (nb == particle_body) & live
     height = float(c[par, zi].max() - c[par, zi].min())
     return 2.0 * float(lat(c[par]).max()) / d0, crater, 1.0 - height / d0
+
+
+def fe_diagnostics(path, d0, particle_body=0, substrate_body=1):
+    """Per-frame state of an FE impact: eroded elements per body, extent of the
+    particle's live nodes along the axis and its mean axial velocity. Flags
+    `tunnelling` when over the last quarter of the run the particle, wholly
+    below the original surface, keeps moving into the substrate without
+    slowing (< 5 % change): the substrate no longer resists it, i.e. contact
+    was lost where elements eroded."""
+    import h5py
+
+    rows = []
+    with h5py.File(path, "r") as h5:
+        kind = _attr(h5.attrs.get("cell_kind", "hex8"))
+        zi = 1 if str(kind).startswith("axisymmetric") else 2
+        mesh = h5["mesh"]
+        c0 = np.array(mesh["coords0"])
+        cells = np.array(mesh["cells"])
+        cb = np.array(mesh["cell_body"])
+        nb = np.array(mesh["node_body"])
+        top0 = c0[nb == substrate_body, zi].max()
+        for name in frame_names(h5):
+            g = h5["frames"][name]
+            c = np.array(g["coords"])
+            v = np.array(g["velocity"])
+            er = np.array(g["eroded"]).astype(bool)
+            live = np.zeros(len(c0), bool)
+            live[np.unique(cells[~er].ravel())] = True
+            p = (nb == particle_body) & live
+            rows.append({"time": float(g.attrs["time"]),
+                         "eroded_particle": int(er[cb == particle_body].sum()),
+                         "eroded_substrate": int(er[cb == substrate_body].sum()),
+                         "particle_bottom": float(c[p, zi].min() - top0),
+                         "particle_top": float(c[p, zi].max() - top0),
+                         "vz": float(v[nb == particle_body, zi].mean())})
+    last = rows[-1]
+    q = min(range(len(rows)), key=lambda i: abs(rows[i]["time"] - 0.75 * last["time"]))
+    v_q, v_l = rows[q]["vz"], last["vz"]
+    tunnelling = bool(v_l < 0 and last["particle_top"] < 0
+                      and abs(v_l - v_q) < 0.05 * abs(v_q))
+    return {"frames": rows, "tunnelling": tunnelling, "vz_3q": v_q, "vz_end": v_l}
