@@ -2,8 +2,11 @@
 
 The contact law between primaries is Hertz (`hertz/material E e ν`, damping
 `coeff_restitution`, no friction: `tangential linear_nohistory 0 0`), or with a
-surface energy γ > 0 the DMT law (`dmt E e ν γ`, damping `tsuji`, because
-LAMMPS does not accept coeff_restitution damping together with cohesion).
+surface energy γ > 0 the DMT law (`dmt E η ν γ`). LAMMPS accepts neither
+coeff_restitution nor tsuji damping with a cohesive model, so with γ > 0 the
+damping is `mass_velocity` with η chosen to equal splat's
+η(e)·√(m* k a) at the elastic Hertz peak overlap of the mean primary at the
+impact speed (an approximation: splat's damping grows with √a).
 nano/src/contact.rs documents that splat's contact is the same law.
 
 Scenes, from a LAMMPS data file (atom_style sphere, type 1 = particle (Fe),
@@ -70,9 +73,23 @@ def new_lammps(log):
     return lammps(cmdargs=["-log", str(log), "-screen", "none", "-nocite"])
 
 
-def _normal_model(mat: Material, e, gamma):
+def restitution_eta(e):
+    """splat's (nano/src/contact.rs) damping prefactor for restitution e."""
+    le = math.log(e)
+    return -math.sqrt(1.5) * 2.0 * math.sqrt(5.0 / 6.0) * le / math.sqrt(math.pi**2 + le**2)
+
+
+def dmt_mass_velocity_eta(e, m_eff, r_eff, es, v):
+    """η_n0 for LAMMPS `damping mass_velocity` (F = -η_n0 m* v_n) that equals
+    η(e) √(m* k a) v_n at the elastic Hertz peak overlap (k a = 4/3 E* √(R* δ))."""
+    d = hertz_max_overlap(m_eff, r_eff, es, v)
+    ka = 4.0 / 3.0 * es * math.sqrt(r_eff * d)
+    return restitution_eta(e) * math.sqrt(ka / m_eff)
+
+
+def _normal_model(mat: Material, e, gamma, eta=None):
     if gamma > 0:
-        return (f"dmt {mat.youngs:.6e} {e} {mat.poisson} {gamma:.6e} damping tsuji "
+        return (f"dmt {mat.youngs:.6e} {eta:.6e} {mat.poisson} {gamma:.6e} damping mass_velocity "
                 "tangential linear_nohistory 0 0")
     return (f"hertz/material {mat.youngs:.6e} {e} {mat.poisson} damping coeff_restitution "
             "tangential linear_nohistory 0 0")
@@ -150,6 +167,10 @@ def run_scene(sc: GranularScene):
         mb = sm.density * 4 / 3 * math.pi * rbm**3
         tc = min(tc, hertz_contact_time(0.5 * mb, 0.5 * rbm, e_star(sm, sm), sc.velocity))
     dt = tc / 40.0
+    rmean = float(rp.mean())
+    mmean = pm.density * 4 / 3 * math.pi * rmean**3
+    eta = (dmt_mass_velocity_eta(sc.restitution, 0.5 * mmean, 0.5 * rmean, es_ps, sc.velocity)
+           if sc.surface_energy > 0 else None)
     end = sc.end_time if sc.end_time else 3.0 * 2 * r0 / sc.velocity
     steps = int(math.ceil(end / dt))
     every = max(1, steps // sc.frames)
@@ -168,8 +189,8 @@ def run_scene(sc: GranularScene):
         f"displace_atoms agg move {shift[0]:.9e} {shift[1]:.9e} {shift[2]:.9e} units box",
         f"velocity agg set 0 0 {-sc.velocity} units box",
         "pair_style granular",
-        f"pair_coeff 1 1 {_normal_model(pm, sc.restitution, sc.surface_energy)}",
-        f"pair_coeff 2 2 {_normal_model(sm, sc.restitution, sc.surface_energy)}",
+        f"pair_coeff 1 1 {_normal_model(pm, sc.restitution, sc.surface_energy, eta)}",
+        f"pair_coeff 2 2 {_normal_model(sm, sc.restitution, sc.surface_energy, eta)}",
         f"neighbor {0.5 * rmin:.6e} bin", "neigh_modify delay 0 every 1 check yes",
         "fix nve all nve/sphere",
         f"timestep {dt:.6e}",
@@ -180,10 +201,10 @@ def run_scene(sc: GranularScene):
     if sc.kind == "wall":
         wm = _wall_material(pm, sm)
         cmds.append(f"fix wall agg wall/gran granular "
-                    f"{_normal_model(wm, sc.restitution, sc.surface_energy)} zplane {surface} NULL")
+                    f"{_normal_model(wm, sc.restitution, sc.surface_energy, eta)} zplane {surface} NULL")
     else:
         cmds.append(f"fix floor all wall/gran granular "
-                    f"{_normal_model(sm, sc.restitution, sc.surface_energy)} zplane {bottom} NULL")
+                    f"{_normal_model(sm, sc.restitution, sc.surface_energy, eta)} zplane {bottom} NULL")
     t0 = time.time()
     for c in cmds:
         lmp.command(c)

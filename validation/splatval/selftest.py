@@ -89,7 +89,39 @@ def metric_tests():
     v[0, 2] = 200.0
     cl = M.Cloud.from_spheres(np.zeros((9, 3)), rr, np.zeros(9, int), 7850.0, v, h=0.05e-6)
     rows.append(_row("splash fraction: mass-weighted 0.5", M.splash_fraction(cl, 0.0, r0), 0.5, 1e-12))
+    rows += sph_reader_test()
     return rows
+
+
+def sph_reader_test():
+    """Write a splat SPH fields.h5 in the planned layout (/particles/{mass, body,
+    primary, radius}, /frames/NNNNNN/{coords, velocity, density, ...}) and check
+    that splat_io.sph_cloud + metrics give what the in-memory cloud gives."""
+    import h5py
+
+    from . import splat_io
+
+    s, r0 = 0.1e-6, 2e-6
+    sub = _lattice_disc(1.0e-6, -1.0e-6, 0.0, s, 1, primary0=10**6)
+    par = _lattice_disc(1.0e-6, -0.3e-6, 0.5e-6, s, 0)
+    c = _cat(sub, par)
+    c.velocity[c.body == 0, 2] = np.where(c.primary[c.body == 0] % 4 == 0, 100.0, -10.0)
+    d = tempfile.mkdtemp(prefix="splatval_h5_")
+    with h5py.File(f"{d}/fields.h5", "w") as h5:
+        p = h5.create_group("particles")
+        p["mass"], p["body"], p["primary"] = c.mass, c.body.astype(np.uint32), c.primary.astype(np.uint32)
+        p["radius"] = np.full(len(c), 0.05e-6)
+        for k, t in enumerate((0.0, 1e-9)):
+            g = h5.create_group(f"frames/{k:06d}")
+            g.attrs["time"], g.attrs["step"] = t, k
+            g["coords"], g["velocity"] = c.positions, c.velocity
+            g["density"] = c.mass / c.volume
+            for f in ("eps_p", "temperature", "damage", "pressure", "von_mises"):
+                g[f] = np.zeros(len(c))
+    h = splat_io.sph_cloud(f"{d}/fields.h5")
+    want = M.all_metrics(c, 0.0, r0, s)
+    got = M.all_metrics(h, 0.0, r0, s)
+    return [_row(f"splat SPH fields.h5 reader: {k}", got[k], want[k], 1e-12, rel=False) for k in want]
 
 
 def lammps_tests(workdir=None):
