@@ -112,6 +112,9 @@ struct ElemState {
     vol: f64,
     /// Sound speed at the last update.
     c: f64,
+    /// Density and energy at which `c` was last evaluated.
+    rho_c: f64,
+    e_c: f64,
 }
 
 /// What the element pass produces for one element.
@@ -122,8 +125,9 @@ struct ElemOut {
     flag: u8,
 }
 
-/// Floats per element in a checkpoint: deviator (6), p, εp, ε̇p, T, D, E, σy, V, c.
-const ELEM_STATE_LEN: usize = 15;
+/// Floats per element in a checkpoint: deviator (6), p, εp, ε̇p, T, D, E, σy,
+/// V, c, and the (ρ, E) at which c was evaluated.
+const ELEM_STATE_LEN: usize = 17;
 
 const FLAG_INVERTED: u8 = 1;
 const FLAG_NONFINITE: u8 = 2;
@@ -297,6 +301,8 @@ impl AxiModel {
                 pt: PointState::new(body.temperature),
                 vol: g.vol,
                 c,
+                rho_c: mat.density,
+                e_c: 0.0,
             });
             emass.push(m);
             vol0.push(g.vol);
@@ -822,7 +828,15 @@ fn element_update(
             q,
         },
     );
-    let c = mat.wave_speed(rho_new, pt.e_int);
+    // The EOS tangent is costly and changes slowly: re-evaluate it only when
+    // density or energy has moved (1e-4 of ρ, 1e-4 ρ c² of E) since it was.
+    let (c, rho_c, e_c) = if (rho_new - old.rho_c).abs() > 1e-4 * old.rho_c
+        || (pt.e_int - old.e_c).abs() > 1e-4 * old.rho_c * old.c * old.c
+    {
+        (mat.wave_speed(rho_new, pt.e_int), rho_new, pt.e_int)
+    } else {
+        (old.c, old.rho_c, old.e_c)
+    };
     let s = pt.stress();
     let mut f = stress_forces(&gn, &[s[0] - q, s[1] - q, s[2] - q, s[3]]);
     let gam = hourglass_gamma(&gn, xe);
@@ -854,7 +868,16 @@ fn element_update(
     } else if outcome.failed && p.erosion {
         out.flag = FLAG_FAILED;
     }
-    (out, ElemState { pt, vol: gn.vol, c })
+    (
+        out,
+        ElemState {
+            pt,
+            vol: gn.vol,
+            c,
+            rho_c,
+            e_c,
+        },
+    )
 }
 
 impl FeModel for AxiModel {
@@ -1103,6 +1126,8 @@ impl FeModel for AxiModel {
                 p.yield_stress,
                 s.vol,
                 s.c,
+                s.rho_c,
+                s.e_c,
             ]);
         }
         b.put_f64("axi.elements", el);
@@ -1155,6 +1180,8 @@ impl FeModel for AxiModel {
             s.pt.yield_stress = c[12];
             s.vol = c[13];
             s.c = c[14];
+            s.rho_c = c[15];
+            s.e_c = c[16];
         }
         self.x = x;
         self.v = v;
