@@ -149,3 +149,71 @@ fn checkpoint_restart_is_bitwise() {
     println!("checkpoint at step 600, 300 more steps: restarted run bitwise identical = {same} ({} eroded)", fa.eroded.iter().filter(|&&e| e).count());
     assert!(same);
 }
+
+#[test]
+fn dt_collapse_is_reported() {
+    let lib = lib();
+    // Any drop of dt below 99.9 % of the first step counts as a collapse here.
+    let params = Params {
+        dt_collapse_ratio: 0.999,
+        ..Params::default()
+    };
+    let spec = taylor_bar(
+        lib.get("literature.crmo4_42").unwrap().clone(),
+        3.2e-3,
+        32.4e-3,
+        5,
+        50,
+        287.0,
+        293.15,
+        params,
+    );
+    let mut m = AxiModel::new(spec).unwrap();
+    let err = (0..2000).find_map(|_| m.step().err());
+    let e = err.expect("dt must fall below 99.9 % of dt0 during the impact");
+    println!("dt collapse: {e}");
+    assert!(matches!(e, StepError::DtCollapse { element, .. } if element < m.elements().len()));
+}
+
+#[test]
+fn erode_on_failure_removes_bad_elements_instead_of_stopping() {
+    let lib = lib();
+    let params = Params {
+        dt_safety: 5.0,
+        erode_on_failure: true,
+        ..Params::default()
+    };
+    let spec = taylor_bar(
+        lib.get("literature.crmo4_42").unwrap().clone(),
+        3.2e-3,
+        32.4e-3,
+        5,
+        50,
+        287.0,
+        293.15,
+        params,
+    );
+    let mut m = AxiModel::new(spec).unwrap();
+    let n0 = m.live_elements();
+    let mut result = Ok(());
+    for _ in 0..3 {
+        result = m.step();
+        if result.is_err() {
+            break;
+        }
+    }
+    let e = m.energy();
+    println!(
+        "erode on failure: {} of {n0} elements left after {} steps ({result:?}); eroded energy {:.3e} J, all finite = {}",
+        m.live_elements(),
+        m.steps(),
+        e.eroded,
+        m.fields().pressure.iter().all(|p| p.is_finite())
+    );
+    assert!(
+        m.steps() >= 2,
+        "the step that inverts elements must erode them, not fail"
+    );
+    assert!(m.live_elements() < n0);
+    assert!(m.fields().pressure.iter().all(|p| p.is_finite()));
+}
