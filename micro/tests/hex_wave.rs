@@ -208,3 +208,56 @@ fn plate_impact_with_strength_reported() {
     assert!(r.us.is_finite() && r.plateau > 0.0);
     assert!(r.energy_error < 0.01);
 }
+
+/// A square pulse runs down a column into a non-reflecting (Lysmer) end:
+/// almost all of its energy leaves through the boundary.
+#[test]
+fn non_reflecting_end_absorbs_pulse() {
+    let lib = lib();
+    let mat = lib
+        .get("literature.crmo4_42")
+        .unwrap()
+        .clone()
+        .with_strength(Strength::Elastic);
+    let (w, len, nz) = (0.5e-3, 0.05, 100);
+    let mesh = box_mesh(1, 1, nz, [[0.0, w], [0.0, w], [0.0, len]]);
+    let ne = mesh.elems.len();
+    let driven = mesh.nodes_where(|p| p[2] == 0.0);
+    let far = mesh.faces_where(|p| p[2] == len);
+    let body = BodySpec {
+        name: "column".into(),
+        material: mat.clone(),
+        velocity: [0.0; 3],
+        temperature: 293.15,
+    };
+    let mut spec = HexModelSpec::new(mesh, vec![0; ne], vec![body]);
+    spec.symmetry = rollers(w);
+    spec.non_reflecting = far;
+    let t_pulse = 2e-6;
+    spec.prescribed_velocity = vec![PrescribedVelocity {
+        nodes: driven,
+        velocity: [0.0, 0.0, 1.0],
+        until: t_pulse,
+    }];
+    let mut m = HexModel::new(spec).unwrap();
+    let c = (mat.elastic.p_wave_modulus() / mat.density).sqrt();
+    let t_end = t_pulse + 1.3 * len / c;
+    while m.time() < t_end {
+        m.step().unwrap();
+    }
+    let e = m.energy();
+    // Motion left in the column measures the reflection; the internal
+    // energy left is mostly bulk-viscosity heat from the square fronts.
+    let ke_left = e.kinetic / e.external_work;
+    println!(
+        "non-reflecting end: kinetic energy left {:.3} % of the pulse's (tol 1 %), internal left {:.2} %, \
+         absorbed {:.2} %, energy error {:.2} % (tol 8 %: known O(dt) account error for a square front leaving through the dashpot)",
+        100.0 * ke_left,
+        100.0 * e.internal / e.external_work,
+        100.0 * e.boundary / e.external_work,
+        100.0 * e.error_rel()
+    );
+    assert!(ke_left < 0.01);
+    assert!(e.boundary > 0.9 * e.external_work);
+    assert!(e.error_rel() < 0.08);
+}

@@ -1,9 +1,10 @@
 //! The explicit hex model: central differences with lumped mass.
 //!
 //! One step, from (x^n, v^{n−½}, element forces f^n):
-//! 1. contact and non-reflecting-boundary forces at x^n;
+//! 1. contact forces at x^n;
 //! 2. node phase: gather element forces per node (fixed-order adjacency),
-//!    v^{n+½} = v^{n−½} + Δt_avg f/m, kinematic constraints, x^{n+1};
+//!    v^{n+½} = v^{n−½} + Δt_avg f/m (Lysmer dashpots taken implicitly),
+//!    kinematic constraints, x^{n+1};
 //! 3. element phase (parallel): strain rate at the mid-step geometry,
 //!    `materials::update_point`, forces at x^{n+1} into per-element buffers;
 //! 4. checks, erosion, energy account, commit (buffers are swapped, so an
@@ -94,12 +95,11 @@ impl HexModelSpec {
     }
 }
 
-/// A non-reflecting face: nodes and the dashpot impedances ρc_p, ρc_s.
+/// Lysmer dashpots lumped at a node: the symmetric damping matrix
+/// `C = Σ_faces A/4 (ρc_p n nᵀ + ρc_s (I − n nᵀ))` in Voigt order.
 #[derive(Debug, Clone, Copy)]
-struct NrFace {
-    nodes: [u32; 4],
-    z_p: f64,
-    z_s: f64,
+struct Dashpot {
+    c: [f64; 6],
 }
 
 /// Per-chunk sums of the node phase.
@@ -108,6 +108,7 @@ struct NodeSums {
     kinetic: f64,
     external: f64,
     wall: f64,
+    absorbed: f64,
     vmax: f64,
     bad: Option<(usize, &'static str)>,
 }
@@ -154,8 +155,8 @@ pub struct HexModel {
     walls: Vec<RigidWall>,
     symmetry: Vec<SymmetryPlane>,
     sym_tol: f64,
-    nr_faces: Vec<NrFace>,
-    nr_force: Vec<[[f64; 3]; 4]>,
+    dashpot_of: Vec<u32>,
+    dashpots: Vec<Dashpot>,
     f_ext: Vec<[f64; 3]>,
     node_contact: Vec<bool>,
     contact: Contact,
@@ -295,23 +296,50 @@ impl HexModel {
                 presc_of[n as usize] = i as u32;
             }
         }
-        let nr_faces: Vec<NrFace> = spec
-            .non_reflecting
-            .iter()
-            .map(|f| {
-                let mat = &mats[node_body[f[0] as usize] as usize];
-                let g = match mat.strength {
-                    Strength::Hydrodynamic => 0.0,
-                    _ => mat.elastic.shear,
-                };
-                let rho = mat.density;
-                NrFace {
-                    nodes: *f,
-                    z_p: rho * mat.wave_speed(rho, 0.0),
-                    z_s: (rho * g).sqrt(),
+        // Dashpots from the initial geometry (the absorbing faces are far
+        // from the impact and barely move).
+        let mut dashpot_of = vec![NONE; nn];
+        let mut dashpots: Vec<Dashpot> = Vec::new();
+        for f in &spec.non_reflecting {
+            let mat = &mats[node_body[f[0] as usize] as usize];
+            let g = match mat.strength {
+                Strength::Hydrodynamic => 0.0,
+                _ => mat.elastic.shear,
+            };
+            let rho = mat.density;
+            let (z_p, z_s) = (rho * mat.wave_speed(rho, 0.0), (rho * g).sqrt());
+            let p = f.map(|n| mesh.nodes[n as usize]);
+            let d1 = [0, 1, 2].map(|c| p[2][c] - p[0][c]);
+            let d2 = [0, 1, 2].map(|c| p[3][c] - p[1][c]);
+            let an = [
+                d1[1] * d2[2] - d1[2] * d2[1],
+                d1[2] * d2[0] - d1[0] * d2[2],
+                d1[0] * d2[1] - d1[1] * d2[0],
+            ];
+            let len = (an[0] * an[0] + an[1] * an[1] + an[2] * an[2]).sqrt();
+            if len <= 0.0 {
+                return Err(format!("non-reflecting face {f:?} has zero area"));
+            }
+            let n = an.map(|c| c / len);
+            let w = 0.125 * len; // A/4 with A = |d1 × d2|/2
+            const IJ: [(usize, usize); 6] = [(0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (2, 0)];
+            let c: [f64; 6] = std::array::from_fn(|k| {
+                let (i, j) = IJ[k];
+                let delta = if i == j { 1.0 } else { 0.0 };
+                w * (z_p * n[i] * n[j] + z_s * (delta - n[i] * n[j]))
+            });
+            for &node in f {
+                let k = &mut dashpot_of[node as usize];
+                if *k == NONE {
+                    *k = dashpots.len() as u32;
+                    dashpots.push(Dashpot { c: [0.0; 6] });
                 }
-            })
-            .collect();
+                let d = &mut dashpots[*k as usize].c;
+                for q in 0..6 {
+                    d[q] += c[q];
+                }
+            }
+        }
         let neighbours = face_neighbours(&mesh.elems);
         let kinetic: f64 = (0..nn)
             .map(|n| 0.5 * mass[n] * (v[n][0] * v[n][0] + v[n][1] * v[n][1] + v[n][2] * v[n][2]))
@@ -352,8 +380,8 @@ impl HexModel {
             walls: spec.rigid_walls.clone(),
             symmetry: spec.symmetry.clone(),
             sym_tol,
-            nr_force: vec![[[0.0; 3]; 4]; nr_faces.len()],
-            nr_faces,
+            dashpot_of,
+            dashpots,
             f_ext: vec![[0.0; 3]; nn],
             node_contact: vec![false; nn],
             contact: Contact::new(spec.contact.clone()),
@@ -489,42 +517,15 @@ impl HexModel {
 
     // ---- the step ----------------------------------------------------------
 
-    /// Contact and non-reflecting forces at the current state into `f_ext`.
+    /// Contact forces at the current positions into `f_ext`.
     fn external_forces(&mut self) {
-        let need = self.contact.is_active() || !self.nr_faces.is_empty();
-        if !need {
+        if !self.contact.is_active() {
             return;
         }
         self.f_ext.par_iter_mut().for_each(|f| *f = [0.0; 3]);
         self.node_contact.par_iter_mut().for_each(|c| *c = false);
-        if self.contact.is_active() {
-            self.contact
-                .compute(&self.x, &mut self.f_ext, &mut self.node_contact);
-        }
-        for (face, fout) in self.nr_faces.iter().zip(self.nr_force.iter_mut()) {
-            let p = face.nodes.map(|n| self.x[n as usize]);
-            let d1 = [0, 1, 2].map(|c| p[2][c] - p[0][c]);
-            let d2 = [0, 1, 2].map(|c| p[3][c] - p[1][c]);
-            let an = [
-                d1[1] * d2[2] - d1[2] * d2[1],
-                d1[2] * d2[0] - d1[0] * d2[2],
-                d1[0] * d2[1] - d1[1] * d2[0],
-            ];
-            let len = (an[0] * an[0] + an[1] * an[1] + an[2] * an[2]).sqrt();
-            let area = 0.5 * len;
-            let nrm = an.map(|c| c / len.max(1e-300));
-            for j in 0..4 {
-                let n = face.nodes[j] as usize;
-                let vel = self.v[n];
-                let vn = vel[0] * nrm[0] + vel[1] * nrm[1] + vel[2] * nrm[2];
-                for c in 0..3 {
-                    let vt = vel[c] - vn * nrm[c];
-                    let f = -0.25 * area * (face.z_p * vn * nrm[c] + face.z_s * vt);
-                    fout[j][c] = f;
-                    self.f_ext[n][c] += f;
-                }
-            }
-        }
+        self.contact
+            .compute(&self.x, &mut self.f_ext, &mut self.node_contact);
     }
 
     /// Node phase: v^{n+½}, constraints, x^{n+1} into the `_next` buffers.
@@ -541,6 +542,8 @@ impl HexModel {
         let presc_of = &self.presc_of;
         let prescribed = &self.prescribed;
         let walls = &self.walls;
+        let dashpot_of = &self.dashpot_of;
+        let dashpots = &self.dashpots;
         let time = self.time;
         self.x_next
             .par_chunks_mut(CHUNK)
@@ -564,7 +567,34 @@ impl HexModel {
                     }
                     let m = mass[n];
                     let h = dt_avg / m;
-                    let vf = [v[n][0] + h * f[0], v[n][1] + h * f[1], v[n][2] + h * f[2]];
+                    let mut vf = [v[n][0] + h * f[0], v[n][1] + h * f[1], v[n][2] + h * f[2]];
+                    if dashpot_of[n] != NONE {
+                        // Dashpot force −C v̄ with v̄ the mean of the old and new
+                        // velocity (Crank–Nicolson; an explicit dashpot is only
+                        // marginally stable at dt ≈ l/c):
+                        // (I + Δt_avg C/2m) v = v_free − Δt_avg C v_old/2m.
+                        let c = &dashpots[dashpot_of[n] as usize].c;
+                        let g = 0.5 * h;
+                        let a = [
+                            [1.0 + g * c[0], g * c[3], g * c[5]],
+                            [g * c[3], 1.0 + g * c[1], g * c[4]],
+                            [g * c[5], g * c[4], 1.0 + g * c[2]],
+                        ];
+                        let cv = |u: &[f64; 3]| {
+                            [
+                                c[0] * u[0] + c[3] * u[1] + c[5] * u[2],
+                                c[3] * u[0] + c[1] * u[1] + c[4] * u[2],
+                                c[5] * u[0] + c[4] * u[1] + c[2] * u[2],
+                            ]
+                        };
+                        let cvo = cv(&v[n]);
+                        let rhs = [vf[0] - g * cvo[0], vf[1] - g * cvo[1], vf[2] - g * cvo[2]];
+                        let vs = solve3(&a, &rhs);
+                        let vm = [0, 1, 2].map(|k| 0.5 * (v[n][k] + vs[k]));
+                        let cvm = cv(&vm);
+                        sums.absorbed += (0..3).map(|k| cvm[k] * vm[k] * dt_avg).sum::<f64>();
+                        vf = vs;
+                    }
                     let mut vc = vf;
                     if presc_of[n] != NONE {
                         let p = &prescribed[presc_of[n] as usize];
@@ -743,6 +773,7 @@ impl HexModel {
             sums.kinetic += s.kinetic;
             sums.external += s.external;
             sums.wall += s.wall;
+            sums.absorbed += s.absorbed;
             sums.vmax = sums.vmax.max(s.vmax);
             if sums.bad.is_none() {
                 sums.bad = s.bad;
@@ -862,15 +893,6 @@ impl HexModel {
         }
         // Work of contact and boundary forces over this interval.
         let w_contact = self.contact.work(&self.v, &self.v_next, dt_avg);
-        let mut w_nr = 0.0;
-        for (face, f) in self.nr_faces.iter().zip(&self.nr_force) {
-            for j in 0..4 {
-                let n = face.nodes[j] as usize;
-                for c in 0..3 {
-                    w_nr += f[j][c] * 0.5 * (self.v[n][c] + self.v_next[n][c]) * dt_avg;
-                }
-            }
-        }
         // Commit.
         std::mem::swap(&mut self.x, &mut self.x_next);
         std::mem::swap(&mut self.v, &mut self.v_next);
@@ -893,7 +915,7 @@ impl HexModel {
         self.internal_full = internal;
         self.hourglass_full += hourglass;
         en.contact -= w_contact;
-        en.boundary -= w_nr + sums.wall;
+        en.boundary += sums.absorbed - sums.wall;
         en.external_work += sums.external;
         self.time += dt;
         self.steps += 1;
@@ -954,6 +976,23 @@ impl FeModel for HexModel {
             volume: st.iter().map(|s| s.vol).collect(),
         }
     }
+}
+
+/// Solve a 3×3 system by Cramer's rule (well conditioned: I + positive C).
+fn solve3(a: &[[f64; 3]; 3], b: &[f64; 3]) -> [f64; 3] {
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(a);
+    std::array::from_fn(|k| {
+        let mut m = *a;
+        for r in 0..3 {
+            m[r][k] = b[r];
+        }
+        det(&m) / d
+    })
 }
 
 /// Run until `t_end` (or an error); returns the number of steps taken.
