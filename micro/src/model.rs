@@ -197,17 +197,33 @@ impl StateBlob {
 
     /// The named float array, checked for its expected length.
     pub fn f64(&self, name: &str, len: usize) -> Result<&[f64], String> {
-        let v = self.f64s.iter().find(|(n, _)| n == name).map(|(_, v)| v).ok_or(format!("checkpoint has no '{name}'"))?;
+        let v = self
+            .f64s
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v)
+            .ok_or(format!("checkpoint has no '{name}'"))?;
         if v.len() != len {
-            return Err(format!("checkpoint '{name}' has {} values, the model needs {len}", v.len()));
+            return Err(format!(
+                "checkpoint '{name}' has {} values, the model needs {len}",
+                v.len()
+            ));
         }
         Ok(v)
     }
 
     pub fn u64(&self, name: &str, len: usize) -> Result<&[u64], String> {
-        let v = self.u64s.iter().find(|(n, _)| n == name).map(|(_, v)| v).ok_or(format!("checkpoint has no '{name}'"))?;
+        let v = self
+            .u64s
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v)
+            .ok_or(format!("checkpoint has no '{name}'"))?;
         if v.len() != len {
-            return Err(format!("checkpoint '{name}' has {} values, the model needs {len}", v.len()));
+            return Err(format!(
+                "checkpoint '{name}' has {} values, the model needs {len}",
+                v.len()
+            ));
         }
         Ok(v)
     }
