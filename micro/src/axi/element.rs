@@ -68,7 +68,7 @@ pub fn geometry(x: &[[f64; 2]; 4]) -> Geom {
     }
     Geom {
         area,
-        rbar: vol / area,
+        rbar: 2.0 * vol * inv,
         vol,
         dvol,
         br,
