@@ -389,8 +389,7 @@ fn relax(c: &mut [[f64; 3]], d: &[f64], spec: &AgglomerateSpec) -> (f64, usize) 
     let vol: Vec<f64> = r.iter().map(|v| v * v * v).collect();
     let dmax = d.iter().cloned().fold(0.0, f64::max);
     let mut nl = NeighbourList::default();
-    let grow_iters = spec.max_iterations / 4;
-    let mut disp = vec![[0.0f64; 3]; n];
+    let grow_iters = spec.max_iterations / 2;
     let mut max_ov = f64::INFINITY;
     let mut it = 0;
     while it < spec.max_iterations {
@@ -399,10 +398,11 @@ fn relax(c: &mut [[f64; 3]], d: &[f64], spec: &AgglomerateSpec) -> (f64, usize) 
         } else {
             1.0
         };
-        if nl.needs_rebuild(c, dmax) {
+        if nl.needs_rebuild(c, dmax, None) {
             nl.build(c, dmax, 0.2 * dmax, 3);
         }
         max_ov = 0.0;
+        // Gauss–Seidel sweep: each primary moves at once, in index order.
         for i in 0..n {
             let mut acc = [0.0; 3];
             for &j in nl.of(i) {
@@ -424,17 +424,13 @@ fn relax(c: &mut [[f64; 3]], d: &[f64], spec: &AgglomerateSpec) -> (f64, usize) 
                     e[k] = if i < j { -1.0 } else { 1.0 };
                     e
                 };
-                // Slight over-relaxation (1.05) speeds convergence.
-                let share = 1.05 * ov * vol[j] / (vol[i] + vol[j]);
+                let share = 1.2 * ov * vol[j] / (vol[i] + vol[j]);
                 for k in 0..3 {
                     acc[k] += share * dir[k];
                 }
             }
-            disp[i] = acc;
-        }
-        for i in 0..n {
             for k in 0..3 {
-                c[i][k] += disp[i][k];
+                c[i][k] += acc[k];
             }
             spec.shape.project(&mut c[i], s * r[i]);
         }

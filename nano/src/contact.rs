@@ -27,9 +27,8 @@
 //! the elastic and cohesive terms equal LAMMPS `dmt E η ν γ` (F = k a δ − 4πγR*);
 //! LAMMPS refuses coeff_restitution damping with cohesion, so for that
 //! comparison use γ = 0, or note that here the damping uses the elastic part
-//! k a only. Note that coeff_restitution reproduces e only approximately for
-//! the Hertz law: the realised restitution is a fixed function of η, which the
-//! tests compute by integrating the contact ODE.
+//! k a only. For γ = 0 the realised head-on restitution equals the input e
+//! (the `granular` test integrates the contact ODE: agreement better than 1e-4).
 
 use std::f64::consts::PI;
 
@@ -116,6 +115,9 @@ pub struct Wall {
     pub normal: [f64; 3],
     pub youngs: f64,
     pub poisson: f64,
+    /// Restitution of this wall's contacts; `None` uses the model's.
+    /// A continuum body on a rigid frictionless wall wants `Some(1.0)`.
+    pub restitution: Option<f64>,
 }
 
 impl Wall {
@@ -126,7 +128,13 @@ impl Wall {
             normal: [0.0, 0.0, 1.0],
             youngs,
             poisson,
+            restitution: None,
         }
+    }
+
+    pub fn with_restitution(mut self, e: f64) -> Self {
+        self.restitution = Some(e);
+        self
     }
 }
 
@@ -142,6 +150,14 @@ impl ContactSurface for Wall {
         }
         let e_eff = 1.0 / (p.compliance + compliance(self.youngs, self.poisson));
         let vn = p.v[0] * n[0] + p.v[1] * n[1] + p.v[2] * n[2];
+        let own;
+        let law = match self.restitution {
+            Some(e) => {
+                own = ContactLaw::new(e, law.surface_energy);
+                &own
+            }
+            None => law,
+        };
         let f = law.normal(delta, p.radius, e_eff, p.mass, vn);
         Some((
             [f.force * n[0], f.force * n[1], f.force * n[2]],

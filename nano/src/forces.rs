@@ -14,6 +14,7 @@
 use crate::contact::Probe;
 use crate::kernel::CubicSpline;
 use crate::model::{DensityMode, SphModel};
+use materials::tensor::{ddot, deviator};
 use materials::{update_point, Material, PointInput, PointState, Sym6};
 use rayon::prelude::*;
 
@@ -80,6 +81,14 @@ pub(crate) fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
     if eps == 0.0 {
         return [0.0; 6];
     }
+    // Gershgorin: every eigenvalue ≤ max_i (σ_ii + Σ_j≠i |σ_ij|); skip compression.
+    let s = sigma;
+    let g = (s[0] + s[3].abs() + s[5].abs())
+        .max(s[1] + s[3].abs() + s[4].abs())
+        .max(s[2] + s[4].abs() + s[5].abs());
+    if g <= 0.0 {
+        return [0.0; 6];
+    }
     let (lam, q) = sym_eigen(sigma);
     if lam.iter().all(|&l| l <= 0.0) {
         return [0.0; 6];
@@ -97,6 +106,17 @@ pub(crate) fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
         comp(1, 2),
         comp(2, 0),
     ]
+}
+
+/// Out-of-plane extent that turns a 1D/2D particle mass into a 3D one for
+/// contacts (1 in 3D).
+#[inline]
+fn thickness(spacing: f64, dim: usize) -> f64 {
+    match dim {
+        1 => spacing * spacing,
+        2 => spacing,
+        _ => 1.0,
+    }
 }
 
 /// Failure of one particle found in a pass.
@@ -162,10 +182,16 @@ impl SphModel {
         let rho_old = &self.rho;
         let st_old = &self.state;
         let inv_dim = 1.0 / p.dim as f64;
-        let flags: Vec<Option<String>> = (&mut self.rho_new, &mut self.h_new, &mut self.state_new)
+        let c_old = &self.c;
+        let flags: Vec<Option<String>> = (
+            &mut self.rho_new,
+            &mut self.h_new,
+            &mut self.state_new,
+            &mut self.balsara,
+        )
             .into_par_iter()
             .enumerate()
-            .map(|(i, (rho_n, h_n, st_n))| {
+            .map(|(i, (rho_n, h_n, st_n, bal))| {
                 let xi = x[i];
                 let vi = v[i];
                 let hi = h[i];
@@ -203,6 +229,16 @@ impl SphModel {
                     }
                 }
                 let tr = l[0][0] + l[1][1] + l[2][2];
+                // Balsara (1995) switch: viscosity off in shear, on in compression.
+                *bal = if p.balsara {
+                    let curl = ((l[2][1] - l[1][2]).powi(2)
+                        + (l[0][2] - l[2][0]).powi(2)
+                        + (l[1][0] - l[0][1]).powi(2))
+                    .sqrt();
+                    tr.abs() / (tr.abs() + curl + 1e-4 * c_old[i] / hi)
+                } else {
+                    1.0
+                };
                 let r_new = match p.density {
                     DensityMode::Continuity => r_old * (-dt * tr).exp(),
                     DensityMode::Summation => rho_sum,
@@ -240,9 +276,18 @@ impl SphModel {
                         q: 0.0,
                     },
                 );
+                // The no-tension rule for failed points changes the stress the
+                // force will use after update_point booked its work: book the
+                // work of the stress actually used (½(s⁰ + 0), ½(p⁰ + p_used)).
                 if out.failed && p.failed_no_tension {
+                    let rho0 = m.density;
+                    let dv = rho0 / r_new - rho0 / r_old;
+                    let d_dev = deviator(&d);
+                    st.e_int -= 0.5 * dt * ddot(&st.s, &d_dev) * 2.0 * rho0 / (r_old + r_new);
                     st.s = [0.0; 6];
-                    st.p = st.p.max(0.0);
+                    let p_used = st.p.max(0.0);
+                    st.e_int += 0.5 * (st.p - p_used) * dv;
+                    st.p = p_used;
                 }
                 *st_n = st;
                 if !(r_new.is_finite() && r_new > 0.0) {
@@ -278,6 +323,7 @@ impl SphModel {
         let compl = &self.compl;
         let dx0 = &self.dx0;
         let c = &self.c;
+        let bal = &self.balsara;
         let sr = &self.sr;
         let rart = &self.rart;
         let nl = &self.nl;
@@ -286,6 +332,7 @@ impl SphModel {
         let n_art = p.art_stress_n;
         let (alpha, beta) = (p.av_alpha, p.av_beta);
         let xsph_eps = p.xsph_eps;
+        let dim = p.dim;
         (
             &mut self.a_new,
             &mut self.a_art,
@@ -331,7 +378,9 @@ impl SphModel {
                         let rho_bar = 0.5 * (ri + rho[j]);
                         let pi_ij = if vr < 0.0 {
                             let mu = hij * vr / (r2 + 0.01 * hij * hij);
-                            (-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu) / rho_bar
+                            0.5 * (bal[i] + bal[j])
+                                * (-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu)
+                                / rho_bar
                         } else {
                             0.0
                         };
@@ -392,31 +441,35 @@ impl SphModel {
                         let n = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
                         let r_eff = radius[i] * radius[j] / rs;
                         let e_eff = 1.0 / (compl[i] + compl[j]);
-                        let m_eff = mi * mj / (mi + mj);
+                        // In 1D/2D the masses are per unit area/length: give each
+                        // particle the thickness of the pair's mean spacing.
+                        let t = thickness(0.5 * (dx0[i] + dx0[j]), dim);
+                        let m_eff = mi * mj / (mi + mj) * t;
                         let vn = vij[0] * n[0] + vij[1] * n[1] + vij[2] * n[2];
                         let nf = law.normal(delta, r_eff, e_eff, m_eff, vn);
-                        let fm = nf.force / mi;
+                        let fm = nf.force / (mi * t);
                         acc_con[0] += fm * n[0];
                         acc_con[1] += fm * n[1];
                         acc_con[2] += fm * n[2];
-                        k_sum += nf.stiffness;
+                        k_sum += nf.stiffness / t;
                     }
                 }
                 let mut acc_wall = [0.0f64; 3];
                 if !surfaces.is_empty() {
+                    let t = thickness(dx0[i], dim);
                     let probe = Probe {
                         x: xi,
                         v: vi,
                         radius: radius[i],
-                        mass: mi,
+                        mass: mi * t,
                         compliance: compl[i],
                     };
                     for s in surfaces {
                         if let Some((f, k)) = s.contact(&law, &probe) {
-                            acc_wall[0] += f[0] / mi;
-                            acc_wall[1] += f[1] / mi;
-                            acc_wall[2] += f[2] / mi;
-                            k_sum += k;
+                            acc_wall[0] += f[0] / (mi * t);
+                            acc_wall[1] += f[1] / (mi * t);
+                            acc_wall[2] += f[2] / (mi * t);
+                            k_sum += k / t;
                         }
                     }
                 }

@@ -81,8 +81,13 @@ impl CubicSpline {
     /// W and (dW/dr)/r together, for gradients ∇W = (dW/dr)/r · x_ij.
     #[inline]
     pub fn w_and_grad_factor(&self, r: f64, h: f64) -> (f64, f64) {
-        let n = self.norm(h);
-        let q = r / h;
+        let inv_h = 1.0 / h;
+        let n = match self.dim {
+            1 => self.sigma * inv_h,
+            2 => self.sigma * inv_h * inv_h,
+            _ => self.sigma * inv_h * inv_h * inv_h,
+        };
+        let q = r * inv_h;
         if q >= 2.0 {
             return (0.0, 0.0);
         }
@@ -96,6 +101,6 @@ impl CubicSpline {
             (0.25 * t * t * t, -0.75 * t * t)
         };
         // df/q is finite at q → 0 (≈ −3); r = 0 never occurs between distinct particles.
-        (n * f, if r > 0.0 { n * df / (h * r) } else { 0.0 })
+        (n * f, if r > 0.0 { n * df * inv_h / r } else { 0.0 })
     }
 }

@@ -26,6 +26,9 @@ pub struct Params {
     pub av_alpha: f64,
     /// Monaghan artificial viscosity β (quadratic), default 1.
     pub av_beta: f64,
+    /// Balsara switch: scale the viscosity by |∇·v|/(|∇·v| + |∇×v|) so that
+    /// shear flow is not damped (default true; inert in 1D).
+    pub balsara: bool,
     /// Gray–Monaghan–Swift artificial stress ε (0 switches it off), default 0.3.
     pub art_stress_eps: f64,
     /// Artificial stress exponent n, default 4.
@@ -54,6 +57,7 @@ impl Default for Params {
             cfl: 0.3,
             av_alpha: 1.0,
             av_beta: 1.0,
+            balsara: true,
             art_stress_eps: 0.3,
             art_stress_n: 4.0,
             xsph_eps: 0.0,
@@ -98,6 +102,8 @@ pub struct Energy {
     pub boundary: f64,
     /// Work absorbed by the artificial stress.
     pub artificial: f64,
+    /// Diagnostic: the part of `internal` that came from artificial viscosity.
+    pub viscous: f64,
     /// Total at t = 0.
     pub initial: f64,
 }
@@ -189,6 +195,10 @@ pub struct SphModel {
     pub(crate) a_wall: Vec<[f64; 3]>,
     pub(crate) heat: Vec<f64>,
     pub(crate) dt_local: Vec<f64>,
+    /// Balsara factor of the viscosity, per particle.
+    pub(crate) balsara: Vec<f64>,
+    /// Per-particle neighbour reach max(2h, 2a).
+    pub(crate) reach: Vec<f64>,
     pub(crate) nl: NeighbourList,
     // Clock and account.
     pub(crate) time: f64,
@@ -198,7 +208,10 @@ pub struct SphModel {
     pub(crate) e_contact: f64,
     pub(crate) e_boundary: f64,
     pub(crate) e_artificial: f64,
+    pub(crate) e_viscous: f64,
     pub(crate) e_initial: f64,
+    /// Print per-phase timings (env NANO_PROFILE).
+    pub(crate) profile: bool,
 }
 
 impl SphModel {
@@ -240,6 +253,19 @@ impl SphModel {
         self.nl.builds
     }
 
+    /// Heap bytes held by the model's per-particle arrays and neighbour lists.
+    pub fn memory_bytes(&self) -> usize {
+        use std::mem::size_of;
+        let v3 = size_of::<[f64; 3]>();
+        let n = self.len();
+        let per = 10 * v3 // x, v, a, xsph, x_new, v_new, a_new, a_art, a_con, a_wall
+            + 2 * size_of::<PointState>()
+            + 2 * size_of::<Sym6>()
+            + 14 * size_of::<f64>() // rho, h, mass, h_coef, dx0, radius, compl, c, rho_new, h_new, heat, dt_local, reach, balsara
+            + 3 * size_of::<u32>();
+        n * per + self.nl.heap_bytes()
+    }
+
     /// Total momentum, kg·m/s.
     pub fn momentum(&self) -> [f64; 3] {
         let mut p = [0.0; 3];
@@ -256,6 +282,7 @@ impl SphModel {
             contact: self.e_contact,
             boundary: self.e_boundary,
             artificial: self.e_artificial,
+            viscous: self.e_viscous,
             initial: self.e_initial,
             ..Default::default()
         };

@@ -25,6 +25,8 @@ pub struct NeighbourList {
     pub skin: f64,
     /// Positions at build time.
     x_build: Vec<[f64; 3]>,
+    /// Per-particle reach at build time (empty: uniform cutoff).
+    reach_build: Vec<f64>,
     pub builds: u64,
 }
 
@@ -59,6 +61,10 @@ impl NeighbourList {
         self.len() == 0
     }
 
+    pub fn heap_bytes(&self) -> usize {
+        4 * (self.start.capacity() + self.list.capacity()) + 24 * self.x_build.capacity()
+    }
+
     /// Mean list length.
     pub fn mean_len(&self) -> f64 {
         if self.is_empty() {
@@ -68,15 +74,39 @@ impl NeighbourList {
         }
     }
 
-    /// True when the list must be rebuilt for positions `x` and `cutoff`.
-    pub fn needs_rebuild(&self, x: &[[f64; 3]], cutoff: f64) -> bool {
+    /// True when the list must be rebuilt for positions `x` and `cutoff`
+    /// (and, if given, per-particle reaches).
+    pub fn needs_rebuild(&self, x: &[[f64; 3]], cutoff: f64, reach: Option<&[f64]>) -> bool {
         if self.x_build.len() != x.len() {
             return true;
         }
-        let grow = (cutoff - self.cutoff).max(0.0);
+        let mut grow = (cutoff - self.cutoff).max(0.0);
+        if let Some(r) = reach {
+            if r.len() != self.reach_build.len() {
+                return true;
+            }
+            grow = r
+                .iter()
+                .zip(&self.reach_build)
+                .map(|(a, b)| a - b)
+                .fold(0.0, f64::max);
+        }
+        // A common translation does not change pair distances, so measure
+        // displacements relative to the mean one: |d_i − d_j| ≤ 2 max |d_k − d̄|.
+        let n = x.len().max(1) as f64;
+        let mut mean = [0.0; 3];
+        for (a, b) in x.iter().zip(&self.x_build) {
+            for k in 0..3 {
+                mean[k] += (a[k] - b[k]) / n;
+            }
+        }
         let mut max_d2 = 0.0_f64;
         for (a, b) in x.iter().zip(&self.x_build) {
-            let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+            let d = [
+                a[0] - b[0] - mean[0],
+                a[1] - b[1] - mean[1],
+                a[2] - b[2] - mean[2],
+            ];
             max_d2 = max_d2.max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
         }
         2.0 * max_d2.sqrt() + grow > self.skin || !max_d2.is_finite()
@@ -85,6 +115,20 @@ impl NeighbourList {
     /// Build lists of all pairs closer than `cutoff + skin` in `dim` dimensions
     /// (coordinates beyond `dim` are assumed constant).
     pub fn build(&mut self, x: &[[f64; 3]], cutoff: f64, skin: f64, dim: usize) {
+        self.build_with_reach(x, None, cutoff, skin, dim)
+    }
+
+    /// As [`build`](Self::build), but with per-particle reaches ρ_i ≤ cutoff:
+    /// a pair is listed when r < ½(ρ_i + ρ_j) + skin. Polydisperse scenes
+    /// then keep short lists for their small particles.
+    pub fn build_with_reach(
+        &mut self,
+        x: &[[f64; 3]],
+        reach: Option<&[f64]>,
+        cutoff: f64,
+        skin: f64,
+        dim: usize,
+    ) {
         let n = x.len();
         let r_list = cutoff + skin;
         let r2 = r_list * r_list;
@@ -142,7 +186,14 @@ impl NeighbourList {
                             }
                             let xj = x[j];
                             let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r2 {
+                            let lim2 = match reach {
+                                None => r2,
+                                Some(r) => {
+                                    let l = 0.5 * (r[i] + r[j]) + skin;
+                                    l * l
+                                }
+                            };
+                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < lim2 {
                                 list.push(j as u32);
                             }
                         }
@@ -168,6 +219,10 @@ impl NeighbourList {
         self.skin = skin;
         self.x_build.clear();
         self.x_build.extend_from_slice(x);
+        self.reach_build.clear();
+        if let Some(r) = reach {
+            self.reach_build.extend_from_slice(r);
+        }
         self.builds += 1;
     }
 }

@@ -353,6 +353,8 @@ impl SceneBuilder {
             a_con: z3.clone(),
             a_wall: z3,
             heat: z1.clone(),
+            reach: z1.clone(),
+            balsara: vec![1.0; n],
             dt_local: z1,
             rho,
             state,
@@ -365,7 +367,9 @@ impl SceneBuilder {
             e_contact: 0.0,
             e_boundary: 0.0,
             e_artificial: 0.0,
+            e_viscous: 0.0,
             e_initial: 0.0,
+            profile: std::env::var_os("NANO_PROFILE").is_some(),
         };
         m.refresh_forces();
         Ok(m)

@@ -52,26 +52,26 @@ where
 }
 
 impl SphModel {
-    /// Largest interaction distance: 2h for SPH pairs, a_i + a_j for contacts.
-    pub(crate) fn cutoff(&self, h: &[f64]) -> f64 {
-        let hmax = h.iter().cloned().fold(0.0, f64::max);
-        let amax = self.radius.iter().cloned().fold(0.0, f64::max);
-        (2.0 * hmax).max(2.0 * amax)
+    /// Per-particle reach max(2h, 2a) (2h with 2 % margin when h varies) and its maximum.
+    fn update_reach(&mut self) -> f64 {
+        let margin = if self.params.variable_h { 1.02 } else { 1.0 };
+        let mut rmax = 0.0_f64;
+        for i in 0..self.len() {
+            let r = (2.0 * margin * self.h[i]).max(2.0 * self.radius[i]);
+            self.reach[i] = r;
+            rmax = rmax.max(r);
+        }
+        rmax
     }
 
     fn ensure_neighbours(&mut self, trial: bool) {
-        let cutoff = self.cutoff(&self.h);
-        // Variable h: allow for growth within one step.
-        let cutoff = if self.params.variable_h {
-            cutoff * 1.02
-        } else {
-            cutoff
-        };
+        let cutoff = self.update_reach();
         let x = if trial { &self.x_new } else { &self.x };
-        if self.nl.needs_rebuild(x, cutoff) {
-            let skin = self.params.skin_fraction * cutoff;
-            let x = if trial { &self.x_new } else { &self.x };
-            self.nl.build(x, cutoff, skin, self.params.dim);
+        if self.nl.needs_rebuild(x, cutoff, Some(&self.reach)) {
+            let mean = self.reach.iter().sum::<f64>() / self.len().max(1) as f64;
+            let skin = self.params.skin_fraction * mean;
+            self.nl
+                .build_with_reach(x, Some(&self.reach), cutoff, skin, self.params.dim);
         }
     }
 
@@ -128,14 +128,31 @@ impl SphModel {
             }));
         }
         // 2. Neighbours.
+        let t0 = std::time::Instant::now();
         self.ensure_neighbours(true);
+        let t1 = std::time::Instant::now();
         // 3. Pass A.
         if let Some(bad) = self.rates_and_update(dt) {
             return Err(self.fail(bad));
         }
+        let t2 = std::time::Instant::now();
         // 4. Pass B on the trial state.
         self.derive(true);
+        let t3 = std::time::Instant::now();
         self.accelerations();
+        let t4 = std::time::Instant::now();
+        if self.profile {
+            let us = |a: std::time::Instant, b: std::time::Instant| {
+                (b - a).as_secs_f64() * 1e9 / n as f64
+            };
+            eprintln!(
+                "ns/particle: neighbours {:.0}, pass A {:.0}, derive {:.0}, pass B {:.0}",
+                us(t0, t1),
+                us(t1, t2),
+                us(t2, t3),
+                us(t3, t4)
+            );
+        }
         // 5. Final kick (into v_new) after booking the first-half work.
         let art_prev = self.work_half(dt, true);
         {
@@ -147,6 +164,10 @@ impl SphModel {
             });
         }
         // Viscous heat, per initial volume.
+        let mut q_total = 0.0;
+        for i in 0..n {
+            q_total += self.mass[i] * self.heat[i];
+        }
         {
             let (heat, mats, mat) = (&self.heat, &self.materials, &self.mat);
             self.state_new
@@ -185,6 +206,7 @@ impl SphModel {
         self.e_artificial += art_prev[0] + art_next[0];
         self.e_contact += art_prev[1] + art_next[1];
         self.e_boundary += art_prev[2] + art_next[2];
+        self.e_viscous += dt * q_total;
         if !(dt_next.is_finite() && dt_next >= self.params.dt_collapse_ratio * self.dt0) {
             return Err(StepError::DtCollapse {
                 particle: self.argmin_dt(),
