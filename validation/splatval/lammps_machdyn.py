@@ -54,7 +54,37 @@ def _coeff(t, m, case):
             f"*EOS_SHOCK {e['c0']} {e['s1']} {e['gamma0']} *END")
 
 
+class _quiet_stdout:
+    """MACHDYN prints banners with C printf; send fd 1 to a file meanwhile."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self):
+        import os
+        import sys
+
+        sys.stdout.flush()
+        self.saved = os.dup(1)
+        self.f = open(self.path, "a")
+        os.dup2(self.f.fileno(), 1)
+
+    def __exit__(self, *exc):
+        import os
+
+        os.dup2(self.saved, 1)
+        os.close(self.saved)
+        self.f.close()
+
+
 def run(case: MachdynCase):
+    out = Path(case.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with _quiet_stdout(out / "stdout.txt"):
+        return _run(case)
+
+
+def _run(case: MachdynCase):
     out = Path(case.out)
     out.mkdir(parents=True, exist_ok=True)
     fe, al = materials.load(case.particle), materials.load(case.substrate)

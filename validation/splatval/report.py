@@ -328,6 +328,15 @@ def _seed_notes(vs, met, hist, v5, seed_shape):
         N.append(f"- **Fig 4.** splat compression ratio {' → '.join(f'{cr[v]:.3g}' for v in vs)} "
                  f"(rises: {'yes' if _mono([cr[v] for v in vs]) else 'no'}); the 500–600 m/s threshold needs "
                  "the full sweep (`--full`).")
+    fl = [seed_shape[v]["flattening_ratio"] for v in vs]
+    N.append(f"- **Why the particle deforms little.** splat's flattening ratio stays within "
+             f"{min(fl):.3g}–{max(fl):.3g} and the compression within "
+             f"{min(cr.values()):.3g}–{max(cr.values()):.3g} over {vs[0]}–{vs[-1]} m/s. With the seed's tables as "
+             "printed (`paper.fe` is JC 4340 steel, A 792 MPa; `paper.al2024` has A 369 MPa and melts at "
+             "775 K), the particle is far harder than the substrate, so the substrate takes the strain and "
+             "the particle penetrates instead of spreading. A strongly compressed Fe particle would not follow "
+             "from the seed's own tables; its undefined 'compressed volume ratio' may measure something "
+             "else (e.g. the compressed substrate volume).")
     # Fig 5
     probes = splat_io.probe_names(hist)
     t = hist["time_s"]
