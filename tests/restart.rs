@@ -39,6 +39,7 @@ fn checkpoints(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
                             .unwrap()
                             .to_string_lossy()
                             .starts_with("checkpoint-")
+                        && !p.to_string_lossy().ends_with(".fields.h5")
                 })
                 .collect()
         })
