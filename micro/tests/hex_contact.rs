@@ -281,3 +281,42 @@ fn forced_failure_names_element_and_time() {
     assert!(x_before.iter().flatten().all(|v| v.is_finite()));
     assert!(m.step().is_err());
 }
+
+/// Half and full models of the same impact build and agree with the quarter
+/// model on the particle's momentum loss (same mesh, other cut planes). They
+/// are not bitwise equal: a slave node on a cut plane meets one master face
+/// in the cut model but may pick either of two in the full one.
+#[test]
+fn half_and_full_scenes_match_quarter() {
+    let mut pz = Vec::new();
+    for part in [Part::Quarter, Part::Half, Part::Full] {
+        let mut s = small_scene();
+        s.sphere_n = 4;
+        s.part = part;
+        let mut m = s.build().unwrap();
+        let fraction = match part {
+            Part::Quarter => 4.0,
+            Part::Half => 2.0,
+            Part::Full => 1.0,
+        };
+        let p0 = body_momentum(&m, 0)[2] * fraction;
+        while m.time() < 10e-9 {
+            m.step().unwrap();
+        }
+        let p = body_momentum(&m, 0)[2] * fraction;
+        let e = m.energy();
+        println!(
+            "{part:?}: {} elements, particle p_z {:.4e} -> {:.4e} (full-body equivalent), energy error {:.3} %",
+            m.elements().len(),
+            p0,
+            p,
+            100.0 * e.error_rel()
+        );
+        assert!(e.error_rel() < 0.01);
+        pz.push(p / p0);
+    }
+    let spread = pz.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+        - pz.iter().cloned().fold(f64::INFINITY, f64::min);
+    println!("remaining momentum fraction spread over the three cuts: {spread:.2e} (tol 1e-2, coarse 4-element sphere)");
+    assert!(spread < 1e-2);
+}

@@ -57,6 +57,9 @@ pub struct Contact {
     margin: f64,
     /// Bound on any node's travel since the last candidate rebuild, m.
     travel: f64,
+    /// Per-node scale of the slave force: ½ per symmetry plane the node
+    /// lies on, since such a node carries that fraction of its full-model mass.
+    pub node_scale: Vec<f64>,
     pub hits: Vec<Hit>,
     hits_pass: Vec<Option<Hit>>,
     pub rebuilds: u64,
@@ -205,6 +208,7 @@ impl Contact {
     /// Penalty forces at positions `x`, added to `f`; flags contact nodes.
     pub fn compute(&mut self, x: &[[f64; 3]], f: &mut [[f64; 3]], in_contact: &mut [bool]) {
         self.hits.clear();
+        let node_scale = &self.node_scale;
         for pass in &self.passes {
             let master = &self.surfaces[pass.master_body as usize];
             (0..pass.slaves.len())
@@ -212,7 +216,14 @@ impl Contact {
                 .map(|k| {
                     let s = pass.slaves[k];
                     let cands = &pass.faces[pass.start[k] as usize..pass.start[k + 1] as usize];
-                    best_hit(s, x[s as usize], cands, &master.faces, x)
+                    best_hit(
+                        s,
+                        x[s as usize],
+                        cands,
+                        &master.faces,
+                        x,
+                        node_scale[s as usize],
+                    )
                 })
                 .collect_into_vec(&mut self.hits_pass);
             self.hits.extend(self.hits_pass.iter().flatten());
@@ -388,7 +399,14 @@ fn quad_weights(q: &[[f64; 3]; 4], p: [f64; 3]) -> [f64; 4] {
 
 /// Contact of slave node `s` with the nearest candidate face whose
 /// projection contains it, if the node is behind that face.
-fn best_hit(s: u32, p: [f64; 3], cands: &[u32], faces: &[Face], x: &[[f64; 3]]) -> Option<Hit> {
+fn best_hit(
+    s: u32,
+    p: [f64; 3],
+    cands: &[u32],
+    faces: &[Face],
+    x: &[[f64; 3]],
+    scale: f64,
+) -> Option<Hit> {
     let mut best: Option<(f64, u32, [f64; 3])> = None;
     for &fi in cands {
         let f = &faces[fi as usize];
@@ -430,7 +448,7 @@ fn best_hit(s: u32, p: [f64; 3], cands: &[u32], faces: &[Face], x: &[[f64; 3]]) 
     let q = f.nodes.map(|k| x[k as usize]);
     let proj: [f64; 3] = std::array::from_fn(|k| p[k] + pen * n[k]);
     let weights = quad_weights(&q, proj);
-    let mag = f.stiffness * pen;
+    let mag = scale * f.stiffness * pen;
     Some(Hit {
         slave: s,
         masters: f.nodes,

@@ -465,11 +465,13 @@ pub fn update_element(
         0.0
     };
     new.dt = le / (qd + (qd * qd + c * c).sqrt());
-    let finite = new.pt.p.is_finite()
-        && new.pt.e_int.is_finite()
-        && new.pt.s.iter().all(|v| v.is_finite())
-        && new.dt.is_finite()
-        && force.iter().flatten().all(|v| v.is_finite());
+    // One sum catches any NaN or infinity among the checked values.
+    let probe = new.pt.p
+        + new.pt.e_int
+        + new.pt.s.iter().sum::<f64>()
+        + new.dt
+        + force.iter().flatten().sum::<f64>();
+    let finite = probe.is_finite();
     new.status = if !finite {
         Status::NonFinite
     } else if out.failed {

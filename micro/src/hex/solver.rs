@@ -409,6 +409,18 @@ impl HexModel {
             elem_sums: Vec::new(),
             bad: Vec::new(),
         };
+        if model.contact.is_active() {
+            model.contact.node_scale = (0..nn)
+                .map(|n| {
+                    let planes = model
+                        .symmetry
+                        .iter()
+                        .filter(|s| (model.x0[n][s.axis] - s.coord).abs() <= sym_tol)
+                        .count();
+                    0.5_f64.powi(planes as i32)
+                })
+                .collect();
+        }
         model.rebuild_contact_surfaces();
         Ok(model)
     }
