@@ -45,6 +45,8 @@ pub enum Kind {
     ElasticWave,
     /// SPH agglomerate onto a wall (state 2 stand-in) or a disperse bed (state 3).
     AgglomerateImpact,
+    /// Micro FE parent with nano SPH sub-domains (see `scene_coupled`).
+    Coupled,
 }
 
 /// Model reduction: the cheapest geometry the scene's symmetry allows.
@@ -105,6 +107,10 @@ pub struct Case {
     pub wall: Option<WallInput>,
     #[serde(default)]
     pub sph: SphInput,
+    /// The coupling tables (`[coupling]`, `[[coupling.subdomains]]`), parsed
+    /// strictly by `scene_coupled`.
+    #[serde(default)]
+    pub coupling: Option<toml::Table>,
     #[serde(default)]
     pub probes: Vec<ProbeInput>,
     /// Acceptance checks a test (or `splat check --expect`) applies to summary metrics.

@@ -11,6 +11,7 @@ pub mod metrics;
 pub mod output;
 pub mod run;
 pub mod scene;
+pub mod scene_coupled;
 pub mod scene_sph;
 pub mod sim;
 pub mod units;

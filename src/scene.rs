@@ -68,6 +68,7 @@ pub fn estimate_elements(case: &Case) -> usize {
                 + case.target.as_ref().map_or(0, |t| t.elements)
         }
         Kind::ElasticWave => case.column.as_ref().map_or(0, |c| c.elements),
+        Kind::Coupled => crate::scene_coupled::estimate_size(case),
         Kind::AgglomerateImpact => {
             // Particles: solid volume / spacing³; the memory check treats them like elements.
             let solid = |d: f64, phi: f64, across: usize, dp: f64| {
@@ -164,6 +165,7 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
         (Kind::Taylor, g) => taylor_hex(lc, g)?,
         (Kind::PlateImpact, g) | (Kind::ElasticWave, g) => column(lc, g)?,
         (Kind::AgglomerateImpact, _) => crate::scene_sph::agglomerate_impact(lc)?,
+        (Kind::Coupled, _) => crate::scene_coupled::build(lc)?,
     };
     let mut plan = a.plan;
     let model = a.model;

@@ -270,6 +270,7 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
             }
         }
         Kind::AgglomerateImpact => validate_agglomerate(lc, &c)?,
+        Kind::Coupled => crate::scene_coupled::validate(lc)?,
     }
     let need = crate::scene::estimate_elements(case) as f64 * BYTES_PER_ELEMENT;
     let have = machine_memory_bytes();
