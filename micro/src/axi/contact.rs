@@ -118,10 +118,13 @@ pub struct ContactScratch {
     pub touched: Vec<u32>,
 }
 
-/// Whether `p` lies inside the counter-clockwise quad `q`, allowing `tol` outside its edges.
-fn inside_quad(q: &[[f64; 2]; 4], p: [f64; 2], tol: f64) -> bool {
-    (0..4).all(|k| {
-        let (a, b) = (q[k], q[(k + 1) & 3]);
+/// Whether `p` lies on the inner side of the two edges of the
+/// counter-clockwise quad (coordinates `x`, nodes `q`) that meet the edge
+/// `seg`, allowing `tol`.
+fn inside_strip(x: &[[f64; 2]; 4], q: &[u32; 4], seg: [u32; 2], p: [f64; 2], tol: f64) -> bool {
+    let j = q.iter().position(|&n| n == seg[0]).unwrap_or(0);
+    [(j + 3) & 3, (j + 1) & 3].iter().all(|&k| {
+        let (a, b) = (x[k], x[(k + 1) & 3]);
         let t = [b[0] - a[0], b[1] - a[1]];
         let l = (t[0] * t[0] + t[1] * t[1]).sqrt();
         // Signed distance to the left of edge a→b (inside for a CCW quad).
@@ -142,6 +145,8 @@ pub fn node_to_segment(
     elems: &[[u32; 4]],
     k_scale: f64,
     x: &[[f64; 2]],
+    mass: &[f64],
+    dt: f64,
     force: &mut [[f64; 2]],
     scratch: &mut ContactScratch,
 ) {
@@ -171,6 +176,8 @@ pub fn node_to_segment(
         return;
     }
     const XI_TOL: f64 = 0.02;
+    // Deepest penetration still recognised, in element thicknesses.
+    const MAX_DEPTH: f64 = 2.0;
     for (i, &n) in slave.nodes.iter().enumerate() {
         let s = x[n as usize];
         if s[0] < bm[0] - pad || s[0] > bm[2] + pad || s[1] < bm[1] - pad || s[1] > bm[3] + pad {
@@ -194,13 +201,21 @@ pub fn node_to_segment(
             }
             let nrm = [t[1] / l, -t[0] / l];
             let g = d[0] * nrm[0] + d[1] * nrm[1];
-            if g >= 0.0 || g < -master.seg_h[k as usize] {
+            if g >= 0.0 || g < -MAX_DEPTH * master.seg_h[k as usize] {
                 continue;
             }
-            // Only a node inside the segment's element has penetrated it
-            // (rejects nodes merely "behind" a side face of the other body).
-            let q = elems[master.seg_elem[k as usize] as usize].map(|i| x[i as usize]);
-            if !inside_quad(&q, s, 1e-6 * master.seg_h[k as usize]) {
+            // Only a node inside the strip swept inwards from the segment
+            // between its element's two side edges has penetrated it: this
+            // rejects nodes merely "behind" a side face of the other body,
+            // yet keeps nodes that went deeper than the first element.
+            let q = elems[master.seg_elem[k as usize] as usize];
+            if !inside_strip(
+                &q.map(|i| x[i as usize]),
+                &q,
+                seg,
+                s,
+                1e-6 * master.seg_h[k as usize],
+            ) {
                 continue;
             }
             if best.is_none_or(|b| g > b.1) {
@@ -209,10 +224,16 @@ pub fn node_to_segment(
         }
         if let Some((k, g, xi, nrm)) = best {
             let h = master.seg_h[k as usize];
-            let kk = k_scale * slave.tributary(i, x, nrm) / h;
+            let seg = master.segs[k as usize];
+            // Penalty k_scale · tributary / h, capped so the two-mass spring
+            // stays well inside the explicit stability limit:
+            // k (1/m_s + 1/m_m) dt² ≤ 0.5 (ω dt ≤ 0.7).
+            let m_m = (1.0 - xi) * mass[seg[0] as usize] + xi * mass[seg[1] as usize];
+            let m_s = mass[n as usize];
+            let inv_m = 1.0 / m_s.max(1e-300) + 1.0 / m_m.max(1e-300);
+            let kk = (k_scale * slave.tributary(i, x, nrm) / h).min(0.5 / (inv_m * dt * dt));
             let fmag = -kk * g;
             let f = [fmag * nrm[0], fmag * nrm[1]];
-            let seg = master.segs[k as usize];
             force[n as usize][0] += f[0];
             force[n as usize][1] += f[1];
             for (node, w) in [(seg[0], 1.0 - xi), (seg[1], xi)] {

@@ -528,7 +528,7 @@ impl AxiModel {
     }
 
     /// Contact and non-reflecting forces at x^n into `f_ext`.
-    fn external_forces(&mut self) {
+    fn external_forces(&mut self, dt: f64) {
         for &n in &self.scratch.touched {
             self.f_ext[n as usize] = [0.0; 2];
             self.node_contact[n as usize] = false;
@@ -550,6 +550,8 @@ impl AxiModel {
                     &self.elems,
                     p.k_scale,
                     &self.x,
+                    &self.mass,
+                    dt,
                     &mut self.f_ext,
                     &mut self.scratch,
                 );
@@ -559,6 +561,8 @@ impl AxiModel {
                     &self.elems,
                     p.k_scale,
                     &self.x,
+                    &self.mass,
+                    dt,
                     &mut self.f_ext,
                     &mut self.scratch,
                 );
@@ -898,7 +902,7 @@ impl FeModel for AxiModel {
         let dt_avg = 0.5 * (self.dt_prev + dt);
         let t_new = self.time + dt;
         let clock = std::time::Instant::now();
-        self.external_forces();
+        self.external_forces(dt);
         let t1 = clock.elapsed().as_secs_f64();
         self.node_pass(dt, dt_avg);
         let t2 = clock.elapsed().as_secs_f64();
