@@ -48,12 +48,18 @@ def _plots(res, outdir):
     figs = {}
     # Fig 3
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(vs, [met[v].get("max_plastic_strain", np.nan) for v in vs], "o-", label="splat max εp")
-    ax.plot(vs, [met[v].get("mean_plastic_strain", np.nan) for v in vs], "s-", label="splat mean εp")
+    ax.plot(vs, [met[v].get("max_plastic_strain", np.nan) for v in vs], "o-", label="splat max εp (left)")
+    ax2 = ax.twinx()
+    ax2.plot(vs, [met[v].get("mean_plastic_strain", np.nan) for v in vs], "s-", color="C1",
+             label="splat mean εp (right)")
+    ax2.set_ylabel("mean effective plastic strain (particle)")
     ax.axvspan(*FE_CRITICAL_V, color="0.85", label="Fe critical velocity 620–640 m/s (seed)")
     ax.annotate("seed: εp rises with v,\nthen falls at 900 m/s", xy=(0.03, 0.80), xycoords="axes fraction")
-    ax.set_xlabel("particle velocity, m/s"); ax.set_ylabel("effective plastic strain (particle)")
-    ax.set_title("Fig 3: plastic strain vs velocity"); ax.legend(fontsize=8, loc="lower right")
+    ax.set_xlabel("particle velocity, m/s"); ax.set_ylabel("max effective plastic strain (particle)")
+    ax.set_title("Fig 3: plastic strain vs velocity")
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="lower right")
     fig.tight_layout(); fig.savefig(outdir / "fig3_plastic_strain.png", dpi=110); plt.close(fig)
     figs["fig3"] = "fig3_plastic_strain.png"
     # Fig 4
@@ -117,6 +123,13 @@ def write(res, outdir):
     for r in res["machdyn"]:
         v = r["velocity"]
         m = nos[v]["shape"]
+        summ = nos[v]["summary"]
+        if summ.get("status") != "complete":
+            ok = False
+            L.append(f"| MACHDYN vs splat FE, {v} m/s | splat run {summ.get('status')}: "
+                     f"{summ.get('reason', '?')} | flattening {_fmt(r['flattening_ratio'])}, crater "
+                     f"{_fmt(r['crater_depth_m'], 'um')} µm (LAMMPS smd/tlsph) | – | 10 % | **FAIL** |")
+            continue
         for key, unit in (("flattening_ratio", ""), ("crater_depth_m", "um")):
             s_val, l_val = m.get(key, float("nan")), r[key]
             d = _rel(s_val, l_val)
@@ -170,24 +183,39 @@ def write(res, outdir):
                  f"{_fmt(seed[v]['shape']['compression_ratio'])} | "
                  f"{_fmt(seed[v]['shape']['crater_depth_m'], 'um')} |")
     L += ["", f"![Fig 3]({figs['fig3']}) ![Fig 4]({figs['fig4']}) ![Fig 5]({figs['fig5']})", ""]
+    diag = {("seed", v): splat_io.fe_diagnostics(Path(seed[v]["dir"]) / "fields.h5", 20e-6) for v in vs}
+    for v, r in res["fe_nosoft"].items():
+        diag[("no softening", v)] = splat_io.fe_diagnostics(Path(r["dir"]) / "fields.h5", 20e-6)
+    tunnel_seed = [v for v in vs if diag[("seed", v)]["tunnelling"]]
     L += ["### Case by case: where splat agrees with the seed and where it departs", ""]
-    L += _seed_notes(vs, met, hist, v5, {v: seed[v]["shape"] for v in vs})
+    L += _seed_notes(vs, met, hist, v5, {v: seed[v]["shape"] for v in vs}, tunnel_seed)
     L += ["", "### FE diagnostics (from fields.h5)", "",
-          "| run | v m/s | eroded particle / substrate elements | particle bottom, top vs original surface µm | "
-          "mean axial v at 3/4 of the run, at the end m/s | tunnelling |", "|---|---|---|---|---|---|"]
+          "| run | v m/s | status | eroded particle / substrate elements | particle bottom, top vs original "
+          "surface µm | mean axial v at 3/4 of the run, at the end m/s | tunnelling |",
+          "|---|---|---|---|---|---|---|"]
     tun = []
     runs = [("seed", v, seed[v]) for v in vs] + [("no softening", v, r) for v, r in sorted(res["fe_nosoft"].items())]
     for tag, v, run in runs:
-        dg = splat_io.fe_diagnostics(Path(run["dir"]) / "fields.h5", 20e-6)
+        dg = diag[(tag, v)]
         f = dg["frames"][-1]
-        if dg["tunnelling"]:
+        st = run["summary"].get("status")
+        done = st == "complete"
+        if dg["tunnelling"] and done:
             tun.append(f"{v} ({tag})")
-        L.append(f"| {tag} | {v} | {f['eroded_particle']} / {f['eroded_substrate']} | "
+        L.append(f"| {tag} | {v} | {st} at {f['time']*1e9:.3g} ns | {f['eroded_particle']} / {f['eroded_substrate']} | "
                  f"{f['particle_bottom']*1e6:.3g}, {f['particle_top']*1e6:.3g} | "
-                 f"{dg['vz_3q']:.0f}, {dg['vz_end']:.0f} | {'**yes**' if dg['tunnelling'] else 'no'} |")
+                 f"{dg['vz_3q']:.0f}, {dg['vz_end']:.0f} | "
+                 f"{('**yes**' if dg['tunnelling'] else 'no') if done else '–'} |")
+    failed = [(tag, v, run["summary"].get("reason", "?")) for tag, v, run in runs
+              if run["summary"].get("status") != "complete"]
+    if failed:
+        L += ["", "**splat runs that stopped:** " + "; ".join(f"{v} m/s ({tag}): {why}" for tag, v, why in failed)
+              + ". With thermal softening off the Al substrate stays hard and the elements under the hard "
+              "particle invert or collapse the time step; with softening on (the seed rows) the substrate "
+              "elements there erode instead (see the eroded counts)."]
     if tun:
-        L += ["", f"**splat defect found:** at {', '.join(map(str, tun))} m/s the particle is wholly below the "
-              "original surface and keeps sinking at constant speed over the last quarter of the run: nothing "
+        L += ["", f"**splat defect found:** at {', '.join(map(str, tun))} m/s the particle, more than "
+              "half its diameter deep, keeps sinking at constant speed over the last quarter of the run: nothing "
               "decelerates it, although the substrate ahead of it should (hydrodynamic resistance alone, "
               "ρ_Al v² over the particle's areal density, would slow it by hundreds of m/s in 10 ns). The "
               "substrate elements under it have eroded and contact is evidently not found on the faces that "
@@ -280,8 +308,11 @@ def _rises(vals, slack=0.02):
     return all(b >= a * (1 - slack) for a, b in zip(vals, vals[1:])) and vals[-1] > vals[0]
 
 
-def _seed_notes(vs, met, hist, v5, seed_shape):
+def _seed_notes(vs, met, hist, v5, seed_shape, tunnel):
     N = []
+    if tunnel:
+        N.append(f"- **Caveat.** At {', '.join(map(str, tunnel))} m/s splat's particle tunnels through the "
+                 "substrate (see FE diagnostics below); the numbers at those velocities are artefacts.")
     emax = {v: met[v].get("max_plastic_strain", np.nan) for v in vs}
     emean = {v: met[v].get("mean_plastic_strain", np.nan) for v in vs}
     upto = [v for v in vs if v <= 700]
@@ -307,7 +338,8 @@ def _seed_notes(vs, met, hist, v5, seed_shape):
                     "the likely cause in the seed's LS-DYNA too."
                     if (fall_mean or fall_max) else
                     "**departs**: splat keeps rising. A continuum JC model has no mechanism that lowers "
-                    "the strain of a harder impact; the seed's fall is most likely element erosion."))
+                    "the strain of a harder impact; the seed's fall is most likely element erosion.")
+                 + (" The 900 m/s run tunnels, though, so this is no evidence either way." if 900 in tunnel else ""))
     cr = {v: seed_shape[v]["compression_ratio"] for v in vs}
     if len(vs) >= 3:
         sl = [(cr[b] - cr[a]) / (b - a) for a, b in zip(vs, vs[1:])]
@@ -316,14 +348,18 @@ def _seed_notes(vs, met, hist, v5, seed_shape):
         hi = [s for s, m in zip(sl, mids) if m > 550]
         if lo and hi:
             knee = np.mean(lo) > np.mean(hi)
+            falls = cr[vs[-1]] < cr[vs[0]]
+            pp = 1e4  # ratio per m/s -> percentage points per 100 m/s
             N.append(f"- **Fig 4 (compression ratio).** Seed: rises with v with a threshold at 500–600 m/s, "
                      f"after which the rate of increase drops. splat: {' → '.join(f'{cr[v]:.3g}' for v in vs)}; "
-                     f"mean slope {np.mean(lo)*100:.3g} %/(100 m/s) below 550 m/s and "
-                     f"{np.mean(hi)*100:.3g} %/(100 m/s) above: "
-                     + ("**agrees** (slope falls above the threshold)." if knee else
-                        "**departs**: no knee; splat's compression keeps growing at least linearly. The "
-                        "seed's 'compressed volume ratio' is not defined in the paper; here it is "
-                        "1 − height/D0 over nodes of live elements, a different reading may have its own knee."))
+                     f"mean slope {np.mean(lo)*pp:.2g} percentage points per 100 m/s below 550 m/s and "
+                     f"{np.mean(hi)*pp:.2g} above: "
+                     + ("**departs**: the compression falls with velocity overall; splat's particle "
+                        "sinks into the substrate instead of flattening (next point)." if falls else
+                        "**agrees** (slope falls above the threshold)." if knee else
+                        "**departs**: no knee.")
+                     + " The seed's 'compressed volume ratio' is not defined in the paper; here it is "
+                       "1 − height/D0 over nodes of live elements.")
     else:
         N.append(f"- **Fig 4.** splat compression ratio {' → '.join(f'{cr[v]:.3g}' for v in vs)} "
                  f"(rises: {'yes' if _mono([cr[v] for v in vs]) else 'no'}); the 500–600 m/s threshold needs "
@@ -364,7 +400,8 @@ def _seed_notes(vs, met, hist, v5, seed_shape):
     N.append("- **Critical velocity (seed: Fe 620–640 m/s).** splat has no bonding model, so it cannot "
              "predict a critical velocity; the particle's final mean axial velocity is "
              + ", ".join(f"{reb[v]:.3g} m/s at {v}" for v in vs if reb[v] is not None)
-             + " (positive = moving away from the substrate), which is elastic spring-back, not adhesion.")
+             + ". Positive values (moving away from the substrate) are elastic spring-back; negative ones "
+               "mean the particle is still moving in at the end of the run.")
     return N
 
 
@@ -373,6 +410,11 @@ def _machdyn_notes(res):
     parts = []
     for r in res["machdyn"]:
         m = nos[r["velocity"]]["shape"]
+        summ = nos[r["velocity"]]["summary"]
+        if summ.get("status") != "complete":
+            parts.append(f"{r['velocity']} m/s: splat stopped ({summ.get('reason', '?')}), so there is "
+                         "nothing to compare at 50 ns")
+            continue
         f = _rel(m.get("flattening_ratio", np.nan), r["flattening_ratio"])
         c = _rel(m.get("crater_depth_m", np.nan), r["crater_depth_m"])
         parts.append(f"{r['velocity']} m/s: flattening differs by {f*100:.1f} %, crater by {c*100:.1f} %")

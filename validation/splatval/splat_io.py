@@ -119,10 +119,11 @@ def fe_shape_metrics(path, d0, frame=-1, particle_body=0, substrate_body=1):
 def fe_diagnostics(path, d0, particle_body=0, substrate_body=1):
     """Per-frame state of an FE impact: eroded elements per body, extent of the
     particle's live nodes along the axis and its mean axial velocity. Flags
-    `tunnelling` when over the last quarter of the run the particle, wholly
-    below the original surface, keeps moving into the substrate without
-    slowing (< 5 % change): the substrate no longer resists it, i.e. contact
-    was lost where elements eroded."""
+    `tunnelling` when over the last quarter of the run the particle keeps
+    moving into the substrate without
+    slowing (< 5 % change) while its bottom is deeper than D0/2 and it moves in
+    faster than 100 m/s: the substrate no longer resists it, i.e. contact was
+    lost where elements eroded."""
     import h5py
 
     rows = []
@@ -152,6 +153,6 @@ def fe_diagnostics(path, d0, particle_body=0, substrate_body=1):
     last = rows[-1]
     q = min(range(len(rows)), key=lambda i: abs(rows[i]["time"] - 0.75 * last["time"]))
     v_q, v_l = rows[q]["vz"], last["vz"]
-    tunnelling = bool(v_l < 0 and last["particle_top"] < 0
+    tunnelling = bool(v_l < -100.0 and last["particle_bottom"] < -0.5 * d0
                       and abs(v_l - v_q) < 0.05 * abs(v_q))
     return {"frames": rows, "tunnelling": tunnelling, "vz_3q": v_q, "vz_end": v_l}
