@@ -64,7 +64,7 @@ fn element_kernel_cost() {
         .unwrap();
     let mat = lib.get("paper.fe").unwrap().clone();
     let x0: [[f64; 3]; 8] = micro::hex::mesh::HEX_CORNERS.map(|c| c.map(|v| 0.5e-6 * (v + 1.0)));
-    let v: [[f64; 3]; 8] = std::array::from_fn(|i| [0.0, 0.0, -50.0 * x0[i][2] / 0.5e-6]);
+    let v: [[f64; 3]; 8] = std::array::from_fn(|i| [0.0, 0.0, -0.5 * x0[i][2] / 0.5e-6]);
     let prm = ElemParams {
         q_lin: 0.06,
         q_quad: 1.5,

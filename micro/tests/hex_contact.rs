@@ -320,3 +320,50 @@ fn half_and_full_scenes_match_quarter() {
     println!("remaining momentum fraction spread over the three cuts: {spread:.2e} (tol 1e-2, coarse 4-element sphere)");
     assert!(spread < 1e-2);
 }
+
+/// Finer impact scenes (ignored: a few seconds each): crater depth, plastic
+/// strain, hourglass share and energy error against mesh density.
+#[test]
+#[ignore]
+fn impact_scene_mesh_study() {
+    for n in [6, 10] {
+        let mut s = ImpactScene::cold_spray(&lib());
+        s.sphere_n = n;
+        let mut m = s.build().unwrap();
+        let t0 = std::time::Instant::now();
+        while m.time() < 30e-9 {
+            m.step().unwrap();
+        }
+        let f = m.fields();
+        let crater = (0..f.coords.len())
+            .filter(|&k| f.node_body[k] == 1 && f.coords0[k][2] == 0.0)
+            .map(|k| f.coords[k][2])
+            .fold(0.0, f64::min);
+        let eps = |b: u32| {
+            f.eps_p
+                .iter()
+                .zip(&f.cell_body)
+                .filter(|(_, &c)| c == b)
+                .map(|(e, _)| *e)
+                .fold(0.0, f64::max)
+        };
+        let t_max = f.temperature.iter().cloned().fold(0.0, f64::max);
+        let e = m.energy();
+        println!(
+            "sphere_n {n}: {} elements, {} steps, {:.1} s: crater {:.2} um, eps_p max particle {:.2} substrate {:.2}, T max {t_max:.0} K, \
+             KE {:.1} %, hourglass/internal {:.2} %, energy error {:.3} %; {} eroded, {} contact rebuilds, phases [contact, nodes, elements, rest] {:.2?} s",
+            m.elements().len(),
+            m.steps(),
+            t0.elapsed().as_secs_f64(),
+            -crater * 1e6,
+            eps(0),
+            eps(1),
+            100.0 * e.kinetic / e.initial,
+            100.0 * e.hourglass_over_internal(),
+            100.0 * e.error_rel(),
+            m.elements().len() - m.live_elements(),
+            m.contact_rebuilds(),
+            m.phase_seconds()
+        );
+    }
+}

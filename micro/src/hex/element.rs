@@ -4,7 +4,9 @@
 
 use materials::{update_point, Material, PointInput, PointState};
 
-use crate::hex::mesh::{HEX_CORNERS, HEX_FACES};
+use crate::hex::mesh::HEX_CORNERS;
+#[cfg(test)]
+use crate::hex::mesh::HEX_FACES;
 
 /// FB node permutations: row I lists the nodes that play the roles of
 /// 1..8 when evaluating the volume derivative of node I.
@@ -36,7 +38,7 @@ fn fb_term(y: &[f64; 8], z: &[f64; 8], p: &[usize; 8]) -> f64 {
 
 /// FB uniform-gradient matrix `B[I][a] = ∂V/∂x_aI` and the exact volume of
 /// the trilinear hexahedron, `V = Σ_I x_I B[I][0]`. Written out per node
-/// (generated from the FB node permutations in [`PERM`]) so that the hot
+/// (generated from the FB node permutations in `PERM`) so that the hot
 /// loop has no indexed gathers.
 #[inline]
 pub fn b_matrix(p: &[[f64; 3]; 8]) -> ([[f64; 3]; 8], f64) {
@@ -304,16 +306,30 @@ pub fn cbrt_and_square(v: f64) -> (f64, f64) {
 /// Largest face area (diagonal cross product; exact for planar faces).
 #[inline]
 pub fn max_face_area(x: &[[f64; 3]; 8]) -> f64 {
-    let mut a2max = 0.0_f64;
-    for f in &HEX_FACES {
-        let d1 = [0, 1, 2].map(|c| x[f[2]][c] - x[f[0]][c]);
-        let d2 = [0, 1, 2].map(|c| x[f[3]][c] - x[f[1]][c]);
-        let n = [
-            d1[1] * d2[2] - d1[2] * d2[1],
-            d1[2] * d2[0] - d1[0] * d2[2],
-            d1[0] * d2[1] - d1[1] * d2[0],
-        ];
-        a2max = a2max.max(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    // Squared doubled area |d1 × d2|² of the quad (a, b, c, d), diagonals ac, bd.
+    #[inline(always)]
+    fn a2(x: &[[f64; 3]; 8], a: usize, b: usize, c: usize, d: usize) -> f64 {
+        let d1 = [x[c][0] - x[a][0], x[c][1] - x[a][1], x[c][2] - x[a][2]];
+        let d2 = [x[d][0] - x[b][0], x[d][1] - x[b][1], x[d][2] - x[b][2]];
+        let n0 = d1[1] * d2[2] - d1[2] * d2[1];
+        let n1 = d1[2] * d2[0] - d1[0] * d2[2];
+        let n2 = d1[0] * d2[1] - d1[1] * d2[0];
+        n0 * n0 + n1 * n1 + n2 * n2
+    }
+    // The six faces of HEX_FACES, written out so the indices are constants.
+    let m = [
+        a2(x, 0, 3, 2, 1),
+        a2(x, 4, 5, 6, 7),
+        a2(x, 0, 1, 5, 4),
+        a2(x, 1, 2, 6, 5),
+        a2(x, 2, 3, 7, 6),
+        a2(x, 3, 0, 4, 7),
+    ];
+    let mut a2max = m[0];
+    for &v in &m[1..] {
+        if v > a2max {
+            a2max = v;
+        }
     }
     0.5 * a2max.sqrt()
 }
@@ -567,6 +583,23 @@ mod tests {
                 assert!((b[i][a] - g[i][a]).abs() < 1e-15, "{i} {a}");
             }
         }
+    }
+
+    #[test]
+    fn unrolled_face_area_matches_table() {
+        let x = distorted();
+        let mut amax = 0.0_f64;
+        for f in &HEX_FACES {
+            let d1: [f64; 3] = std::array::from_fn(|c| x[f[2]][c] - x[f[0]][c]);
+            let d2: [f64; 3] = std::array::from_fn(|c| x[f[3]][c] - x[f[1]][c]);
+            let n = [
+                d1[1] * d2[2] - d1[2] * d2[1],
+                d1[2] * d2[0] - d1[0] * d2[2],
+                d1[0] * d2[1] - d1[1] * d2[0],
+            ];
+            amax = amax.max(0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt());
+        }
+        assert!((max_face_area(&x) - amax).abs() < 1e-15);
     }
 
     #[test]

@@ -24,6 +24,9 @@ use crate::hex::element::{initial_dt, update_element, ElemParams, ElemState, Sta
 use crate::hex::mesh::{face_neighbours, HexMesh};
 use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StepError};
 
+#[path = "coupling_hooks.rs"]
+mod coupling_hooks;
+
 /// A body: a set of elements with one material and initial state.
 #[derive(Debug, Clone)]
 pub struct BodySpec {
@@ -34,7 +37,7 @@ pub struct BodySpec {
     pub temperature: f64,
 }
 
-/// Symmetry (roller) plane `x[axis] = coord`: nodes on it keep v[axis] = 0.
+/// Symmetry (roller) plane `x[axis] = coord`: nodes on it keep `v[axis] = 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SymmetryPlane {
     pub axis: usize,
@@ -174,6 +177,9 @@ pub struct HexModel {
     /// Internal energy and hourglass work at the last full step, J.
     internal_full: f64,
     hourglass_full: f64,
+    /// Wall time spent in contact, node phase, element phase, and the rest
+    /// (checks, erosion, sums, surface and candidate rebuilds), s.
+    phase_seconds: [f64; 4],
     node_sums: Vec<NodeSums>,
     elem_sums: Vec<ElemSums>,
     bad: Vec<usize>,
@@ -405,6 +411,7 @@ impl HexModel {
             eroded_mass: 0.0,
             internal_full: 0.0,
             hourglass_full: 0.0,
+            phase_seconds: [0.0; 4],
             node_sums: Vec::new(),
             elem_sums: Vec::new(),
             bad: Vec::new(),
@@ -508,6 +515,15 @@ impl HexModel {
             }
         }
         p
+    }
+    /// Wall time per phase since construction: contact, nodes, elements,
+    /// rest (checks, erosion, sums, rebuilds), s.
+    pub fn phase_seconds(&self) -> [f64; 4] {
+        self.phase_seconds
+    }
+    /// Contact candidate rebuilds so far.
+    pub fn contact_rebuilds(&self) -> u64 {
+        self.contact.rebuilds
     }
     /// Nodes touched by contact in the last step.
     pub fn contact_nodes(&self) -> usize {
@@ -778,8 +794,11 @@ impl HexModel {
         } else {
             0.5 * (self.dt_prev + dt)
         };
+        let clock = std::time::Instant::now();
         self.external_forces();
+        let t_contact = clock.elapsed().as_secs_f64();
         self.node_phase(dt, dt_avg);
+        let t_nodes = clock.elapsed().as_secs_f64();
         let mut sums = NodeSums::default();
         for s in &self.node_sums {
             sums.kinetic += s.kinetic;
@@ -799,6 +818,7 @@ impl HexModel {
             });
         }
         self.element_phase(dt);
+        let t_elems = clock.elapsed().as_secs_f64();
         // Elements that need attention, in index order.
         let next = &self.elems_next;
         self.bad.clear();
@@ -942,6 +962,12 @@ impl HexModel {
         } else {
             self.contact.advance(sums.vmax * dt, &self.x);
         }
+        let t_all = clock.elapsed().as_secs_f64();
+        let ph = &mut self.phase_seconds;
+        ph[0] += t_contact;
+        ph[1] += t_nodes - t_contact;
+        ph[2] += t_elems - t_nodes;
+        ph[3] += t_all - t_elems;
         Ok(())
     }
 }

@@ -1,0 +1,105 @@
+//! Small, deterministic hooks for the micro → nano coupling (`coupling`
+//! crate). They act between steps only; the step itself is untouched.
+
+use super::HexModel;
+use crate::hex::element::Status;
+
+impl HexModel {
+    /// Clip the next step to at most `dt` (the end of a coupling window).
+    pub fn coupling_clip_dt(&mut self, dt: f64) {
+        if dt < self.dt_next {
+            self.dt_next = dt;
+        }
+    }
+
+    /// Scale the element forces that the next step will use by the
+    /// per-element energy weight (bridging domain). Call after every step.
+    pub fn coupling_scale_forces(&mut self, weight: &[f64]) {
+        for (f, &w) in self.forces.iter_mut().zip(weight) {
+            if w != 1.0 {
+                for c in f.iter_mut() {
+                    for x in c.iter_mut() {
+                        *x *= w;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Lumped nodal mass Σ_e w_e ρ_e V0_e / 8 plus `extra` (slaved mass).
+    /// Returns the first node left without mass, if any.
+    pub fn coupling_set_mass(&mut self, weight: &[f64], extra: &[f64]) -> Option<usize> {
+        let mut m = extra.to_vec();
+        for (e, el) in self.conn.iter().enumerate() {
+            let me = weight[e] * self.mats[self.elem_body[e] as usize].density * self.vol0[e] / 8.0;
+            for &n in el {
+                m[n as usize] += me;
+            }
+        }
+        self.mass = m;
+        self.mass.iter().position(|&x| !(x > 0.0))
+    }
+
+    /// Add velocity increments (3 per node) now: an impulse J/m, or a force
+    /// F held over the next step of length dt as F·dt/m.
+    pub fn coupling_add_velocity(&mut self, nodes: &[u32], dv: &[f64]) {
+        for (k, &n) in nodes.iter().enumerate() {
+            let n = n as usize;
+            if self.fix_mask[n] == 0b111 {
+                continue;
+            }
+            for a in 0..3 {
+                if self.fix_mask[n] & (1 << a) == 0 {
+                    self.v[n][a] += dv[3 * k + a];
+                }
+            }
+        }
+    }
+
+    /// Nodal temperature: mean over the live elements that hold the node.
+    pub fn coupling_node_temperature(&self, nodes: &[u32]) -> Vec<f64> {
+        nodes
+            .iter()
+            .map(|&n| {
+                let n = n as usize;
+                let (mut s, mut c) = (0.0, 0.0);
+                for &idx in &self.adj[self.adj_start[n] as usize..self.adj_start[n + 1] as usize] {
+                    let e = (idx >> 3) as usize;
+                    if self.elems[e].status != Status::Eroded {
+                        s += self.elems[e].pt.temp;
+                        c += 1.0;
+                    }
+                }
+                if c > 0.0 {
+                    s / c
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect()
+    }
+
+    /// Deposit heat (J per node) into the live elements holding each node,
+    /// in equal shares: e_int and temperature rise together.
+    pub fn coupling_add_heat(&mut self, nodes: &[u32], heat: &[f64]) {
+        for (k, &n) in nodes.iter().enumerate() {
+            if heat[k] == 0.0 {
+                continue;
+            }
+            let n = n as usize;
+            let range = self.adj_start[n] as usize..self.adj_start[n + 1] as usize;
+            let live: Vec<usize> = self.adj[range]
+                .iter()
+                .map(|&i| (i >> 3) as usize)
+                .filter(|&e| self.elems[e].status != Status::Eroded)
+                .collect();
+            let share = heat[k] / live.len().max(1) as f64;
+            for e in live {
+                let mat = &self.mats[self.elem_body[e] as usize];
+                let st = &mut self.elems[e];
+                st.pt.e_int += share / self.vol0[e];
+                st.pt.temp += share / (mat.density * self.vol0[e] * mat.specific_heat);
+            }
+        }
+    }
+}
