@@ -86,6 +86,7 @@ pub struct ContactInput<'a> {
     pub live: &'a dyn Fn(usize) -> bool,
     pub neighbours: &'a [[u32; 6]],
     pub x: &'a [[f64; 3]],
+    /// Bulk modulus of each body's material, Pa.
     pub bulk: &'a [f64],
     pub penalty: f64,
     /// Faces lying on a symmetry plane are not contact surfaces.
@@ -127,8 +128,7 @@ impl Contact {
             if !wanted[body] || !(inp.live)(e) {
                 continue;
             }
-            let x: [[f64; 3]; 8] = std::array::from_fn(|i| inp.x[el[i] as usize]);
-            let (_, vol) = b_matrix(&x);
+            let mut vol = None;
             for (f, lf) in HEX_FACES.iter().enumerate() {
                 let nb = inp.neighbours[e][f];
                 if nb != u32::MAX && (inp.live)(nb as usize) {
@@ -145,10 +145,14 @@ impl Contact {
                         cross(sub(p[2], p[0]), sub(p[3], p[1])),
                     )
                     .sqrt();
-                let vol = vol.max(1e-300);
+                // Volume only for elements on the surface (rebuilds follow erosion).
+                let vol = *vol.get_or_insert_with(|| {
+                    let x: [[f64; 3]; 8] = std::array::from_fn(|i| inp.x[el[i] as usize]);
+                    b_matrix(&x).1.max(1e-300)
+                });
                 surfaces[body].faces.push(Face {
                     nodes,
-                    stiffness: inp.penalty * inp.bulk[e] * area * area / vol,
+                    stiffness: inp.penalty * inp.bulk[body] * area * area / vol,
                     depth: vol / area.max(1e-300),
                 });
             }

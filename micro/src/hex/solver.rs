@@ -436,11 +436,7 @@ impl HexModel {
         if !self.contact.is_active() {
             return;
         }
-        let bulk: Vec<f64> = self
-            .elem_body
-            .iter()
-            .map(|&b| self.mats[b as usize].elastic.bulk)
-            .collect();
+        let bulk: Vec<f64> = self.mats.iter().map(|m| m.elastic.bulk).collect();
         let elems = &self.elems;
         let live = |e: usize| elems[e].status != Status::Eroded;
         let x = &self.x;
