@@ -37,7 +37,7 @@ impl HexModel {
             }
         }
         self.mass = m;
-        self.mass.iter().position(|&x| !(x > 0.0))
+        self.mass.iter().position(|&x| x.is_nan() || x <= 0.0)
     }
 
     /// Add velocity increments (3 per node) now: an impulse J/m, or a force
