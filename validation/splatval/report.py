@@ -263,7 +263,9 @@ def write(res, outdir):
     for r in res["machdyn"]:
         m = nos[r["velocity"]]["summary"].get("metrics", {})
         sh = nos[r["velocity"]]["shape"]
-        L.append(f"| {r['velocity']} | {_fmt(r['flattening_ratio'])} | {_fmt(sh['flattening_ratio'])} "
+        st = nos[r["velocity"]]["summary"].get("status")
+        mark = "" if st == "complete" else " (splat stopped early: last good state)"
+        L.append(f"| {r['velocity']}{mark} | {_fmt(r['flattening_ratio'])} | {_fmt(sh['flattening_ratio'])} "
                  f"[{_fmt(m.get('flattening_ratio'))}] | "
                  f"{_fmt(r['crater_depth_m'], 'um')} | {_fmt(sh['crater_depth_m'], 'um')} "
                  f"[{_fmt(m.get('crater_depth_m'), 'um')}] | "
