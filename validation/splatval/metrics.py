@@ -155,3 +155,21 @@ def crater_floor_depth(z0_top, lateral_r, z, column_radius):
     if not np.any(sel):
         return float("nan")
     return float(z0_top - z[sel].max())
+
+
+def slab_fractions(cloud, substrate_z, spacing, particle_body=0, substrate_body=1):
+    """Per z-slab volume fractions (particle, substrate) over the deposit's
+    lateral cells, the quantities interface_layer_thickness_m thresholds.
+    Returns {slab index: (f_particle, f_substrate)}."""
+    s = spacing
+    part = cloud.body == particle_body
+    deposit = _cell_keys(_cells(cloud.positions[part, :2], s))
+    inside = np.isin(_cell_keys_all(_cells(cloud.positions[:, :2], s)), deposit)
+    k = np.floor((cloud.positions[:, 2] - substrate_z) / s).astype(np.int64)
+    slab_vol = deposit.size * s**3
+    out = {}
+    for kk in np.unique(k[inside]):
+        m = inside & (k == kk)
+        out[int(kk)] = (float(cloud.volume[m & part].sum() / slab_vol),
+                        float(cloud.volume[m & (cloud.body == substrate_body)].sum() / slab_vol))
+    return out

@@ -290,6 +290,26 @@ def write(res, outdir):
                  f"{_fmt(m['interface_layer_thickness_m'], 'um')} | {_fmt(m['splash_fraction'])} | "
                  f"{r['atoms']} | {r['steps']} | {r['wall_s']:.1f} | "
                  f"{'measured' if g['kind'] in sph and g['velocity'] == 500 else PENDING} |")
+    L.append("")
+    for g in res["granular"]:
+        if g["kind"] != "bed":
+            continue
+        from . import lammps_granular as lg
+        from .metrics import slab_fractions
+
+        fr = lg.read_dump(g["run"]["dump"])[-1]
+        cl = lg.dump_cloud(fr, {1: 7850.0, 2: 2780.0}, h=res["metric_spacing"] / 2)
+        sf = slab_fractions(cl, g["run"]["surface_z"], res["metric_spacing"])
+        below = [v for k, v in sf.items() if k < 0]
+        t1 = fr["type"] == 1
+        fp = max((v[0] for v in below), default=0.0)
+        fs = max((v[1] for v in below), default=0.0)
+        why = (": the light, frictionless bed spheres are pushed out of the agglomerate's path rather "
+               "than mixed with it" if fp > 0.1 and fs <= 0.1 else "")
+        L.append(f"- bed, {g['velocity']} m/s: {int((fr['z'][t1] < g['run']['surface_z']).sum())} of "
+                 f"{int(t1.sum())} primaries end below the bed surface; over the deposit's columns the "
+                 f"particle fraction below the surface peaks at {fp:.2f} and the bed's at {fs:.2f}{why}; "
+                 f"interface layer {g['metrics']['interface_layer_thickness_m']*1e6:.3g} µm by the 10 % rule.")
     L += ["", "When the nano CLI exists: export the agglomerate's primaries as a LAMMPS data file and run "
           "`validation/run --full --data FILE --splat-sph-wall RUN_DIR --splat-sph-bed RUN_DIR` with the "
           "splat SPH runs of the same scenes in the one-particle-per-primary limit; the same "
