@@ -375,7 +375,7 @@ pub struct ElemParams {
 }
 
 /// Advance one element from `old` over `dt`: mid-step strain rate and spin
-/// from `v` (at n+½) on the mid-step geometry, material update, end-of-step
+/// from `v` (at n+½) referred to the mid-step geometry, material update, end-of-step
 /// nodal forces (stress + bulk viscosity + hourglass) at `x` (n+1).
 #[allow(clippy::too_many_arguments)]
 #[inline]
@@ -396,21 +396,61 @@ pub fn update_element(
     new.q = old.q;
     new.dt = old.dt;
     new.hg_work = 0.0;
-    let x_mid: [[f64; 3]; 8] =
-        std::array::from_fn(|i| std::array::from_fn(|c| x[i][c] - 0.5 * dt * v[i][c]));
-    let (b_mid, vol_mid) = b_matrix(&x_mid);
     let (b, vol) = b_matrix(x);
-    if !(vol_mid > 0.0 && vol > 0.0) {
-        new.status = if vol.is_finite() && vol_mid.is_finite() {
+    if vol.is_nan() || vol <= 0.0 {
+        new.status = if vol.is_finite() {
             Status::Inverted
         } else {
             Status::NonFinite
         };
-        new.vol = vol.min(vol_mid);
+        new.vol = vol;
         *force = [[0.0; 3]; 8];
         return;
     }
-    let l = velocity_gradient(v, &b_mid, vol_mid);
+    // Mid-step gradient from the end-of-step one: x^{n+1} = x^{n+½} + ½Δt v
+    // gives L_mid = L_end (I − ½Δt L_end)⁻¹, exact for linear fields (so a
+    // rigid rotation gives D = 0 exactly) and one B-matrix cheaper than
+    // evaluating the mid-step geometry.
+    let l_end = velocity_gradient(v, &b, vol);
+    let h = 0.5 * dt;
+    let m: [[f64; 3]; 3] = std::array::from_fn(|r| {
+        std::array::from_fn(|c| if r == c { 1.0 } else { 0.0 } - h * l_end[r][c])
+    });
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    if det.is_nan() || det <= 0.0 {
+        // The mid-step configuration would be inverted.
+        new.status = if det.is_finite() {
+            Status::Inverted
+        } else {
+            Status::NonFinite
+        };
+        new.vol = vol * det;
+        *force = [[0.0; 3]; 8];
+        return;
+    }
+    let inv_det = 1.0 / det;
+    let minv = [
+        [
+            (m[1][1] * m[2][2] - m[1][2] * m[2][1]) * inv_det,
+            (m[0][2] * m[2][1] - m[0][1] * m[2][2]) * inv_det,
+            (m[0][1] * m[1][2] - m[0][2] * m[1][1]) * inv_det,
+        ],
+        [
+            (m[1][2] * m[2][0] - m[1][0] * m[2][2]) * inv_det,
+            (m[0][0] * m[2][2] - m[0][2] * m[2][0]) * inv_det,
+            (m[0][2] * m[1][0] - m[0][0] * m[1][2]) * inv_det,
+        ],
+        [
+            (m[1][0] * m[2][1] - m[1][1] * m[2][0]) * inv_det,
+            (m[0][1] * m[2][0] - m[0][0] * m[2][1]) * inv_det,
+            (m[0][0] * m[1][1] - m[0][1] * m[1][0]) * inv_det,
+        ],
+    ];
+    let l: [[f64; 3]; 3] = std::array::from_fn(|r| {
+        std::array::from_fn(|c| (0..3).map(|k| l_end[r][k] * minv[k][c]).sum())
+    });
     let d = [
         l[0][0],
         l[1][1],
