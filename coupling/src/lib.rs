@@ -7,12 +7,16 @@
 //! - [`window`]: the coupling window with sub-cycling, clipping, linear
 //!   time interpolation and window-averaged forces;
 //! - [`record`]: per-window handshake records and replay of a child alone;
-//! - [`bar`]: 1D reference participants used by the verification tests.
+//! - [`bar`]: 1D reference participants used by the verification tests;
+//! - [`hex`] / [`sph`]: the micro hex FE model as parent and the nano SPH
+//!   model as child.
 
 pub mod bar;
+pub mod hex;
 pub mod map;
 pub mod participant;
 pub mod record;
+pub mod sph;
 pub mod window;
 
 pub use map::HandshakeMap;

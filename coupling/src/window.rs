@@ -72,8 +72,16 @@ pub fn advance_clipped(
                 cause: format!("stable dt {dt_s:e}"),
             });
         }
+        // Clip the last sub-step to the window end; split the last two
+        // evenly rather than leave a sliver.
         let last = dt_s >= rem;
-        let dt = if last { rem } else { dt_s };
+        let dt = if last {
+            rem
+        } else if rem < 2.0 * dt_s {
+            0.5 * rem
+        } else {
+            dt_s
+        };
         let end = if last { w } else { elapsed + dt };
         before_step(p, dt, end / w);
         p.advance(dt)?;
@@ -114,8 +122,16 @@ pub fn drive_child_window<C: Child>(
                 cause: format!("stable dt {dt_s:e}"),
             });
         }
+        // Clip the last sub-step to the window end; split the last two
+        // evenly rather than leave a sliver.
         let last = dt_s >= rem;
-        let dt = if last { rem } else { dt_s };
+        let dt = if last {
+            rem
+        } else if rem < 2.0 * dt_s {
+            0.5 * rem
+        } else {
+            dt_s
+        };
         let end = if last { w } else { elapsed + dt };
         let s = end / w;
         vt.clear();

@@ -6,6 +6,9 @@ use crate::neighbours::NeighbourList;
 use materials::{Material, PointState, Sym6};
 use serde::Serialize;
 
+#[path = "coupling_hooks.rs"]
+mod coupling_hooks;
+
 /// How density evolves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum DensityMode {

@@ -1,0 +1,300 @@
+//! The micro hex FE model as a coupling parent. Uses only the public API of
+//! `micro::hex::HexModel` and its `coupling_*` hooks.
+//!
+//! Energy weights: the SPH solver cannot weight its pair forces, so the
+//! child keeps weight 1 everywhere and the FE elements whose centroid lies
+//! in the handshake region (or beyond, inside the sub-domain) get weight 0:
+//! the sharp limit of the bridging-domain ramp. Mass and stiffness are then
+//! counted once. The ramp itself is exercised by the 1D reference models.
+
+use micro::hex::HexModel;
+use micro::model::FeModel;
+
+use crate::participant::{Blend, CouplingError, Parent, Participant, Stencil};
+
+pub struct HexParent {
+    pub model: HexModel,
+    /// Energy weight per element (0 or 1).
+    pub weight: Vec<f64>,
+    slave_mass: Vec<f64>,
+    /// Weighted own mass per node (without slaves).
+    own_mass: Vec<f64>,
+    load_nodes: Vec<u32>,
+    load: Vec<f64>,
+    error: Option<String>,
+    scratch: Vec<f64>,
+    /// Weighted hourglass work so far, J.
+    hourglass: f64,
+}
+
+impl HexParent {
+    pub fn new(model: HexModel) -> Self {
+        let ne = model.elements().len();
+        let nn = model.positions().len();
+        HexParent {
+            own_mass: model.node_mass().to_vec(),
+            model,
+            weight: vec![1.0; ne],
+            slave_mass: vec![0.0; nn],
+            load_nodes: Vec::new(),
+            load: Vec::new(),
+            error: None,
+            scratch: Vec::new(),
+            hourglass: 0.0,
+        }
+    }
+
+    fn reset_mass(&mut self) {
+        let zero = vec![0.0; self.slave_mass.len()];
+        self.model.coupling_set_mass(&self.weight, &zero);
+        self.own_mass = self.model.node_mass().to_vec();
+        let first = self.model.coupling_set_mass(&self.weight, &self.slave_mass);
+        self.error = first.map(|n| {
+            format!("FE node {n} has no mass: every element around it is inside the sub-domain and no handshake point reaches it (handshake too thin or particles too coarse)")
+        });
+    }
+
+    /// Momentum of the FE's own (weighted) mass, kg·m/s.
+    pub fn momentum(&self) -> [f64; 3] {
+        let v = self.model.velocities();
+        let mut p = [0.0; 3];
+        for (n, m) in self.own_mass.iter().enumerate() {
+            for a in 0..3 {
+                p[a] += m * v[n][a];
+            }
+        }
+        p
+    }
+
+    /// Kinetic energy of the own mass plus weighted internal energy and
+    /// hourglass work, J.
+    pub fn energy(&self) -> f64 {
+        let v = self.model.velocities();
+        let ke: f64 = (0..v.len())
+            .map(|n| {
+                0.5 * self.own_mass[n] * (v[n][0] * v[n][0] + v[n][1] * v[n][1] + v[n][2] * v[n][2])
+            })
+            .sum();
+        let ie: f64 = self
+            .model
+            .element_states()
+            .iter()
+            .enumerate()
+            .map(|(e, s)| self.weight[e] * s.pt.e_int * self.model.initial_volume(e))
+            .sum();
+        ke + ie + self.hourglass
+    }
+}
+
+/// Trilinear shape functions at natural coordinates ξ.
+fn shape(xi: [f64; 3]) -> [f64; 8] {
+    const S: [[f64; 3]; 8] = [
+        [-1., -1., -1.],
+        [1., -1., -1.],
+        [1., 1., -1.],
+        [-1., 1., -1.],
+        [-1., -1., 1.],
+        [1., -1., 1.],
+        [1., 1., 1.],
+        [-1., 1., 1.],
+    ];
+    std::array::from_fn(|k| {
+        0.125 * (1.0 + S[k][0] * xi[0]) * (1.0 + S[k][1] * xi[1]) * (1.0 + S[k][2] * xi[2])
+    })
+}
+
+/// Natural coordinates of `p` in the hex `x` (Newton on the trilinear map,
+/// Jacobian by central differences of the exact map).
+fn invert(x: &[[f64; 3]; 8], p: &[f64; 3]) -> Option<[f64; 3]> {
+    let map = |xi: [f64; 3]| {
+        let n = shape(xi);
+        let mut q = [0.0; 3];
+        for k in 0..8 {
+            for a in 0..3 {
+                q[a] += n[k] * x[k][a];
+            }
+        }
+        q
+    };
+    let mut xi = [0.0; 3];
+    for _ in 0..30 {
+        let q = map(xi);
+        let r = [p[0] - q[0], p[1] - q[1], p[2] - q[2]];
+        let mut j = [[0.0; 3]; 3];
+        for b in 0..3 {
+            let (mut a1, mut a2) = (xi, xi);
+            a1[b] += 1e-6;
+            a2[b] -= 1e-6;
+            let (q1, q2) = (map(a1), map(a2));
+            for a in 0..3 {
+                j[a][b] = (q1[a] - q2[a]) / 2e-6;
+            }
+        }
+        let det = j[0][0] * (j[1][1] * j[2][2] - j[1][2] * j[2][1])
+            - j[0][1] * (j[1][0] * j[2][2] - j[1][2] * j[2][0])
+            + j[0][2] * (j[1][0] * j[2][1] - j[1][1] * j[2][0]);
+        if det.abs() < 1e-300 {
+            return None;
+        }
+        let d: [f64; 3] = std::array::from_fn(|k| {
+            let mut m = j;
+            for a in 0..3 {
+                m[a][k] = r[a];
+            }
+            (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+                - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+                + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
+                / det
+        });
+        for a in 0..3 {
+            xi[a] += d[a];
+        }
+        if d.iter().map(|c| c.abs()).fold(0.0, f64::max) < 1e-14 {
+            break;
+        }
+    }
+    let tol = 1e-9;
+    xi.iter()
+        .all(|c| c.abs() <= 1.0 + tol)
+        .then(|| xi.map(|c| c.clamp(-1.0, 1.0)))
+}
+
+impl Participant for HexParent {
+    fn time(&self) -> f64 {
+        self.model.time()
+    }
+    fn stable_dt(&self) -> f64 {
+        self.model.stable_dt()
+    }
+    fn advance(&mut self, dt: f64) -> Result<(), CouplingError> {
+        if let Some(e) = &self.error {
+            return Err(CouplingError::Setup(e.clone()));
+        }
+        // The window load as an impulse F·dt on the half-step velocity the
+        // step is about to update.
+        self.scratch.clear();
+        for (k, &n) in self.load_nodes.iter().enumerate() {
+            let m = self.model.node_mass()[n as usize];
+            for a in 0..3 {
+                self.scratch.push(self.load[3 * k + a] * dt / m);
+            }
+        }
+        self.model
+            .coupling_add_velocity(&self.load_nodes, &self.scratch);
+        self.model.coupling_clip_dt(dt);
+        let t0 = self.model.time();
+        self.model.step().map_err(|e| CouplingError::Step {
+            who: "FE parent".into(),
+            time: t0,
+            cause: e.to_string(),
+        })?;
+        self.model.coupling_scale_forces(&self.weight);
+        self.hourglass += self
+            .model
+            .element_states()
+            .iter()
+            .zip(&self.weight)
+            .map(|(s, w)| w * s.hg_work)
+            .sum::<f64>();
+        Ok(())
+    }
+}
+
+impl Parent for HexParent {
+    fn set_blending(&mut self, blend: &Blend) {
+        let x = self.model.initial_positions();
+        self.weight = self
+            .model
+            .elements()
+            .iter()
+            .map(|el| {
+                let mut c = [0.0; 3];
+                for &n in el {
+                    for a in 0..3 {
+                        c[a] += 0.125 * x[n as usize][a];
+                    }
+                }
+                if blend.parent_weight(&c) < 1.0 {
+                    0.0
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        self.reset_mass();
+        self.model.coupling_scale_forces(&self.weight);
+    }
+
+    fn stencils(&self, points: &[[f64; 3]]) -> Vec<Option<Stencil>> {
+        let x0 = self.model.initial_positions();
+        let boxes: Vec<([f64; 3], [f64; 3])> = self
+            .model
+            .elements()
+            .iter()
+            .map(|el| {
+                let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+                for &n in el {
+                    for a in 0..3 {
+                        lo[a] = lo[a].min(x0[n as usize][a]);
+                        hi[a] = hi[a].max(x0[n as usize][a]);
+                    }
+                }
+                (lo, hi)
+            })
+            .collect();
+        points
+            .iter()
+            .map(|p| {
+                for (e, (lo, hi)) in boxes.iter().enumerate() {
+                    let tol = 1e-9 * (hi[0] - lo[0]).max(hi[1] - lo[1]).max(hi[2] - lo[2]);
+                    if (0..3).any(|a| p[a] < lo[a] - tol || p[a] > hi[a] + tol) {
+                        continue;
+                    }
+                    let el = self.model.elements()[e];
+                    let xe: [[f64; 3]; 8] = std::array::from_fn(|k| x0[el[k] as usize]);
+                    if let Some(xi) = invert(&xe, p) {
+                        return Some(Stencil {
+                            nodes: el,
+                            weights: shape(xi),
+                        });
+                    }
+                }
+                None
+            })
+            .collect()
+    }
+
+    fn sample(&self, nodes: &[u32]) -> (Vec<f64>, Vec<f64>) {
+        let v = self.model.velocities();
+        let vel = nodes.iter().flat_map(|&n| v[n as usize]).collect();
+        (vel, self.model.coupling_node_temperature(nodes))
+    }
+
+    fn add_slave_inertia(&mut self, nodes: &[u32], mass: &[f64], _heat_capacity: &[f64]) {
+        // Heat goes into the FE elements (temperatures are element values),
+        // so the slaved heat capacity is not added.
+        for (k, &n) in nodes.iter().enumerate() {
+            self.slave_mass[n as usize] += mass[k];
+        }
+        self.reset_mass();
+    }
+
+    fn set_window_load(&mut self, nodes: &[u32], force: &[f64]) {
+        self.load_nodes = nodes.to_vec();
+        self.load = force.to_vec();
+    }
+
+    fn apply_correction(&mut self, nodes: &[u32], impulse: &[f64], heat: &[f64]) {
+        let m = self.model.node_mass();
+        let dv: Vec<f64> = nodes
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &n)| {
+                let mn = m[n as usize];
+                [0, 1, 2].map(|a| impulse[3 * k + a] / mn)
+            })
+            .collect();
+        self.model.coupling_add_velocity(nodes, &dv);
+        self.model.coupling_add_heat(nodes, heat);
+    }
+}

@@ -1,0 +1,126 @@
+//! The nano SPH model as a coupling child. Uses only the public API of
+//! `nano::SphModel` and its `coupling_*` hooks. The handshake points are
+//! the particles whose initial position lies in the overlap; they are
+//! slaved (velocity linear in time over each sub-step, positions by the
+//! trapezoid rule, temperature imposed). The impulse the SPH delivers to
+//! them is the trapezoid of m·a over each sub-step, which is exactly what
+//! leapfrog gives the free particles, so momentum balances pair by pair.
+//! Heat generated at slaved particles is not yet returned (zero).
+
+use nano::SphModel;
+
+use crate::participant::{Blend, Child, CouplingError, Participant};
+
+pub struct SphChild {
+    pub model: SphModel,
+    x_ref: Vec<[f64; 3]>,
+    slaves: Vec<u32>,
+    cur_v: Vec<f64>,
+    target_v: Vec<f64>,
+    target_t: Vec<f64>,
+    impulse: Vec<f64>,
+    heat: Vec<f64>,
+    mid: Vec<f64>,
+}
+
+impl SphChild {
+    pub fn new(model: SphModel) -> Self {
+        SphChild {
+            x_ref: model.coupling_positions().to_vec(),
+            model,
+            slaves: Vec::new(),
+            cur_v: Vec::new(),
+            target_v: Vec::new(),
+            target_t: Vec::new(),
+            impulse: Vec::new(),
+            heat: Vec::new(),
+            mid: Vec::new(),
+        }
+    }
+
+    pub fn slaves(&self) -> &[u32] {
+        &self.slaves
+    }
+}
+
+impl Participant for SphChild {
+    fn time(&self) -> f64 {
+        self.model.time()
+    }
+    fn stable_dt(&self) -> f64 {
+        self.model.stable_dt()
+    }
+    fn advance(&mut self, dt: f64) -> Result<(), CouplingError> {
+        let f_old = self.model.coupling_forces(&self.slaves);
+        self.mid.clear();
+        self.mid.extend(
+            self.cur_v
+                .iter()
+                .zip(&self.target_v)
+                .map(|(a, b)| 0.5 * (a + b)),
+        );
+        self.model.coupling_clip_dt(dt);
+        self.model.coupling_pre_slave(&self.slaves, &self.mid, dt);
+        let t0 = self.model.time();
+        self.model.step().map_err(|e| CouplingError::Step {
+            who: "SPH child".into(),
+            time: t0,
+            cause: e.to_string(),
+        })?;
+        self.model
+            .coupling_set_state(&self.slaves, &self.target_v, &self.target_t);
+        self.cur_v.copy_from_slice(&self.target_v);
+        let f_new = self.model.coupling_forces(&self.slaves);
+        for k in 0..f_new.len() {
+            self.impulse[k] += 0.5 * dt * (f_old[k] + f_new[k]);
+        }
+        Ok(())
+    }
+}
+
+impl Child for SphChild {
+    fn set_blending(&mut self, blend: &Blend) {
+        let tol = 1e-12;
+        self.slaves = (0..self.x_ref.len() as u32)
+            .filter(|&i| blend.in_overlap(&self.x_ref[i as usize], tol))
+            .collect();
+        let n = self.slaves.len();
+        self.cur_v = vec![0.0; 3 * n];
+        self.target_v = vec![0.0; 3 * n];
+        self.target_t = vec![0.0; n];
+        self.impulse = vec![0.0; 3 * n];
+        self.heat = vec![0.0; n];
+    }
+    fn handshake_points(&self) -> Vec<[f64; 3]> {
+        self.slaves
+            .iter()
+            .map(|&i| self.x_ref[i as usize])
+            .collect()
+    }
+    fn handshake_positions(&self) -> Vec<[f64; 3]> {
+        let x = self.model.coupling_positions();
+        self.slaves.iter().map(|&i| x[i as usize]).collect()
+    }
+    fn handshake_inertia(&self) -> (Vec<f64>, Vec<f64>) {
+        self.model.coupling_inertia(&self.slaves)
+    }
+    fn handshake_forces(&self) -> Vec<f64> {
+        self.model.coupling_forces(&self.slaves)
+    }
+    fn set_targets(&mut self, velocity: &[f64], temperature: &[f64]) {
+        self.target_v.copy_from_slice(velocity);
+        self.target_t.copy_from_slice(temperature);
+    }
+    fn take_window_sums(&mut self) -> (Vec<f64>, Vec<f64>) {
+        let n = self.slaves.len();
+        (
+            std::mem::replace(&mut self.impulse, vec![0.0; 3 * n]),
+            std::mem::replace(&mut self.heat, vec![0.0; n]),
+        )
+    }
+    fn set_state(&mut self, velocity: &[f64], temperature: &[f64]) {
+        self.model
+            .coupling_set_state(&self.slaves, velocity, temperature);
+        self.cur_v.copy_from_slice(velocity);
+    }
+}

@@ -1,0 +1,64 @@
+//! Small, deterministic hooks for the micro → nano coupling (`coupling`
+//! crate). They act between steps only; the step itself is untouched.
+
+use super::SphModel;
+
+impl SphModel {
+    /// Clip the next step to at most `dt` (the end of a coupling window).
+    pub fn coupling_clip_dt(&mut self, dt: f64) {
+        if dt < self.dt_next {
+            self.dt_next = dt;
+        }
+    }
+
+    /// Before a step of length `dt`: give the slaved particles `idx` the
+    /// velocity that makes the leapfrog half-kick land on `v_mid` (3 per
+    /// particle), so they drift by dt·v_mid (trapezoid of a velocity linear
+    /// in time).
+    pub fn coupling_pre_slave(&mut self, idx: &[u32], v_mid: &[f64], dt: f64) {
+        for (k, &i) in idx.iter().enumerate() {
+            let i = i as usize;
+            for c in 0..3 {
+                self.v[i][c] = v_mid[3 * k + c] - 0.5 * dt * self.a[i][c];
+            }
+        }
+    }
+
+    /// Set velocity (3 per particle) and temperature of particles `idx`.
+    pub fn coupling_set_state(&mut self, idx: &[u32], v: &[f64], temp: &[f64]) {
+        for (k, &i) in idx.iter().enumerate() {
+            let i = i as usize;
+            self.v[i] = [v[3 * k], v[3 * k + 1], v[3 * k + 2]];
+            self.state[i].temp = temp[k];
+        }
+    }
+
+    /// Force m·a (3 per particle) the SPH exerts on particles `idx` now.
+    pub fn coupling_forces(&self, idx: &[u32]) -> Vec<f64> {
+        let mut f = Vec::with_capacity(3 * idx.len());
+        for &i in idx {
+            let i = i as usize;
+            for c in 0..3 {
+                f.push(self.mass[i] * self.a[i][c]);
+            }
+        }
+        f
+    }
+
+    /// Mass and heat capacity (J/K) of particles `idx`.
+    pub fn coupling_inertia(&self, idx: &[u32]) -> (Vec<f64>, Vec<f64>) {
+        let m: Vec<f64> = idx.iter().map(|&i| self.mass[i as usize]).collect();
+        let c = idx
+            .iter()
+            .map(|&i| {
+                let i = i as usize;
+                self.mass[i] * self.materials[self.mat[i] as usize].specific_heat
+            })
+            .collect();
+        (m, c)
+    }
+
+    pub fn coupling_positions(&self) -> &[[f64; 3]] {
+        &self.x
+    }
+}
