@@ -195,6 +195,7 @@ impl SphModel {
                 let xi = x[i];
                 let vi = v[i];
                 let hi = h[i];
+                let inv_hi = 1.0 / hi;
                 let pi = primary[i];
                 let mut l = [[0.0f64; 3]; 3];
                 let mut rho_sum = mass[i] * kern.w(0.0, hi);
@@ -209,7 +210,9 @@ impl SphModel {
                     if r2 >= 4.0 * hij * hij {
                         continue;
                     }
-                    let (w, gf) = kern.w_and_grad_factor(r2.sqrt(), hij);
+                    // Equal h (the usual case) needs no division.
+                    let inv_h = if h[j] == hi { inv_hi } else { 1.0 / hij };
+                    let (w, gf) = kern.w_and_grad_factor_inv(r2.sqrt(), inv_h);
                     let mj = mass[j];
                     rho_sum += mj * w;
                     let g = [gf * d[0], gf * d[1], gf * d[2]];
@@ -348,6 +351,7 @@ impl SphModel {
                 let xi = x[i];
                 let vi = v[i];
                 let hi = h[i];
+                let inv_hi = 1.0 / hi;
                 let pi = primary[i];
                 let ri = rho[i];
                 let ci = c[i];
@@ -372,7 +376,8 @@ impl SphModel {
                             continue;
                         }
                         let r = r2.sqrt();
-                        let (w, gf) = kern.w_and_grad_factor(r, hij);
+                        let inv_h = if h[j] == hi { inv_hi } else { 1.0 / hij };
+                        let (w, gf) = kern.w_and_grad_factor_inv(r, inv_h);
                         let g = [gf * d[0], gf * d[1], gf * d[2]];
                         let vr = vij[0] * d[0] + vij[1] * d[1] + vij[2] * d[2];
                         let rho_bar = 0.5 * (ri + rho[j]);

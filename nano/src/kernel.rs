@@ -81,7 +81,12 @@ impl CubicSpline {
     /// W and (dW/dr)/r together, for gradients ∇W = (dW/dr)/r · x_ij.
     #[inline]
     pub fn w_and_grad_factor(&self, r: f64, h: f64) -> (f64, f64) {
-        let inv_h = 1.0 / h;
+        self.w_and_grad_factor_inv(r, 1.0 / h)
+    }
+
+    /// As [`w_and_grad_factor`](Self::w_and_grad_factor) with 1/h given.
+    #[inline]
+    pub fn w_and_grad_factor_inv(&self, r: f64, inv_h: f64) -> (f64, f64) {
         let n = match self.dim {
             1 => self.sigma * inv_h,
             2 => self.sigma * inv_h * inv_h,

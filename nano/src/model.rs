@@ -75,7 +75,8 @@ impl Default for Params {
     }
 }
 
-/// Why a step could not be taken; names the particle and the time.
+/// Why a step could not be taken; names the particle (its insertion index,
+/// `ParticleFields::id`) and the time.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StepError {
     #[error("particle {particle} went non-finite at t = {time:.6e} s: {cause}")]
@@ -147,6 +148,8 @@ pub struct ParticleFields {
     pub von_mises: Vec<f64>,
     /// Full Cauchy stress σ = s − pI.
     pub stress: Vec<Sym6>,
+    /// Insertion index (order of `SceneBuilder::add_*` calls).
+    pub id: Vec<u32>,
     pub body: Vec<u32>,
     pub primary: Vec<u32>,
     pub material: Vec<u32>,
@@ -177,6 +180,8 @@ pub struct SphModel {
     /// (1 − ν²)/E of the particle's material.
     pub(crate) compl: Vec<f64>,
     pub(crate) mat: Vec<u32>,
+    /// Insertion index of each particle (the store is Morton-sorted).
+    pub(crate) id: Vec<u32>,
     pub(crate) body: Vec<u32>,
     pub(crate) primary: Vec<u32>,
     // Derived from the committed state (recomputed on rollback).
@@ -265,7 +270,7 @@ impl SphModel {
             + 2 * size_of::<PointState>()
             + 2 * size_of::<Sym6>()
             + 14 * size_of::<f64>() // rho, h, mass, h_coef, dx0, radius, compl, c, rho_new, h_new, heat, dt_local, reach, balsara
-            + 3 * size_of::<u32>();
+            + 4 * size_of::<u32>();
         n * per + self.nl.heap_bytes()
     }
 
@@ -314,6 +319,7 @@ impl SphModel {
             body: self.body.clone(),
             primary: self.primary.clone(),
             material: self.mat.clone(),
+            id: self.id.clone(),
             ..Default::default()
         };
         f.volume = (0..n).map(|i| self.mass[i] / self.rho[i]).collect();
@@ -330,6 +336,14 @@ impl SphModel {
     pub fn add_surface(&mut self, s: Box<dyn ContactSurface>) {
         self.surfaces.push(s);
         self.refresh_forces();
+    }
+
+    /// Overwrite one particle's velocity (by insertion index); for tests and restarts.
+    pub fn set_particle_velocity(&mut self, id: usize, v: [f64; 3]) {
+        if let Some(i) = self.id.iter().position(|&k| k as usize == id) {
+            self.v[i] = v;
+            self.refresh_forces();
+        }
     }
 
     /// Set every particle of `body` to velocity `v` (e.g. to launch a particle).

@@ -54,6 +54,10 @@ pub struct SceneBuilder {
     next_primary: u32,
     /// Shrink contact radii so no two primaries overlap at t = 0 (default true).
     pub relax_initial_overlaps: bool,
+    /// Reorder particles along a Morton (Z-order) curve at build time so that
+    /// neighbours are close in memory (default true). `ParticleFields::id`
+    /// keeps the insertion index.
+    pub spatial_sort: bool,
     /// h = h_factor · spacing for lattice bodies (default 1.2: Σ V W = 1 within 1e-3 in 3D, ~55 neighbours).
     pub h_factor: f64,
 }
@@ -67,6 +71,7 @@ impl SceneBuilder {
             surfaces: Vec::new(),
             next_primary: 0,
             relax_initial_overlaps: true,
+            spatial_sort: true,
             h_factor: 1.2,
         }
     }
@@ -302,6 +307,13 @@ impl SceneBuilder {
             self.relax_overlaps();
         }
         let n = self.particles.len();
+        let mut ids: Vec<u32> = (0..n as u32).collect();
+        if self.spatial_sort {
+            let codes = morton_codes(&self.particles);
+            ids.sort_by_key(|&i| (codes[i as usize], i));
+            let old = std::mem::take(&mut self.particles);
+            self.particles = ids.iter().map(|&i| old[i as usize]).collect();
+        }
         let ps = &self.particles;
         let mats = &self.materials;
         let rho: Vec<f64> = ps
@@ -338,6 +350,7 @@ impl SceneBuilder {
                 })
                 .collect(),
             mat: ps.iter().map(|q| q.material).collect(),
+            id: ids,
             body: ps.iter().map(|q| q.body).collect(),
             primary: ps.iter().map(|q| q.primary).collect(),
             c: z1.clone(),
@@ -374,4 +387,38 @@ impl SceneBuilder {
         m.refresh_forces();
         Ok(m)
     }
+}
+
+/// Spread the low 21 bits of v so there are two zero bits between each.
+fn spread3(v: u64) -> u64 {
+    let mut x = v & 0x1f_ffff;
+    x = (x | (x << 32)) & 0x1f_0000_0000_ffff;
+    x = (x | (x << 16)) & 0x1f_0000_ff00_00ff;
+    x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
+    x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
+    x = (x | (x << 2)) & 0x1249_2492_4924_9249;
+    x
+}
+
+/// Morton codes of the particle positions over their bounding box.
+fn morton_codes(ps: &[NewParticle]) -> Vec<u64> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in ps {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p.x[k]);
+            hi[k] = hi[k].max(p.x[k]);
+        }
+    }
+    let ext = (0..3)
+        .map(|k| hi[k] - lo[k])
+        .fold(0.0, f64::max)
+        .max(1e-300);
+    let scale = ((1u64 << 21) - 1) as f64 / ext;
+    ps.iter()
+        .map(|p| {
+            let q = |k: usize| (((p.x[k] - lo[k]) * scale) as u64).min((1 << 21) - 1);
+            spread3(q(0)) | (spread3(q(1)) << 1) | (spread3(q(2)) << 2)
+        })
+        .collect()
 }

@@ -102,7 +102,7 @@ impl SphModel {
         let n = self.len();
         if !(dt.is_finite() && dt > 0.0) {
             return Err(StepError::DtCollapse {
-                particle: self.argmin_dt(),
+                particle: self.id[self.argmin_dt()] as usize,
                 time: self.time,
                 dt,
                 dt0: self.dt0,
@@ -209,7 +209,7 @@ impl SphModel {
         self.e_viscous += dt * q_total;
         if !(dt_next.is_finite() && dt_next >= self.params.dt_collapse_ratio * self.dt0) {
             return Err(StepError::DtCollapse {
-                particle: self.argmin_dt(),
+                particle: self.id[self.argmin_dt()] as usize,
                 time: self.time,
                 dt: dt_next,
                 dt0: self.dt0,
@@ -261,7 +261,7 @@ impl SphModel {
     fn fail(&mut self, bad: Bad) -> StepError {
         self.derive(false);
         StepError::NonFinite {
-            particle: bad.particle,
+            particle: self.id[bad.particle] as usize,
             time: self.time,
             cause: bad.cause,
         }

@@ -36,7 +36,7 @@ fn bench_ns_per_particle_step() {
         for _ in 0..5 {
             m.step().unwrap();
         }
-        let steps = 40;
+        let steps: usize = std::env::var("NANO_BENCH_STEPS").ok().and_then(|s| s.parse().ok()).unwrap_or(40);
         let t1 = std::time::Instant::now();
         let c1 = cpu_seconds();
         for _ in 0..steps {
@@ -45,8 +45,8 @@ fn bench_ns_per_particle_step() {
         let el = t1.elapsed().as_secs_f64();
         let cpu = cpu_seconds() - c1;
         let n = m.len();
-        let ns = el * 1e9 / (n as f64 * steps as f64);
-        let ns_cpu = cpu * 1e9 / (n as f64 * steps as f64);
+        let ns = el * 1e9 / (n as f64 * steps.max(1) as f64);
+        let ns_cpu = cpu * 1e9 / (n as f64 * steps.max(1) as f64);
         let bytes = m.memory_bytes() as f64 / n as f64;
         println!(
             "bench: {n} particles, {threads} threads, {:.1} neighbours/list, {} list builds: wall {ns:.0} ns per particle-step, CPU {ns_cpu:.0} ns -> CPU/threads {:.0} ns (target <= 700), {bytes:.0} B per particle (target <= 1024), build {build:.2} s",

@@ -72,7 +72,8 @@ fn collide(restitution: f64) -> (f64, f64, f64, f64, f64) {
         let dt = model.stable_dt();
         model.step().unwrap();
         let f = model.fields();
-        let gap = f.positions[1][0] - f.positions[0][0] - 2.0 * r;
+        let (a, b) = if f.body[0] == 0 { (0, 1) } else { (1, 0) };
+        let gap = f.positions[b][0] - f.positions[a][0] - 2.0 * r;
         if gap < 0.0 {
             touched = true;
             t_contact += dt;
@@ -82,7 +83,8 @@ fn collide(restitution: f64) -> (f64, f64, f64, f64, f64) {
         assert!(model.time() < 1e-6, "no rebound");
     }
     let f = model.fields();
-    let e = (f.velocity[1][0] - f.velocity[0][0]) / (2.0 * v0);
+    let (a, b) = if f.body[0] == 0 { (0, 1) } else { (1, 0) };
+    let e = (f.velocity[b][0] - f.velocity[a][0]) / (2.0 * v0);
     let compl = (1.0 - el.poisson().powi(2)) / el.youngs();
     let e_eff = 1.0 / (2.0 * compl);
     let law = ContactLaw::new(restitution, 0.0);

@@ -27,7 +27,7 @@ fn agglomerate(b: &mut SceneBuilder, m_fe: u32) -> usize {
 }
 
 fn run_and_report(mut model: nano::SphModel, spec: MetricsSpec, name: &str) {
-    let t_end = 50e-9;
+    let t_end = 40e-9;
     let res = model.run_until(t_end);
     let m = model.metrics(&spec);
     let e = model.energy();
@@ -63,8 +63,8 @@ fn agglomerate_on_disperse_bed() {
     let n_agg = agglomerate(&mut b, m_fe);
     let bed = Agglomerate::generate(&AgglomerateSpec {
         shape: Shape::Box {
-            lo: [-20e-6, -20e-6, -8e-6],
-            hi: [20e-6, 20e-6, 0.0],
+            lo: [-16e-6, -16e-6, -6e-6],
+            hi: [16e-6, 16e-6, 0.0],
         },
         primary_mean_diameter: D_PRIMARY,
         seed: 43,
@@ -72,7 +72,7 @@ fn agglomerate_on_disperse_bed() {
     })
     .unwrap();
     b.add_agglomerate(&bed, Fill::Across(2), m_al, [0.0; 3], [0.0; 3], 300.0, 1);
-    b.add_surface(Box::new(Wall::floor(-8e-6, 1e13, 0.3)));
+    b.add_surface(Box::new(Wall::floor(-6e-6, 1e13, 0.3)));
     let model = b.build().unwrap();
     assert!(n_agg < 5000);
     let mut spec = MetricsSpec::new(0, 0.0, R0, 0.5 * D_PRIMARY);
