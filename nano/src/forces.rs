@@ -143,10 +143,10 @@ impl SphModel {
         } else {
             (&self.state, &self.rho)
         };
-        (&mut self.c, &mut self.sr, &mut self.rart)
+        (&mut self.c, &mut self.sr, &mut self.rart, &mut self.art_on)
             .into_par_iter()
             .enumerate()
-            .for_each(|(i, (c, sr, ra))| {
+            .for_each(|(i, (c, sr, ra, on))| {
                 let m = &mats[mat[i] as usize];
                 let st = &state[i];
                 let r = rho[i];
@@ -162,6 +162,7 @@ impl SphModel {
                     sig[5] * ir2,
                 ];
                 *ra = artificial_stress(&sig, r, eps);
+                *on = ra.iter().any(|&e| e != 0.0);
             });
     }
 
@@ -329,6 +330,7 @@ impl SphModel {
         let bal = &self.balsara;
         let sr = &self.sr;
         let rart = &self.rart;
+        let art_on = &self.art_on;
         let nl = &self.nl;
         let surfaces = &self.surfaces;
         let use_art = p.art_stress_eps != 0.0;
@@ -358,6 +360,7 @@ impl SphModel {
                 let mi = mass[i];
                 let sri = sr[i];
                 let rai = rart[i];
+                let art_i = art_on[i];
                 let mut acc = [0.0f64; 3];
                 let mut acc_art = [0.0f64; 3];
                 let mut acc_con = [0.0f64; 3];
@@ -402,7 +405,8 @@ impl SphModel {
                         acc[0] += mj * f[0];
                         acc[1] += mj * f[1];
                         acc[2] += mj * f[2];
-                        if use_art {
+                        // Skip the (48-byte) load of R_j when both are zero.
+                        if use_art && (art_i || art_on[j]) {
                             let raj = &rart[j];
                             let rs = [
                                 rai[0] + raj[0],

@@ -190,6 +190,8 @@ pub struct SphModel {
     pub(crate) sr: Vec<Sym6>,
     /// Artificial stress R (already divided by ρ²).
     pub(crate) rart: Vec<Sym6>,
+    /// R ≠ 0.
+    pub(crate) art_on: Vec<bool>,
     // Trial buffers of a step.
     pub(crate) x_new: Vec<[f64; 3]>,
     pub(crate) v_new: Vec<[f64; 3]>,
@@ -270,7 +272,8 @@ impl SphModel {
             + 2 * size_of::<PointState>()
             + 2 * size_of::<Sym6>()
             + 14 * size_of::<f64>() // rho, h, mass, h_coef, dx0, radius, compl, c, rho_new, h_new, heat, dt_local, reach, balsara
-            + 4 * size_of::<u32>();
+            + 4 * size_of::<u32>()
+            + size_of::<bool>();
         n * per + self.nl.heap_bytes()
     }
 

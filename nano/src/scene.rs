@@ -356,6 +356,7 @@ impl SceneBuilder {
             c: z1.clone(),
             sr: vec![[0.0; 6]; n],
             rart: vec![[0.0; 6]; n],
+            art_on: vec![false; n],
             x_new: z3.clone(),
             v_new: z3.clone(),
             a_new: z3.clone(),
