@@ -1,7 +1,21 @@
-//! Frictionless penalty contact between bodies in the (r, z) plane:
+//! Frictionless kinematic contact between bodies in the (r, z) plane:
 //! symmetric node-to-segment (each body's surface nodes against the other's
 //! surface segments), evaluated serially in a fixed order so it is
-//! deterministic. Forces are per radian.
+//! deterministic.
+//!
+//! Why kinematic and not penalty: a penalty spring soft enough to be stable
+//! for Fe on Al lets a node sink most of an element at 10 GPa, and a node
+//! found already deep (segment switch, strip entry) is pushed out by a force
+//! that did no work on the way in, so the contact *adds* energy. Here the
+//! predicted end-of-step positions are checked instead, and each penetrating
+//! slave node and its master segment get equal and opposite normal impulses
+//! P n, −(1−ξ) P n, −ξ P n that bring the linearised gap to zero
+//! (P = −g / (dt Σ w²/m)): a perfectly inelastic normal collision of the
+//! node with the segment point. Momentum is conserved to rounding, the
+//! impulse is compressive only (P ≥ 0, so release is free), and the work is
+//! booked exactly as the kinetic-energy change it causes; it is dissipative
+//! (the normal approach velocity of an arriving node is removed), apart from
+//! the tiny second-order residual gaps it closes.
 
 use super::mesh::boundary_edges;
 
@@ -76,46 +90,48 @@ impl Surface {
     fn max_h(&self) -> f64 {
         self.seg_h.iter().fold(0.0, |a, &b| a.max(b))
     }
-
-    /// Per-radian tributary area of surface node `i` facing a master normal
-    /// `nm`: Σ over its segments of ∫ N_i r ds = L (2 r_i + r_other)/6
-    /// (consistent with the element's volume gradient and the mass lumping,
-    /// so a uniform contact pressure gives a uniform acceleration), each
-    /// projected on `nm` so a side face meeting the contact edge adds nothing.
-    fn tributary(&self, i: usize, x: &[[f64; 2]], nm: [f64; 2]) -> f64 {
-        let n = self.nodes[i];
-        let mut w = 0.0;
-        for &k in &self.node_segs[i] {
-            if k == u32::MAX {
-                continue;
-            }
-            let seg = self.segs[k as usize];
-            let (a, b) = (x[seg[0] as usize], x[seg[1] as usize]);
-            let t = [b[0] - a[0], b[1] - a[1]];
-            let l = (t[0] * t[0] + t[1] * t[1]).sqrt();
-            let facing = (-(t[1] * nm[0] - t[0] * nm[1]) / l).max(0.0);
-            let other = if seg[0] == n { b } else { a };
-            let p = x[n as usize];
-            w += facing * l * (2.0 * p[0] + other[0]) / 6.0;
-        }
-        w
-    }
 }
 
-/// Contact between two bodies with penalty scale `k_scale` = penalty × bulk modulus (Pa).
+/// Contact between two bodies.
 #[derive(Debug, Clone)]
 pub struct ContactPair {
     pub body_a: u32,
     pub body_b: u32,
-    pub k_scale: f64,
 }
 
-/// Scratch for one evaluation; forces are accumulated into a caller array.
+/// One active node-to-segment constraint of the current step.
+#[derive(Debug, Clone, Copy)]
+struct Constraint {
+    slave: u32,
+    seg: [u32; 2],
+    /// Segment parameter of the slave's projection, clamped to [0, 1].
+    xi: f64,
+    /// Master outward unit normal at detection.
+    nrm: [f64; 2],
+    /// 1 / effective mass along `nrm`: Σ w² / m over the free directions.
+    inv_m: f64,
+    /// The gap the constraint allows at the end of the step (≤ 0).
+    g_target: f64,
+    /// Accumulated impulse (≥ 0), per radian.
+    p: f64,
+}
+
+/// Scratch for one evaluation (no state survives a step).
 #[derive(Debug, Clone, Default)]
 pub struct ContactScratch {
     cand: Vec<u32>,
-    /// Nodes that received a contact force this step (may repeat).
+    cons: Vec<Constraint>,
+    /// Nodes that took part in a constraint this step (sorted, unique after [`resolve`]).
     pub touched: Vec<u32>,
+    /// Velocities of `touched` before the impulses.
+    v_pred: Vec<[f64; 2]>,
+}
+
+impl ContactScratch {
+    pub fn clear(&mut self) {
+        self.cons.clear();
+        self.touched.clear();
+    }
 }
 
 /// Whether `p` lies on the inner side of the two edges of the
@@ -136,18 +152,32 @@ fn overlaps(a: &[f64; 4], b: &[f64; 4], pad: f64) -> bool {
     a[0] - pad <= b[2] && b[0] - pad <= a[2] && a[1] - pad <= b[3] && b[1] - pad <= a[3]
 }
 
-/// Slave nodes of `slave` against segments of `master`: adds penalty forces
-/// to `force` and records touched nodes.
+/// Direction mask of a node: bit 1 holds r, bit 2 holds z.
+fn free(fix: u8) -> [f64; 2] {
+    [
+        if fix & 1 != 0 { 0.0 } else { 1.0 },
+        if fix & 2 != 0 { 0.0 } else { 1.0 },
+    ]
+}
+
+/// Finds the slave nodes of `slave` that penetrate segments of `master` at
+/// the predicted positions `x` and adds a constraint for each. A node that
+/// was outside at the start of the step (positions `x_old`, same segment
+/// point and normal) is stopped on the segment. One already inside (a
+/// linearisation residual, or a node that reached a new segment below its
+/// surface) is only kept from going deeper and eased out by at most 10 % of
+/// its depth and 1 % of the segment's element thickness per step: closing a
+/// gap g in one step would throw it out at g/dt (tens of km/s for an element
+/// thickness) and create energy from nothing.
 #[allow(clippy::too_many_arguments)]
-pub fn node_to_segment(
+pub fn detect(
     slave: &Surface,
     master: &Surface,
     elems: &[[u32; 4]],
-    k_scale: f64,
     x: &[[f64; 2]],
+    x_old: &[[f64; 2]],
     mass: &[f64],
-    dt: f64,
-    force: &mut [[f64; 2]],
+    fix: &[u8],
     scratch: &mut ContactScratch,
 ) {
     if slave.nodes.is_empty() || master.segs.is_empty() {
@@ -176,9 +206,13 @@ pub fn node_to_segment(
         return;
     }
     const XI_TOL: f64 = 0.02;
-    // Deepest penetration still recognised, in element thicknesses.
-    const MAX_DEPTH: f64 = 2.0;
-    for (i, &n) in slave.nodes.iter().enumerate() {
+    // Deepest penetration recognised at the predicted positions, and at the
+    // start of the step, in element thicknesses. The constraint keeps real
+    // penetrations to a linearisation residual, so a node deeper than this
+    // is a false match (a node behind a folded or sliding side face).
+    const MAX_DEPTH: f64 = 0.5;
+    const MAX_DEPTH_OLD: f64 = 0.3;
+    for &n in &slave.nodes {
         let s = x[n as usize];
         if s[0] < bm[0] - pad || s[0] > bm[2] + pad || s[1] < bm[1] - pad || s[1] > bm[3] + pad {
             continue;
@@ -222,25 +256,112 @@ pub fn node_to_segment(
                 best = Some((k, g, xi.clamp(0.0, 1.0), nrm));
             }
         }
-        if let Some((k, g, xi, nrm)) = best {
-            let h = master.seg_h[k as usize];
+        if let Some((k, _, xi, nrm)) = best {
             let seg = master.segs[k as usize];
-            // Penalty k_scale · tributary / h, capped so the two-mass spring
-            // stays well inside the explicit stability limit:
-            // k (1/m_s + 1/m_m) dt² ≤ 0.5 (ω dt ≤ 0.7).
-            let m_m = (1.0 - xi) * mass[seg[0] as usize] + xi * mass[seg[1] as usize];
-            let m_s = mass[n as usize];
-            let inv_m = 1.0 / m_s.max(1e-300) + 1.0 / m_m.max(1e-300);
-            let kk = (k_scale * slave.tributary(i, x, nrm) / h).min(0.5 / (inv_m * dt * dt));
-            let fmag = -kk * g;
-            let f = [fmag * nrm[0], fmag * nrm[1]];
-            force[n as usize][0] += f[0];
-            force[n as usize][1] += f[1];
-            for (node, w) in [(seg[0], 1.0 - xi), (seg[1], xi)] {
-                force[node as usize][0] -= w * f[0];
-                force[node as usize][1] -= w * f[1];
+            let mut inv_m = 0.0;
+            for (node, w) in [(n, 1.0), (seg[0], 1.0 - xi), (seg[1], xi)] {
+                let m = mass[node as usize];
+                if m > 0.0 {
+                    let f = free(fix[node as usize]);
+                    inv_m += w * w * (f[0] * nrm[0] * nrm[0] + f[1] * nrm[1] * nrm[1]) / m;
+                }
             }
-            scratch.touched.extend_from_slice(&[n, seg[0], seg[1]]);
+            let (a, b) = (x_old[seg[0] as usize], x_old[seg[1] as usize]);
+            let so = x_old[n as usize];
+            let g_old = (so[0] - (1.0 - xi) * a[0] - xi * b[0]) * nrm[0]
+                + (so[1] - (1.0 - xi) * a[1] - xi * b[1]) * nrm[1];
+            if g_old < -MAX_DEPTH_OLD * master.seg_h[k as usize] {
+                continue;
+            }
+            let g_target = if g_old >= 0.0 {
+                0.0
+            } else {
+                g_old + (0.1 * -g_old).min(0.01 * master.seg_h[k as usize])
+            };
+            if inv_m > 0.0 && mass[n as usize] > 0.0 {
+                scratch.cons.push(Constraint {
+                    slave: n,
+                    seg,
+                    xi,
+                    nrm,
+                    inv_m,
+                    g_target,
+                    p: 0.0,
+                });
+                scratch.touched.extend_from_slice(&[n, seg[0], seg[1]]);
+            }
         }
     }
+}
+
+/// Resolves the detected constraints by projected Gauss–Seidel sweeps in a
+/// fixed order (each sweep brings each linearised gap to zero with the
+/// accumulated impulse kept ≥ 0), updating the predicted velocities `v` and
+/// positions `x`. Returns the work done on the nodes, Σ m Δv · (v_old + v_new)/2
+/// with `v_old` the velocities of the previous half step (with the rest of the
+/// central-difference work terms this books the kinetic-energy change
+/// exactly), and the change of kinetic energy it made.
+pub fn resolve(
+    x: &mut [[f64; 2]],
+    v: &mut [[f64; 2]],
+    v_old: &[[f64; 2]],
+    mass: &[f64],
+    fix: &[u8],
+    dt: f64,
+    scratch: &mut ContactScratch,
+) -> (f64, f64) {
+    scratch.touched.sort_unstable();
+    scratch.touched.dedup();
+    if scratch.cons.is_empty() {
+        return (0.0, 0.0);
+    }
+    scratch.v_pred.clear();
+    scratch
+        .v_pred
+        .extend(scratch.touched.iter().map(|&n| v[n as usize]));
+    const SWEEPS: usize = 12;
+    for _ in 0..SWEEPS {
+        let mut moved = 0.0_f64;
+        for c in scratch.cons.iter_mut() {
+            let (s, a, b) = (c.slave as usize, c.seg[0] as usize, c.seg[1] as usize);
+            let xm = [
+                (1.0 - c.xi) * x[a][0] + c.xi * x[b][0],
+                (1.0 - c.xi) * x[a][1] + c.xi * x[b][1],
+            ];
+            let g = (x[s][0] - xm[0]) * c.nrm[0] + (x[s][1] - xm[1]) * c.nrm[1];
+            let p_new = (c.p - (g - c.g_target) / (dt * c.inv_m)).max(0.0);
+            let dp = p_new - c.p;
+            if dp == 0.0 {
+                continue;
+            }
+            c.p = p_new;
+            moved = moved.max((dp * c.inv_m * dt).abs());
+            for (node, w) in [(s, 1.0), (a, -(1.0 - c.xi)), (b, -c.xi)] {
+                let f = free(fix[node]);
+                let m = mass[node];
+                if m <= 0.0 {
+                    continue;
+                }
+                for d in 0..2 {
+                    let dv = f[d] * w * dp * c.nrm[d] / m;
+                    v[node][d] += dv;
+                    x[node][d] += dt * dv;
+                }
+            }
+        }
+        // A fixed sweep count keeps the result independent of tolerances;
+        // stop early only when nothing changed at all.
+        if moved == 0.0 {
+            break;
+        }
+    }
+    let (mut w, mut d_ke) = (0.0, 0.0);
+    for (k, &n) in scratch.touched.iter().enumerate() {
+        let i = n as usize;
+        let (p, u, o) = (scratch.v_pred[k], v[i], v_old[i]);
+        let m = mass[i];
+        w += m * ((u[0] - p[0]) * 0.5 * (o[0] + u[0]) + (u[1] - p[1]) * 0.5 * (o[1] + u[1]));
+        d_ke += 0.5 * m * (u[0] * u[0] + u[1] * u[1] - p[0] * p[0] - p[1] * p[1]);
+    }
+    (w, d_ke)
 }

@@ -2,14 +2,15 @@
 //! one-point quads, gather assembly (bitwise identical for any thread count).
 //!
 //! One step, from (x^n, v^{n-1/2}, f^n):
-//! 1. contact and non-reflecting forces at x^n (serial, small);
-//! 2. node pass: v^{n+1/2}, x^{n+1}, constraints, then walls and prescribed
-//!    velocities, each booking its work exactly (dt_avg f · v_avg);
+//! 1. non-reflecting forces at x^n (serial, small);
+//! 2. node pass: v^{n+1/2}, x^{n+1}, constraints, then kinematic contact at
+//!    the predicted x^{n+1} (see `contact`), walls and prescribed velocities,
+//!    each booking its work exactly (dt_avg f · v_avg);
 //! 3. element pass (parallel): rates at x^{n+1/2}, `update_point`, forces at
 //!    x^{n+1}, hourglass, element dt;
 //! 4. checks (nothing is committed on failure), erosion, gather, commit.
 
-use super::contact::{node_to_segment, ContactPair, ContactScratch, Surface};
+use super::contact::{detect, resolve, ContactPair, ContactScratch, Surface};
 use super::element::{
     bulk_viscosity, char_length, element_dt, geometry, hourglass_coefficient, hourglass_gamma,
     hourglass_velocity, mass_weights, rates, stress_forces,
@@ -79,7 +80,7 @@ pub struct AxiModelSpec {
     /// Boundary edges on these lines get Lysmer tractions ρ c_p v_n, ρ c_s v_t.
     pub non_reflecting: Vec<Line>,
     pub prescribed: Vec<PrescribedVelocity>,
-    /// Pairs of body indices in frictionless penalty contact.
+    /// Pairs of body indices in frictionless kinematic contact.
     pub contact_pairs: Vec<(u32, u32)>,
     pub params: Params,
 }
@@ -386,14 +387,9 @@ impl AxiModel {
             .collect();
         let pairs = contact_pairs
             .iter()
-            .map(|&(a, b)| {
-                let ka = bodies[a as usize].material.elastic.bulk;
-                let kb = bodies[b as usize].material.elastic.bulk;
-                ContactPair {
-                    body_a: a,
-                    body_b: b,
-                    k_scale: params.contact_penalty * ka.min(kb),
-                }
+            .map(|&(a, b)| ContactPair {
+                body_a: a,
+                body_b: b,
             })
             .collect();
         let initial_ke: f64 = (0..nn)
@@ -527,56 +523,57 @@ impl AxiModel {
         Ok(())
     }
 
-    /// Contact and non-reflecting forces at x^n into `f_ext`.
-    fn external_forces(&mut self, dt: f64) {
-        for &n in &self.scratch.touched {
-            self.f_ext[n as usize] = [0.0; 2];
-            self.node_contact[n as usize] = false;
-        }
-        self.scratch.touched.clear();
-        for &(n, _) in &self.dampers {
-            self.f_ext[n as usize] = [0.0; 2];
-        }
-        if !self.pairs.is_empty() {
-            self.rebuild_surfaces();
-            for p in &self.pairs {
-                let (sa, sb) = (
-                    &self.surfaces[p.body_a as usize],
-                    &self.surfaces[p.body_b as usize],
-                );
-                node_to_segment(
-                    sa,
-                    sb,
-                    &self.elems,
-                    p.k_scale,
-                    &self.x,
-                    &self.mass,
-                    dt,
-                    &mut self.f_ext,
-                    &mut self.scratch,
-                );
-                node_to_segment(
-                    sb,
-                    sa,
-                    &self.elems,
-                    p.k_scale,
-                    &self.x,
-                    &self.mass,
-                    dt,
-                    &mut self.f_ext,
-                    &mut self.scratch,
-                );
-            }
-            for &n in &self.scratch.touched {
-                self.node_contact[n as usize] = true;
-            }
-        }
+    /// Non-reflecting forces at x^n into `f_ext`.
+    fn external_forces(&mut self) {
         for &(n, c) in &self.dampers {
             let v = self.v[n as usize];
             let f = &mut self.f_ext[n as usize];
-            f[0] -= c[0] * v[0] + c[1] * v[1];
-            f[1] -= c[1] * v[0] + c[2] * v[1];
+            *f = [-(c[0] * v[0] + c[1] * v[1]), -(c[1] * v[0] + c[2] * v[1])];
         }
+    }
+
+    /// Kinematic contact on the predicted x^{n+1}, v^{n+1/2}; returns its
+    /// work and the kinetic-energy change it made.
+    fn contact(&mut self, dt: f64) -> (f64, f64) {
+        for &n in &self.scratch.touched {
+            self.node_contact[n as usize] = false;
+        }
+        self.scratch.clear();
+        if self.pairs.is_empty() {
+            return (0.0, 0.0);
+        }
+        self.rebuild_surfaces();
+        for p in &self.pairs {
+            let (sa, sb) = (
+                &self.surfaces[p.body_a as usize],
+                &self.surfaces[p.body_b as usize],
+            );
+            for (s, m) in [(sa, sb), (sb, sa)] {
+                detect(
+                    s,
+                    m,
+                    &self.elems,
+                    &self.x_new,
+                    &self.x,
+                    &self.mass,
+                    &self.fix,
+                    &mut self.scratch,
+                );
+            }
+        }
+        let w = resolve(
+            &mut self.x_new,
+            &mut self.v_new,
+            &self.v,
+            &self.mass,
+            &self.fix,
+            dt,
+            &mut self.scratch,
+        );
+        for &n in &self.scratch.touched {
+            self.node_contact[n as usize] = true;
+        }
+        w
     }
 
     fn node_pass(&mut self, dt: f64, dt_avg: f64) {
@@ -902,7 +899,7 @@ impl FeModel for AxiModel {
         let dt_avg = 0.5 * (self.dt_prev + dt);
         let t_new = self.time + dt;
         let clock = std::time::Instant::now();
-        self.external_forces(dt);
+        self.external_forces();
         let t1 = clock.elapsed().as_secs_f64();
         self.node_pass(dt, dt_avg);
         let t2 = clock.elapsed().as_secs_f64();
@@ -913,40 +910,19 @@ impl FeModel for AxiModel {
                 cause: "position or velocity is not finite".into(),
             });
         }
+        let (w_contact, d_ke_contact) = self.contact(dt);
         let (w_ext, w_wall, d_ke) = self.constraints(dt);
-        // Work of the contact and non-reflecting forces, dt_avg f · v_avg.
-        let work = |nodes: &mut dyn Iterator<Item = u32>, s: &Self| -> f64 {
-            let mut w = 0.0;
-            for n in nodes {
-                let i = n as usize;
-                let (f, a, b) = (s.f_ext[i], s.v[i], s.v_new[i]);
-                w += dt_avg * 0.5 * (f[0] * (a[0] + b[0]) + f[1] * (a[1] + b[1]));
-            }
-            w
-        };
-        let mut touched = std::mem::take(&mut self.scratch.touched);
-        touched.sort_unstable();
-        touched.dedup();
-        let contact_nodes: Vec<u32> = touched
-            .iter()
-            .copied()
-            .filter(|n| self.dampers.binary_search_by_key(n, |d| d.0).is_err())
-            .collect();
-        let w_contact_and_damp = work(&mut contact_nodes.iter().copied(), self)
-            + work(&mut self.dampers.iter().map(|d| d.0), self);
-        // Split: the damper share is the work of −C v; the rest is contact.
+        let d_ke = d_ke + d_ke_contact;
+        // Work of the non-reflecting forces, dt_avg f · v_avg.
         let w_damp: f64 = self
             .dampers
             .iter()
-            .map(|&(n, c)| {
+            .map(|&(n, _)| {
                 let i = n as usize;
-                let (a, b) = (self.v[i], self.v_new[i]);
-                let fd = [-(c[0] * a[0] + c[1] * a[1]), -(c[1] * a[0] + c[2] * a[1])];
-                dt_avg * 0.5 * (fd[0] * (a[0] + b[0]) + fd[1] * (a[1] + b[1]))
+                let (f, a, b) = (self.f_ext[i], self.v[i], self.v_new[i]);
+                dt_avg * 0.5 * (f[0] * (a[0] + b[0]) + f[1] * (a[1] + b[1]))
             })
             .sum();
-        let w_contact = w_contact_and_damp - w_damp;
-        self.scratch.touched = touched;
 
         let t3 = clock.elapsed().as_secs_f64();
         self.element_pass(dt);
