@@ -86,7 +86,12 @@ pub fn radial_return(
             yield_stress: 0.0,
         };
     }
-    let sy0 = jc.flow_stress(eps_p, 0.0, temp);
+    let hard0 = if eps_p > 0.0 {
+        jc.a + jc.b * eps_p.powf(jc.n)
+    } else {
+        jc.a
+    };
+    let sy0 = hard0 * thermal;
     if q_trial <= sy0 {
         return ReturnMap {
             s: *s_trial,
@@ -95,29 +100,47 @@ pub fn radial_return(
         };
     }
     let g3 = 3.0 * shear_modulus;
-    let residual = |dp: f64| -> f64 {
-        let rate = if dt > 0.0 { dp / dt } else { 0.0 };
-        q_trial - g3 * dp - jc.flow_stress(eps_p + dp, rate, temp)
+    let rate_ref = if dt > 0.0 {
+        dt * jc.eps_dot0
+    } else {
+        f64::INFINITY
     };
-    // residual(0) > 0 and residual(q_trial/3G) ≤ 0: the root is bracketed.
+    // Flow stress and its derivative in Δεp (T is frozen over the return, so
+    // the thermal factor is computed once): one powf and one ln per iterate.
+    let flow = |dp: f64| -> (f64, f64) {
+        let e = eps_p + dp;
+        let (h, dh) = if e > 0.0 {
+            let p = e.powf(jc.n);
+            (jc.a + jc.b * p, jc.b * jc.n * p / e)
+        } else {
+            (jc.a, 0.0)
+        };
+        let star = dp / rate_ref;
+        let (rf, drf) = if star > 1.0 {
+            (1.0 + jc.c * star.ln(), jc.c / dp)
+        } else {
+            (1.0, 0.0)
+        };
+        (h * rf * thermal, (dh * rf + h * drf) * thermal)
+    };
+    // r(0) > 0 and r(q_trial/3G) ≤ 0: the root is bracketed; Newton with bisection fallback.
     let (mut lo, mut hi) = (0.0_f64, q_trial / g3);
     let mut dp = (q_trial - sy0) / g3;
+    let mut sy = sy0;
     for _ in 0..100 {
-        let r = residual(dp);
+        let (f, df) = flow(dp);
+        sy = f;
+        let r = q_trial - g3 * dp - f;
         if r > 0.0 {
             lo = dp;
         } else {
             hi = dp;
         }
-        let tol = 1e-13 * q_trial;
-        if r.abs() <= tol || hi - lo <= 1e-16 * hi.max(1e-300) {
+        if r.abs() <= 1e-11 * f.max(1e-300) || hi - lo <= 1e-16 * hi.max(1e-300) {
             break;
         }
-        // Numerical derivative is robust at the ln and power-law kinks.
-        let h = (1e-7 * dp).max(1e-14);
-        let drdp = (residual(dp + h) - r) / h;
-        let newton = dp - r / drdp;
-        dp = if drdp < 0.0 && newton > lo && newton < hi {
+        let newton = dp + r / (g3 + df);
+        dp = if newton > lo && newton < hi {
             newton
         } else {
             0.5 * (lo + hi)
@@ -125,11 +148,10 @@ pub fn radial_return(
     }
     let q_new = q_trial - g3 * dp;
     let scale = if q_trial > 0.0 { q_new / q_trial } else { 0.0 };
-    let rate = if dt > 0.0 { dp / dt } else { 0.0 };
     ReturnMap {
         s: crate::tensor::scale(s_trial, scale),
         d_eps_p: dp,
-        yield_stress: jc.flow_stress(eps_p + dp, rate, temp),
+        yield_stress: sy,
     }
 }
 

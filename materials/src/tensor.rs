@@ -33,23 +33,26 @@ pub fn von_mises(s: &Sym6) -> f64 {
 /// independent components `w = [W_xy, W_yz, W_zx]` (`W_xy = ½(∂vx/∂y − ∂vy/∂x)`).
 #[inline]
 pub fn jaumann_rotate(s: &Sym6, w: &[f64; 3], dt: f64) -> Sym6 {
-    let (wxy, wyz, wzx) = (w[0] * dt, w[1] * dt, w[2] * dt);
-    // W = [[0, wxy, -wzx], [-wxy, 0, wyz], [wzx, -wyz, 0]]
+    // W = [[0, a, -c], [-a, 0, b], [c, -b, 0]]; W s − s W = W s + (W s)ᵀ for
+    // symmetric s and skew W, written out (this runs once per point per step).
+    let (a, b, c) = (w[0] * dt, w[1] * dt, w[2] * dt);
     let (sxx, syy, szz, sxy, syz, szx) = (s[0], s[1], s[2], s[3], s[4], s[5]);
-    // (W s − s W) = W s + (W s)^T because s symmetric and W skew.
-    let ws = |i: usize, j: usize| -> f64 {
-        let wm = [[0.0, wxy, -wzx], [-wxy, 0.0, wyz], [wzx, -wyz, 0.0]];
-        let sm = [[sxx, sxy, szx], [sxy, syy, syz], [szx, syz, szz]];
-        (0..3).map(|k| wm[i][k] * sm[k][j]).sum::<f64>()
-    };
-    let r = |i: usize, j: usize| ws(i, j) + ws(j, i);
+    let ws00 = a * sxy - c * szx;
+    let ws01 = a * syy - c * syz;
+    let ws02 = a * syz - c * szz;
+    let ws10 = -a * sxx + b * szx;
+    let ws11 = -a * sxy + b * syz;
+    let ws12 = -a * szx + b * szz;
+    let ws20 = c * sxx - b * sxy;
+    let ws21 = c * sxy - b * syy;
+    let ws22 = c * szx - b * syz;
     [
-        sxx + r(0, 0),
-        syy + r(1, 1),
-        szz + r(2, 2),
-        sxy + r(0, 1),
-        syz + r(1, 2),
-        szx + r(2, 0),
+        sxx + 2.0 * ws00,
+        syy + 2.0 * ws11,
+        szz + 2.0 * ws22,
+        sxy + ws01 + ws10,
+        syz + ws12 + ws21,
+        szx + ws20 + ws02,
     ]
 }
 
@@ -68,4 +71,42 @@ pub fn add(a: &Sym6, b: &Sym6) -> Sym6 {
         a[4] + b[4],
         a[5] + b[5],
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The written-out rotation against the matrix product W s − s W.
+    #[test]
+    fn jaumann_matches_matrix_product() {
+        let s = [1.0, -2.0, 0.5, 0.3, -0.7, 0.2];
+        let w = [0.4, -0.1, 0.25];
+        let m = [[s[0], s[3], s[5]], [s[3], s[1], s[4]], [s[5], s[4], s[2]]];
+        let wm = [[0.0, w[0], -w[2]], [-w[0], 0.0, w[1]], [w[2], -w[1], 0.0]];
+        let mut r = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                for k in 0..3 {
+                    r[i][j] += wm[i][k] * m[k][j] - m[i][k] * wm[k][j];
+                }
+            }
+        }
+        let got = jaumann_rotate(&s, &w, 1.0);
+        let want = [
+            s[0] + r[0][0],
+            s[1] + r[1][1],
+            s[2] + r[2][2],
+            s[3] + r[0][1],
+            s[4] + r[1][2],
+            s[5] + r[2][0],
+        ];
+        let err = got
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        println!("Jaumann written out vs matrix product: max diff {err:.1e} (tol 1e-15)");
+        assert!(err < 1e-15);
+    }
 }
