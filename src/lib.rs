@@ -6,9 +6,11 @@
 pub mod bench;
 pub mod case;
 pub mod checkpoint;
+pub mod converge;
 pub mod fuzzing;
 pub mod metrics;
 pub mod output;
+pub mod plot;
 pub mod run;
 pub mod scene;
 pub mod scene_coupled;

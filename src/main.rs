@@ -1,6 +1,6 @@
 //! `splat`: multiscale simulation of metal particle deposition in thermal spraying.
 
-use splat::{bench, case, output, run, scene, units};
+use splat::{bench, case, converge, output, run, scene, units};
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -44,6 +44,23 @@ enum Command {
     /// Validate a case and print its model plan.
     Check {
         case: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+    },
+    /// Run a case at N successive refinements: observed order, Richardson
+    /// extrapolation and error against cost, per metric.
+    Converge {
+        case: PathBuf,
+        /// Number of refinement levels (≥ 2; ≥ 3 for an observed order).
+        #[arg(long, default_value_t = 3)]
+        levels: usize,
+        /// Refinement ratio between levels.
+        #[arg(long, default_value_t = 2.0)]
+        ratio: f64,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, default_value_t = default_threads())]
+        threads: usize,
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
     },
@@ -100,6 +117,34 @@ fn main() -> ExitCode {
             }
         }
         Command::Check { case, sets } => cmd_check(&case, &sets),
+        Command::Converge {
+            case,
+            levels,
+            ratio,
+            out,
+            threads,
+            sets,
+        } => {
+            let loaded = match case::load_case(Some(&case), &sets) {
+                Ok(l) => l,
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    return ExitCode::from(2);
+                }
+            };
+            let out = out.unwrap_or_else(|| converge::default_out(&loaded.case));
+            match converge::converge(&loaded, Some(&case), &sets, levels, ratio, &out, threads) {
+                Ok(study) => {
+                    converge::print(&study);
+                    println!("output: {}", out.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
         Command::Bench {
             elements,
             steps,

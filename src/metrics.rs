@@ -164,6 +164,8 @@ impl MetricsTracker {
 
     fn finish_fe(&self, f: &Fields) -> BTreeMap<String, f64> {
         let axi = is_axi(f);
+        // Nodes left behind by eroded elements carry no material: skip them.
+        let live = live_nodes(f);
         let mut m = BTreeMap::new();
         match &self.kind {
             MetricKind::Impact {
@@ -177,7 +179,7 @@ impl MetricsTracker {
                 let (mut zmin, mut zmax) = (f64::INFINITY, f64::NEG_INFINITY);
                 let (mut mom, mut mass) = (0.0, 0.0);
                 for (i, x) in f.coords.iter().enumerate() {
-                    if f.node_body[i] != pb {
+                    if f.node_body[i] != pb || !live[i] {
                         continue;
                     }
                     max_r = max_r.max(lateral(x, axi));
@@ -198,9 +200,12 @@ impl MetricsTracker {
                     .iter()
                     .zip(&f.coords)
                     .zip(&f.node_body)
-                    .filter(|((x0, _), b)| {
-                        **b == sb && (x0[zi] - surface0).abs() < 1e-12 * d0.max(1e-30) + 1e-15
+                    .zip(&live)
+                    .filter(|(((x0, _), b), l)| {
+                        **l && **b == sb
+                            && (x0[zi] - surface0).abs() < 1e-12 * d0.max(1e-30) + 1e-15
                     })
+                    .map(|(x, _)| x)
                     .map(|((_, x), _)| surface0 - x[zi])
                     .fold(0.0_f64, f64::max);
                 let (mut eps_max, mut eps_sum, mut vol) = (0.0_f64, 0.0, 0.0);
@@ -232,7 +237,7 @@ impl MetricsTracker {
                 let zi = if axi { 1 } else { 2 };
                 let (mut zmin, mut zmax, mut rmax) = (f64::INFINITY, f64::NEG_INFINITY, 0.0_f64);
                 for (i, x) in f.coords.iter().enumerate() {
-                    if f.node_body[i] == *bar_body {
+                    if f.node_body[i] == *bar_body && live[i] {
                         zmin = zmin.min(x[zi]);
                         zmax = zmax.max(x[zi]);
                         rmax = rmax.max(lateral(x, axi));
@@ -266,6 +271,20 @@ impl MetricsTracker {
         }
         m
     }
+}
+
+/// Nodes attached to at least one live (not eroded) cell.
+fn live_nodes(f: &Fields) -> Vec<bool> {
+    let n = if is_axi(f) { 4 } else { 8 };
+    let mut live = vec![false; f.coords.len()];
+    for (c, cell) in f.cells.iter().enumerate() {
+        if !f.eroded[c] {
+            for &i in &cell[..n] {
+                live[i as usize] = true;
+            }
+        }
+    }
+    live
 }
 
 fn particle_centre(f: &Fields, body: u32) -> [f64; 3] {
