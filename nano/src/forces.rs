@@ -311,9 +311,9 @@ impl SphModel {
     }
 
     /// Pass B on the trial state: writes a_new, a_art, a_con, a_wall, heat,
-    /// xsph and dt_local. Uses x_new, v_new, rho_new, h_new and the derived
+    /// xsph; returns (min stable dt, its particle index). Uses x_new, v_new, rho_new, h_new and the derived
     /// arrays (which must describe the trial state).
-    pub(crate) fn accelerations(&mut self) {
+    pub(crate) fn accelerations(&mut self) -> (f64, usize) {
         let kern = self.kernel;
         let p = self.params;
         let law = self.law;
@@ -345,11 +345,10 @@ impl SphModel {
             &mut self.a_wall,
             &mut self.heat,
             &mut self.xsph,
-            &mut self.dt_local,
         )
             .into_par_iter()
             .enumerate()
-            .for_each(|(i, (ai, aart, acon, awall, heat, xs, dtl))| {
+            .map(|(i, (ai, aart, acon, awall, heat, xs))| {
                 let xi = x[i];
                 let vi = v[i];
                 let hi = h[i];
@@ -497,8 +496,19 @@ impl SphModel {
                 if k_sum > 0.0 {
                     dt_i = dt_i.min(p.cfl / (k_sum / mi).sqrt());
                 }
-                *dtl = dt_i;
-            });
+                (dt_i, i)
+            })
+            // Exact min with ties to the lower index: independent of scheduling.
+            .reduce(
+                || (f64::INFINITY, usize::MAX),
+                |a, b| {
+                    if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) || a.0.is_nan() {
+                        b
+                    } else {
+                        a
+                    }
+                },
+            )
     }
 }
 

@@ -204,7 +204,8 @@ pub struct SphModel {
     pub(crate) a_con: Vec<[f64; 3]>,
     pub(crate) a_wall: Vec<[f64; 3]>,
     pub(crate) heat: Vec<f64>,
-    pub(crate) dt_local: Vec<f64>,
+    /// Particle that set the current dt.
+    pub(crate) dt_at: usize,
     /// Balsara factor of the viscosity, per particle.
     pub(crate) balsara: Vec<f64>,
     /// Per-particle neighbour reach max(2h, 2a).
@@ -271,7 +272,7 @@ impl SphModel {
         let per = 10 * v3 // x, v, a, xsph, x_new, v_new, a_new, a_art, a_con, a_wall
             + 2 * size_of::<PointState>()
             + 2 * size_of::<Sym6>()
-            + 14 * size_of::<f64>() // rho, h, mass, h_coef, dx0, radius, compl, c, rho_new, h_new, heat, dt_local, reach, balsara
+            + 13 * size_of::<f64>() // rho, h, mass, h_coef, dx0, radius, compl, c, rho_new, h_new, heat, reach, balsara
             + 4 * size_of::<u32>()
             + size_of::<bool>();
         n * per + self.nl.heap_bytes()

@@ -207,6 +207,8 @@ impl NeighbourList {
         self.start.reserve(n + 1);
         self.start.push(0);
         self.list.clear();
+        let total: usize = chunks.iter().map(|c| c.1.len()).sum();
+        self.list.reserve_exact(total);
         let mut acc = 0u32;
         for (counts, list) in &chunks {
             for c in counts {

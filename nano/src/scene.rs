@@ -369,7 +369,7 @@ impl SceneBuilder {
             heat: z1.clone(),
             reach: z1.clone(),
             balsara: vec![1.0; n],
-            dt_local: z1,
+            dt_at: 0,
             rho,
             state,
             materials: std::mem::take(&mut self.materials),

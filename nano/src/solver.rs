@@ -84,9 +84,10 @@ impl SphModel {
         self.h_new.clone_from(&self.h);
         self.ensure_neighbours(false);
         self.derive(false);
-        self.accelerations();
+        let (dt, at) = self.accelerations();
         std::mem::swap(&mut self.a, &mut self.a_new);
-        self.dt_next = self.dt_local.iter().cloned().fold(f64::INFINITY, f64::min);
+        self.dt_next = dt;
+        self.dt_at = at;
         if self.steps == 0 {
             self.dt0 = self.dt_next;
             self.e_initial = {
@@ -139,7 +140,7 @@ impl SphModel {
         // 4. Pass B on the trial state.
         self.derive(true);
         let t3 = std::time::Instant::now();
-        self.accelerations();
+        let (dt_next, dt_at) = self.accelerations();
         let t4 = std::time::Instant::now();
         if self.profile {
             let us = |a: std::time::Instant, b: std::time::Instant| {
@@ -190,7 +191,6 @@ impl SphModel {
         if let Some(bad) = bad {
             return Err(self.fail(bad));
         }
-        let dt_next = self.dt_local.iter().cloned().fold(f64::INFINITY, f64::min);
         // Commit.
         std::mem::swap(&mut self.x, &mut self.x_new);
         std::mem::swap(&mut self.v, &mut self.v_new);
@@ -202,6 +202,7 @@ impl SphModel {
         self.steps += 1;
         // Second-half work of aⁿ⁺¹ with next step's v½ = vⁿ⁺¹ + dt'/2 aⁿ⁺¹.
         self.dt_next = dt_next;
+        self.dt_at = dt_at;
         let art_next = self.work_half(dt_next, false);
         self.e_artificial += art_prev[0] + art_next[0];
         self.e_contact += art_prev[1] + art_next[1];
@@ -248,13 +249,7 @@ impl SphModel {
     }
 
     fn argmin_dt(&self) -> usize {
-        let mut best = 0;
-        for (i, &d) in self.dt_local.iter().enumerate() {
-            if d < self.dt_local[best] {
-                best = i;
-            }
-        }
-        best
+        self.dt_at.min(self.len().saturating_sub(1))
     }
 
     /// Restore derived arrays of the committed state and build the error.
