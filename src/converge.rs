@@ -10,6 +10,19 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// Base overrides with the refinement's keys replaced by the refined values.
+fn merged(base: &[String], refine: Vec<String>) -> Vec<String> {
+    let key = |s: &String| s.split('=').next().unwrap_or("").trim().to_string();
+    let refined: Vec<String> = refine.iter().map(key).collect();
+    let mut out: Vec<String> = base
+        .iter()
+        .filter(|s| !refined.contains(&key(s)))
+        .cloned()
+        .collect();
+    out.extend(refine);
+    out
+}
+
 /// `--set` overrides that put a case at refinement `factor` (1 = as written).
 pub fn refinement_sets(case: &Case, factor: f64) -> Vec<String> {
     let scale = |n: usize| ((n as f64 * factor).round() as usize).max(1);
@@ -177,8 +190,7 @@ pub fn converge(
     }
     // The finest level must fit before anything runs.
     let finest = ratio.powi(levels as i32 - 1);
-    let mut sets = base_sets.to_vec();
-    sets.extend(refinement_sets(&lc.case, finest));
+    let sets = merged(base_sets, refinement_sets(&lc.case, finest));
     crate::case::load_case(case_path, &sets).map_err(|e| {
         CaseError::new(
             e.location,
@@ -197,8 +209,7 @@ pub fn converge(
     let mut runs = Vec::new();
     for k in 0..levels {
         let factor = ratio.powi(k as i32);
-        let mut sets = base_sets.to_vec();
-        sets.extend(refinement_sets(&lc.case, factor));
+        let sets = merged(base_sets, refinement_sets(&lc.case, factor));
         let dir = out.join(format!("level-{k}"));
         let mut cmd = Command::new(&exe);
         cmd.arg("run");
