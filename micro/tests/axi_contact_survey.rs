@@ -78,10 +78,30 @@ fn seed_impact_survey() {
         let rmax = (0..f.coords.len())
             .filter(|&i| f.node_body[i] == 0 && live[i])
             .fold(0.0_f64, |a, i| a.max(f.coords[i][0]));
-        // Deepest point of the substrate's initial top surface.
-        let crater = (0..f.coords.len())
-            .filter(|&i| f.node_body[i] == 1 && live[i] && f.coords0[i][1].abs() < 1e-12)
-            .fold(0.0_f64, |a, i| a.max(-f.coords[i][1]));
+        // Crater depth: the lowest node on the free surface of the live
+        // substrate (edges of one live substrate element) within r < R0,
+        // above z = −2 R0 (so the base is excluded).
+        let mut edges = std::collections::HashMap::new();
+        for (e, q) in f.cells.iter().enumerate() {
+            if f.cell_body[e] == 1 && !f.eroded[e] {
+                for k in 0..4 {
+                    let (a, b) = (q[k], q[(k + 1) & 3]);
+                    *edges.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+                }
+            }
+        }
+        let mut crater = 0.0_f64;
+        for (&(a, b), &c) in &edges {
+            if f.coords0[a as usize][0] < 1e-12 && f.coords0[b as usize][0] < 1e-12 {
+                continue; // on the axis
+            }
+            for n in [a, b] {
+                let p = f.coords[n as usize];
+                if c == 1 && p[0] < r0 && p[1] > -2.0 * r0 {
+                    crater = crater.max(-p[1]);
+                }
+            }
+        }
         let inside = nodes_inside(&f, 0, 1, 0.01);
         let (mut pz, mut mp) = (0.0, 0.0);
         for i in 0..f.coords.len() {

@@ -212,6 +212,7 @@ pub fn detect(
     // is a false match (a node behind a folded or sliding side face).
     const MAX_DEPTH: f64 = 0.5;
     const MAX_DEPTH_OLD: f64 = 0.3;
+    const PUSH_OUT: f64 = 0.25;
     for &n in &slave.nodes {
         let s = x[n as usize];
         if s[0] < bm[0] - pad || s[0] > bm[2] + pad || s[1] < bm[1] - pad || s[1] > bm[3] + pad {
@@ -276,7 +277,7 @@ pub fn detect(
             let g_target = if g_old >= 0.0 {
                 0.0
             } else {
-                g_old + (0.1 * -g_old).min(0.01 * master.seg_h[k as usize])
+                g_old + PUSH_OUT * (0.1 * -g_old).min(0.01 * master.seg_h[k as usize])
             };
             if inv_m > 0.0 && mass[n as usize] > 0.0 {
                 scratch.cons.push(Constraint {
