@@ -11,6 +11,29 @@ const H_FE: f64 = 0.1e-6;
 /// Particles per FE element.
 const R: usize = 4;
 
+/// A verification case file; its fixed geometry must match this file's constants.
+fn case(name: &str) -> toml::Table {
+    let p = format!(
+        "{}/../cases/verification/{name}.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let t: toml::Table = std::fs::read_to_string(&p).unwrap().parse().unwrap();
+    assert_eq!(t["element_size"].as_str(), Some("0.1 um"), "{p}");
+    assert_eq!(
+        t["particles_per_element"].as_integer(),
+        Some(R as i64),
+        "{p}"
+    );
+    assert_eq!(t["overlap_elements"].as_integer(), Some(4), "{p}");
+    t
+}
+
+fn num(t: &toml::Table, k: &str) -> f64 {
+    t[k].as_float()
+        .or_else(|| t[k].as_integer().map(|i| i as f64))
+        .unwrap()
+}
+
 fn c0() -> f64 {
     (E / RHO).sqrt()
 }
@@ -126,11 +149,14 @@ fn patch_rigid_translation() {
         child_fe_lengths: 20,
     };
     let (mut fe, mut ch) = lay.models();
-    let v0 = 37.5;
+    let cs = case("handshake_patch");
+    let v0 = num(&cs, "translation_velocity");
+    let (windows, tol) = (num(&cs, "windows") as usize, num(&cs, "tolerance"));
     fe.set_initial(|_| 0.0, |_| v0);
     ch.set_initial(|_| 0.0, |_| v0);
-    let mut cp = Coupler::new(fe, ch, lay.blend(), 4.0 * child_dt(), false).unwrap();
-    for _ in 0..300 {
+    let w = num(&cs, "window_child_steps") * child_dt();
+    let mut cp = Coupler::new(fe, ch, lay.blend(), w, false).unwrap();
+    for _ in 0..windows {
         cp.step().unwrap();
     }
     let dv = cp
@@ -141,10 +167,10 @@ fn patch_rigid_translation() {
         .map(|v| (v - v0).abs())
         .fold(0.0, f64::max);
     println!(
-        "patch, rigid translation: max |v − v0|/v0 = {:.2e} (tol 1e-10)",
+        "patch, rigid translation: max |v − v0|/v0 = {:.2e} (tol {tol:.0e})",
         dv / v0
     );
-    assert!(dv / v0 <= 1e-10);
+    assert!(dv / v0 <= tol);
 }
 
 #[test]
@@ -155,14 +181,17 @@ fn patch_uniform_strain() {
         child_fe_lengths: 20,
     };
     let (mut fe, mut ch) = lay.models();
-    let eps = 1e-3;
+    let cs = case("handshake_patch");
+    let eps = num(&cs, "strain");
+    let (windows, tol) = (num(&cs, "windows") as usize, num(&cs, "tolerance"));
+    let w = num(&cs, "window_child_steps") * child_dt();
     fe.set_initial(|x| eps * x, |_| 0.0);
     ch.set_initial(|x| eps * x, |_| 0.0);
     // Hold the far ends (the load that keeps the strain).
     fe.hold(0, 0.0);
     let last = ch.particles().len() - 1;
     ch.hold(last, 0.0);
-    let mut cp = Coupler::new(fe, ch, lay.blend(), 4.0 * child_dt(), false).unwrap();
+    let mut cp = Coupler::new(fe, ch, lay.blend(), w, false).unwrap();
     // Spurious force at t = 0: FE residual plus mapped child forces.
     let f_child = cp.child.handshake_forces();
     let mut mapped = Vec::new();
@@ -185,11 +214,11 @@ fn patch_uniform_strain() {
         .map(|v| v.abs())
         .fold(0.0, f64::max);
     println!(
-        "patch, uniform strain: spurious nodal force / (EAε) = {spurious:.2e} (tol 1e-10); after 300 windows max |v|/(εc) = {:.2e} (tol 1e-10)",
+        "patch, uniform strain: spurious nodal force / (EAε) = {spurious:.2e} (tol {tol:.0e}); after {windows} windows max |v|/(εc) = {:.2e} (tol {tol:.0e})",
         dv / vscale
     );
-    assert!(spurious <= 1e-10);
-    assert!(dv / vscale <= 1e-10);
+    assert!(spurious <= tol);
+    assert!(dv / vscale <= tol);
 }
 
 /// A right-moving cos² pulse of support `lambda` in the FE part; returns the
@@ -318,14 +347,22 @@ fn wave_reflection_table() {
     println!(
         "  λ/h_FE   reflected   transmitted   |ΔE|/E0    (tol: reflected ≤ 2 % for λ ≥ 10 h_FE)"
     );
-    for &l in &[5.0, 10.0, 20.0, 40.0] {
-        let (r, _) = wave(l, 4.0, 0.5, false);
+    let cs = case("handshake_wave");
+    let lams: Vec<f64> = cs["wavelengths_over_h"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_float().unwrap())
+        .collect();
+    let (wc, max_r) = (num(&cs, "window_child_steps"), num(&cs, "max_reflected"));
+    for &l in &lams {
+        let (r, _) = wave(l, wc, 0.5, false);
         println!(
             "  {l:6.0}   {:9.3e}   {:11.4}   {:9.2e}",
             r.reflected, r.transmitted, r.energy_err
         );
         if l >= 10.0 {
-            assert!(r.reflected <= 0.02, "λ/h = {l}: reflected {}", r.reflected);
+            assert!(r.reflected <= max_r, "λ/h = {l}: reflected {}", r.reflected);
         }
     }
 }
