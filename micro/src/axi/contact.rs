@@ -165,8 +165,9 @@ fn free(fix: u8) -> [f64; 2] {
 /// was outside at the start of the step (positions `x_old`, same segment
 /// point and normal) is stopped on the segment. One already inside (a
 /// linearisation residual, or a node that reached a new segment below its
-/// surface) is only kept from going deeper and eased out by at most 10 % of
-/// its depth and 1 % of the segment's element thickness per step: closing a
+/// surface) is only kept from going deeper and eased out by at most 2.5 % of
+/// its depth and 0.25 % of the segment's element thickness per step (faster
+/// recovery put more energy in; none left nodes inside): closing a
 /// gap g in one step would throw it out at g/dt (tens of km/s for an element
 /// thickness) and create energy from nothing.
 #[allow(clippy::too_many_arguments)]
@@ -212,6 +213,7 @@ pub fn detect(
     // is a false match (a node behind a folded or sliding side face).
     const MAX_DEPTH: f64 = 0.5;
     const MAX_DEPTH_OLD: f64 = 0.3;
+    // Scale of the push-out of nodes already inside (see above).
     const PUSH_OUT: f64 = 0.25;
     for &n in &slave.nodes {
         let s = x[n as usize];
