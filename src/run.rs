@@ -153,6 +153,13 @@ pub enum Ended {
 }
 
 pub fn run(scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> {
+    if opts.checkpoint_every.is_some() {
+        if let Err(e) = scene.model.save_state() {
+            return Err(RunError::Input(format!(
+                "--checkpoint-every: {e} (supported: axisymmetric FE models)"
+            )));
+        }
+    }
     prepare_out_dir(&opts.out)?;
     crate::checkpoint::clear(&opts.out);
     let summary = Summary {
@@ -244,11 +251,16 @@ fn drive(
     let steps0 = scene.model.steps();
     while scene.model.time() < end * (1.0 - 1e-12) {
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
-            let path = checkpoint_now(&scene, opts, &mut writer, &mut history, &st, start)?;
             if let Some(b) = &bar {
                 b.finish_and_clear();
             }
-            return Ok(Ended::Interrupted { checkpoint: path });
+            // Outputs stay `.partial` and summary.json says `running`: never complete-looking.
+            return match checkpoint_now(&scene, opts, &mut writer, &mut history, &st, start) {
+                Ok(path) => Ok(Ended::Interrupted { checkpoint: path }),
+                Err(e) => Err(RunError::Output(format!(
+                    "interrupted without a checkpoint: {e}"
+                ))),
+            };
         }
         if let Err(e) = scene.model.step() {
             failure = Some(e.to_string());
