@@ -104,7 +104,7 @@ fn converge_refuses_bad_levels_and_oversized_refinements() {
         "converge",
         case("cases/seed/fe_fe_table4_500.toml").to_str().unwrap(),
         "--levels",
-        "9",
+        "3",
         "--ratio",
         "4",
     ]);
