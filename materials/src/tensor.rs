@@ -56,6 +56,26 @@ pub fn jaumann_rotate(s: &Sym6, w: &[f64; 3], dt: f64) -> Sym6 {
     ]
 }
 
+/// Split a velocity gradient L into the rate of deformation D = sym(L) and
+/// the spin components `[W_xy, W_yz, W_zx]` of W = skew(L), as `update_point` takes them.
+#[inline]
+pub fn split_velocity_gradient(l: &[[f64; 3]; 3]) -> (Sym6, [f64; 3]) {
+    let d = [
+        l[0][0],
+        l[1][1],
+        l[2][2],
+        0.5 * (l[0][1] + l[1][0]),
+        0.5 * (l[1][2] + l[2][1]),
+        0.5 * (l[2][0] + l[0][2]),
+    ];
+    let spin = [
+        0.5 * (l[0][1] - l[1][0]),
+        0.5 * (l[1][2] - l[2][1]),
+        0.5 * (l[2][0] - l[0][2]),
+    ];
+    (d, spin)
+}
+
 #[inline]
 pub fn scale(a: &Sym6, k: f64) -> Sym6 {
     [a[0] * k, a[1] * k, a[2] * k, a[3] * k, a[4] * k, a[5] * k]

@@ -253,19 +253,7 @@ impl SphModel {
                 } else {
                     hi
                 };
-                let d = [
-                    l[0][0],
-                    l[1][1],
-                    l[2][2],
-                    0.5 * (l[0][1] + l[1][0]),
-                    0.5 * (l[1][2] + l[2][1]),
-                    0.5 * (l[2][0] + l[0][2]),
-                ];
-                let spin = [
-                    0.5 * (l[0][1] - l[1][0]),
-                    0.5 * (l[1][2] - l[2][1]),
-                    0.5 * (l[2][0] - l[0][2]),
-                ];
+                let (d, spin) = materials::tensor::split_velocity_gradient(&l);
                 let m = &mats[mat[i] as usize];
                 let mut st = st_old[i];
                 let out = update_point(

@@ -451,19 +451,7 @@ pub fn update_element(
     let l: [[f64; 3]; 3] = std::array::from_fn(|r| {
         std::array::from_fn(|c| (0..3).map(|k| l_end[r][k] * minv[k][c]).sum())
     });
-    let d = [
-        l[0][0],
-        l[1][1],
-        l[2][2],
-        0.5 * (l[0][1] + l[1][0]),
-        0.5 * (l[1][2] + l[2][1]),
-        0.5 * (l[2][0] + l[0][2]),
-    ];
-    let spin = [
-        0.5 * (l[0][1] - l[1][0]),
-        0.5 * (l[1][2] - l[2][1]),
-        0.5 * (l[2][0] - l[0][2]),
-    ];
+    let (d, spin) = materials::tensor::split_velocity_gradient(&l);
     let rho0 = mat.density;
     let rho_old = rho0 * vol0 / old.vol;
     let rho_new = rho0 * vol0 / vol;
