@@ -57,15 +57,20 @@ fn is_axi(f: &Fields) -> bool {
     f.kind == Some(micro::CellKind::AxiQuad4)
 }
 
-fn cell_centroid(f: &Fields, c: usize) -> [f64; 3] {
-    let n = if is_axi(f) { 4 } else { 8 };
+/// Mean of a cell's node positions.
+pub fn centroid(cell: &[u32], coords: &[[f64; 3]]) -> [f64; 3] {
     let mut x = [0.0; 3];
-    for &i in &f.cells[c][..n] {
-        for k in 0..3 {
-            x[k] += f.coords[i as usize][k] / n as f64;
+    for &i in cell {
+        for (xk, ck) in x.iter_mut().zip(coords[i as usize]) {
+            *xk += ck / cell.len() as f64;
         }
     }
     x
+}
+
+fn cell_centroid(f: &Fields, c: usize) -> [f64; 3] {
+    let n = if is_axi(f) { 4 } else { 8 };
+    centroid(&f.cells[c][..n], &f.coords)
 }
 
 impl MetricsTracker {

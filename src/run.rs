@@ -269,7 +269,7 @@ fn drive(
         let t = scene.model.time();
         let steps = scene.model.steps();
         let frame_due = t >= st.next_frame * (1.0 - 1e-12);
-        if steps % st.sample_every == 0 || frame_due || t >= end {
+        if steps.is_multiple_of(st.sample_every) || frame_due || t >= end {
             let f = scene.model.snapshot();
             st.metrics.sample(&f);
             history
@@ -290,7 +290,7 @@ fn drive(
             }
         }
         if let Some(b) = &bar {
-            if steps % 50 == 0 {
+            if steps.is_multiple_of(50) {
                 let rate = (steps - steps0) as f64 / start.elapsed().as_secs_f64().max(1e-9);
                 b.set_position((t / end * 1e6) as u64);
                 b.set_message(format!("t = {t:.3e} s, step {steps}, {rate:.0} steps/s"));

@@ -741,12 +741,7 @@ fn probes(lc: &LoadedCase, f0: &micro::Fields) -> Result<Vec<Probe>, String> {
             if f0.cell_body[c] != body {
                 continue;
             }
-            let mut x = [0.0; 3];
-            for &i in &cell[..n] {
-                for k in 0..3 {
-                    x[k] += f0.coords0[i as usize][k] / n as f64;
-                }
-            }
+            let x = crate::metrics::centroid(&cell[..n], &f0.coords0);
             let d = if axi {
                 (x[0] - point[0]).powi(2) + (x[1] - point[2]).powi(2)
             } else {

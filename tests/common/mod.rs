@@ -103,7 +103,7 @@ pub fn check_expectations(case_rel: &str, summary: &serde_json::Value) {
         let got = metric(summary, &m);
         let rel = (got - reference).abs() / reference.abs();
         println!("{case_rel}: {m} = {got:.6e}, reference {reference:.6e} ({note}), rel err {rel:.3e}, tol {tol:.1e}");
-        if !(rel <= tol) {
+        if rel.is_nan() || rel > tol {
             failed.push(format!(
                 "{m}: {got:.6e} vs {reference:.6e} (rel {rel:.3e} > {tol})"
             ));
