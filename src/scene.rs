@@ -19,10 +19,15 @@ use std::collections::BTreeMap;
 
 /// Cells of a graded 1D line: uniform `fine` over `extent`, then growing by `growth`.
 pub fn graded_count(length: f64, fine: f64, extent: f64, growth: f64) -> usize {
-    let mut n = (extent.min(length) / fine).ceil() as usize;
+    // Saturating: absurd inputs give a huge count (refused by the memory check), never a panic.
+    let uniform = (extent.min(length) / fine).ceil();
+    if !uniform.is_finite() || uniform > 1e12 {
+        return usize::MAX / 64;
+    }
+    let mut n = uniform as usize;
     let (mut x, mut h) = (extent.min(length), fine);
-    while x < length * (1.0 - 1e-9) {
-        h *= growth;
+    while x < length * (1.0 - 1e-9) && n < 1_000_000_000 {
+        h *= growth.max(1.0 + 1e-6);
         x += h;
         n += 1;
     }
@@ -38,13 +43,13 @@ pub fn estimate_elements(case: &Case) -> usize {
                 return 0;
             };
             let n = p.elements_across as f64;
-            let nr = graded_count(s.half_width.0, s.fine_size.0, s.fine_extent.0, s.growth);
-            let nz = graded_count(s.depth.0, s.fine_size.0, s.fine_extent.0, s.growth);
+            let nr = graded_count(s.half_width.0, s.fine_size.0, s.fine_extent.0, s.growth) as f64;
+            let nz = graded_count(s.depth.0, s.fine_size.0, s.fine_extent.0, s.growth) as f64;
             let (part, sub) = match case.geometry {
-                Geometry::Axisymmetric => (pi * n * n / 8.0, (nr * nz) as f64),
-                Geometry::Quarter => (pi * n * n * n / 24.0, (nr * nr * nz) as f64),
-                Geometry::Half => (pi * n * n * n / 12.0, (2 * nr * nr * nz) as f64),
-                Geometry::Full => (pi * n * n * n / 6.0, (4 * nr * nr * nz) as f64),
+                Geometry::Axisymmetric => (pi * n * n / 8.0, nr * nz),
+                Geometry::Quarter => (pi * n * n * n / 24.0, nr * nr * nz),
+                Geometry::Half => (pi * n * n * n / 12.0, 2.0 * nr * nr * nz),
+                Geometry::Full => (pi * n * n * n / 6.0, 4.0 * nr * nr * nz),
             };
             let particles = if case.second_particle.is_some() {
                 2.0

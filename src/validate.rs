@@ -151,9 +151,15 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
                 sub.temperature.0,
                 sm.melt_temperature(),
             )?;
-            c.positive("substrate.half_width", sub.half_width.0, "m")?;
-            c.positive("substrate.depth", sub.depth.0, "m")?;
-            c.positive("substrate.fine_size", sub.fine_size.0, "m")?;
+            c.range("substrate.half_width", sub.half_width.0, 1e-9, 1.0, "m")?;
+            c.range("substrate.depth", sub.depth.0, 1e-9, 1.0, "m")?;
+            c.range(
+                "substrate.fine_size",
+                sub.fine_size.0,
+                1e-10,
+                sub.depth.0.min(sub.half_width.0),
+                "m",
+            )?;
             c.range(
                 "substrate.fine_extent",
                 sub.fine_extent.0,
