@@ -10,8 +10,12 @@ fn root() -> &'static Path {
 
 #[test]
 fn coupled_cases_validate() {
-    for v in [400, 500, 700] {
-        let p = root().join(format!("cases/coupled/fe_sph_agglomerate_{v}.toml"));
+    for case in [
+        "cases/coupled/fe_sph_agglomerate_400.toml",
+        "cases/coupled/fe_sph_agglomerate_500.toml",
+        "cases/coupled/fe_sph_agglomerate_700.toml",
+    ] {
+        let p = root().join(case);
         let lc = splat::case::load_case(Some(&p), &[]).unwrap();
         let r = splat::validate::validate(&lc);
         println!(

@@ -136,9 +136,13 @@ fn sph(case_rel: &str, tag: &str) -> serde_json::Value {
 #[test]
 fn sph_fe_agglomerate_cases_run() {
     println!("| v m/s | area ratio | splash | layer µm | max εp | mean εp | fragments | particles | energy err |");
-    for v in [300, 400, 500, 700] {
-        let c = format!("cases/seed/sph_fe_agglomerate_{v}.toml");
-        let s = sph(&c, &format!("sphfe_{v}"));
+    for (v, c) in [
+        (300, "cases/seed/sph_fe_agglomerate_300.toml"),
+        (400, "cases/seed/sph_fe_agglomerate_400.toml"),
+        (500, "cases/seed/sph_fe_agglomerate_500.toml"),
+        (700, "cases/seed/sph_fe_agglomerate_700.toml"),
+    ] {
+        let s = sph(c, &format!("sphfe_{v}"));
         let m = |k: &str| metric(&s, k);
         println!(
             "| {v} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.0} | {:.2e} |",
@@ -157,10 +161,13 @@ fn sph_fe_agglomerate_cases_run() {
 #[test]
 fn sph_sph_agglomerate_cases_run() {
     println!("| v m/s | area ratio | splash | layer µm | max εp | mean εp | fragments | particles | energy err |");
-    for v in [400, 500, 700] {
-        let c = format!("cases/seed/sph_sph_agglomerate_{v}.toml");
+    for (v, c) in [
+        (400, "cases/seed/sph_sph_agglomerate_400.toml"),
+        (500, "cases/seed/sph_sph_agglomerate_500.toml"),
+        (700, "cases/seed/sph_sph_agglomerate_700.toml"),
+    ] {
         let s = complete(
-            &c,
+            c,
             &format!("sphsph_{v}"),
             &[
                 "agglomerate.primary_mean_diameter=\"4 um\"",
