@@ -541,127 +541,120 @@ fn column(lc: &LoadedCase, g: Geometry) -> Result<Assembled, CaseError> {
     };
     let shock = case.column.is_none();
     let gauge_body = (parts.len() - 1) as u32;
-    let (model, cells_z): (Box<dyn FeModel>, Vec<(usize, f64)>) = if g == Geometry::Axisymmetric {
-        let meshes: Vec<AxiMesh> = parts
-            .iter()
-            .map(|q| AxiMesh::rect(1, q.3, h, q.1, q.2))
-            .collect();
-        let bodies = parts
-            .iter()
-            .map(|q| AxiBody {
-                name: q.6.into(),
-                material: q.0.clone(),
-                velocity: [0.0, q.4],
-                temperature: q.5,
-            })
-            .collect();
-        let mut spec = AxiModelSpec::new(&meshes, bodies);
-        spec.symmetry = vec![Line::R(h)];
-        if parts.len() == 2 {
-            spec.contact_pairs = vec![(0, 1)];
-            spec.non_reflecting = vec![Line::Z(parts[1].1)];
-        }
-        if let Some((v, until)) = pulse {
-            let top = parts[0].2;
-            let nodes = spec
-                .mesh
-                .nodes
+    let (model, zs, bodies_of): (Box<dyn FeModel>, Vec<f64>, Vec<u32>) =
+        if g == Geometry::Axisymmetric {
+            let meshes: Vec<AxiMesh> = parts
                 .iter()
-                .enumerate()
-                .filter(|(_, x)| (x[1] - top).abs() < 1e-9 * top.abs().max(h))
-                .map(|(i, _)| i as u32)
+                .map(|q| AxiMesh::rect(1, q.3, h, q.1, q.2))
                 .collect();
-            spec.prescribed = vec![AxiPrescribed {
-                nodes,
-                velocity: [0.0, v],
-                until_time: until,
-            }];
-        }
-        spec.params = p;
-        let zs = spec
-            .mesh
-            .elems
-            .iter()
-            .map(|e| {
-                e.iter()
-                    .map(|&n| spec.mesh.nodes[n as usize][1])
-                    .sum::<f64>()
-                    / 4.0
-            })
-            .collect::<Vec<_>>();
-        let bodies_of = spec.elem_body.clone();
-        let model =
-            AxiModel::new(spec).map_err(|e| CaseError::new(lc.file(), "mesh", e.to_string()))?;
-        (
-            Box::new(model),
-            zs.into_iter()
-                .zip(bodies_of)
-                .enumerate()
-                .filter(|(_, (_, b))| *b == gauge_body)
-                .map(|(i, (z, _))| (i, z))
-                .collect(),
-        )
-    } else {
-        let meshes: Vec<micro::hex::mesh::HexMesh> = parts
-            .iter()
-            .map(|q| box_mesh(1, 1, q.3, [[0.0, h], [0.0, h], [q.1, q.2]]))
-            .collect();
-        let refs: Vec<&micro::hex::mesh::HexMesh> = meshes.iter().collect();
-        let (mesh, elem_body) = micro::hex::mesh::HexMesh::merge(&refs);
-        let bodies = parts
-            .iter()
-            .map(|q| HexBody {
-                name: q.6.into(),
-                material: q.0.clone(),
-                velocity: [0.0, 0.0, q.4],
-                temperature: q.5,
-            })
-            .collect();
-        let mut spec = HexModelSpec::new(mesh, elem_body, bodies);
-        spec.symmetry = vec![
-            SymmetryPlane {
-                axis: 0,
-                coord: 0.0,
-            },
-            SymmetryPlane { axis: 0, coord: h },
-            SymmetryPlane {
-                axis: 1,
-                coord: 0.0,
-            },
-            SymmetryPlane { axis: 1, coord: h },
-        ];
-        if parts.len() == 2 {
-            spec.contact = vec![(0, 1)];
-            let zb = parts[1].1;
-            spec.non_reflecting = spec.mesh.faces_where(|x| (x[2] - zb).abs() < 1e-9 * h);
-        }
-        if let Some((v, until)) = pulse {
-            let top = parts[0].2;
-            let nodes = spec
+            let bodies = parts
+                .iter()
+                .map(|q| AxiBody {
+                    name: q.6.into(),
+                    material: q.0.clone(),
+                    velocity: [0.0, q.4],
+                    temperature: q.5,
+                })
+                .collect();
+            let mut spec = AxiModelSpec::new(&meshes, bodies);
+            spec.symmetry = vec![Line::R(h)];
+            if parts.len() == 2 {
+                spec.contact_pairs = vec![(0, 1)];
+                spec.non_reflecting = vec![Line::Z(parts[1].1)];
+            }
+            if let Some((v, until)) = pulse {
+                let top = parts[0].2;
+                let nodes = spec
+                    .mesh
+                    .nodes
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, x)| (x[1] - top).abs() < 1e-9 * top.abs().max(h))
+                    .map(|(i, _)| i as u32)
+                    .collect();
+                spec.prescribed = vec![AxiPrescribed {
+                    nodes,
+                    velocity: [0.0, v],
+                    until_time: until,
+                }];
+            }
+            spec.params = p;
+            let zs = spec
                 .mesh
-                .nodes_where(|x| (x[2] - top).abs() < 1e-9 * top.abs().max(h));
-            spec.prescribed_velocity = vec![PrescribedVelocity {
-                nodes,
-                velocity: [0.0, 0.0, v],
-                until,
-            }];
-        }
-        spec.params = p;
-        let zs: Vec<f64> = (0..spec.mesh.elems.len())
-            .map(|e| spec.mesh.centroid(e)[2])
-            .collect();
-        let bodies_of = spec.elem_body.clone();
-        let model = HexModel::new(spec).map_err(|e| CaseError::new(lc.file(), "mesh", e))?;
-        (
-            Box::new(model),
-            zs.into_iter()
-                .zip(bodies_of)
-                .enumerate()
-                .filter(|(_, (_, b))| *b == gauge_body)
-                .map(|(i, (z, _))| (i, z))
-                .collect(),
-        )
-    };
+                .elems
+                .iter()
+                .map(|e| {
+                    e.iter()
+                        .map(|&n| spec.mesh.nodes[n as usize][1])
+                        .sum::<f64>()
+                        / 4.0
+                })
+                .collect::<Vec<_>>();
+            let bodies_of = spec.elem_body.clone();
+            let model = AxiModel::new(spec)
+                .map_err(|e| CaseError::new(lc.file(), "mesh", e.to_string()))?;
+            (Box::new(model), zs, bodies_of)
+        } else {
+            let meshes: Vec<micro::hex::mesh::HexMesh> = parts
+                .iter()
+                .map(|q| box_mesh(1, 1, q.3, [[0.0, h], [0.0, h], [q.1, q.2]]))
+                .collect();
+            let refs: Vec<&micro::hex::mesh::HexMesh> = meshes.iter().collect();
+            let (mesh, elem_body) = micro::hex::mesh::HexMesh::merge(&refs);
+            let bodies = parts
+                .iter()
+                .map(|q| HexBody {
+                    name: q.6.into(),
+                    material: q.0.clone(),
+                    velocity: [0.0, 0.0, q.4],
+                    temperature: q.5,
+                })
+                .collect();
+            let mut spec = HexModelSpec::new(mesh, elem_body, bodies);
+            spec.symmetry = vec![
+                SymmetryPlane {
+                    axis: 0,
+                    coord: 0.0,
+                },
+                SymmetryPlane { axis: 0, coord: h },
+                SymmetryPlane {
+                    axis: 1,
+                    coord: 0.0,
+                },
+                SymmetryPlane { axis: 1, coord: h },
+            ];
+            if parts.len() == 2 {
+                spec.contact = vec![(0, 1)];
+                let zb = parts[1].1;
+                spec.non_reflecting = spec.mesh.faces_where(|x| (x[2] - zb).abs() < 1e-9 * h);
+            }
+            if let Some((v, until)) = pulse {
+                let top = parts[0].2;
+                let nodes = spec
+                    .mesh
+                    .nodes_where(|x| (x[2] - top).abs() < 1e-9 * top.abs().max(h));
+                spec.prescribed_velocity = vec![PrescribedVelocity {
+                    nodes,
+                    velocity: [0.0, 0.0, v],
+                    until,
+                }];
+            }
+            spec.params = p;
+            let zs: Vec<f64> = (0..spec.mesh.elems.len())
+                .map(|e| spec.mesh.centroid(e)[2])
+                .collect();
+            let bodies_of = spec.elem_body.clone();
+            let model = HexModel::new(spec).map_err(|e| CaseError::new(lc.file(), "mesh", e))?;
+            (Box::new(model), zs, bodies_of)
+        };
+    // Cells of the loaded body with their initial height, for the gauges.
+    let cells_z: Vec<(usize, f64)> = zs
+        .into_iter()
+        .zip(bodies_of)
+        .enumerate()
+        .filter(|(_, (_, b))| *b == gauge_body)
+        .map(|(i, (z, _))| (i, z))
+        .collect();
     let nearest = |z: f64| {
         cells_z
             .iter()
