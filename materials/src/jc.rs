@@ -24,13 +24,15 @@ impl JohnsonCook {
         ((temp - self.t_ref) / (self.t_melt - self.t_ref)).clamp(0.0, 1.0)
     }
 
-    /// Thermal factor 1 − T*ᵐ (1 when softening is off; 0 at and above melt).
+    /// Thermal factor 1 − T*ᵐ, 0 at and above melt. With softening off the
+    /// strength does not depend on temperature at all, melt included: that
+    /// is LAMMPS `smd/tlsph` Johnson-Cook, which splat is compared against.
     pub fn thermal_factor(&self, temp: f64) -> f64 {
-        if temp >= self.t_melt {
-            return 0.0;
-        }
         if !self.thermal_softening {
             return 1.0;
+        }
+        if temp >= self.t_melt {
+            return 0.0;
         }
         1.0 - self.homologous_temperature(temp).powf(self.m)
     }
@@ -226,5 +228,6 @@ mod tests {
             ..jc
         };
         assert_eq!(off.flow_stress(0.0, 0.0, 1000.0), 792e6);
+        assert_eq!(off.flow_stress(0.0, 0.0, 2000.0), 792e6, "no melt cutoff when off");
     }
 }

@@ -135,7 +135,8 @@ pub fn update_point(mat: &Material, st: &mut PointState, inp: &PointInput) -> Po
     }
     let mut melted = false;
     if let Strength::JohnsonCook(jc) = &mat.strength {
-        if st.temp >= jc.t_melt {
+        // Melt removes strength only where temperature matters to it.
+        if jc.thermal_softening && st.temp >= jc.t_melt {
             st.s = [0.0; 6];
             melted = true;
         }
