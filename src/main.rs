@@ -64,6 +64,20 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
     },
+    /// Rerun SPH sub-domain K of a coupled run alone, driven by the
+    /// handshake data it recorded (bitwise identical at --refine 1).
+    Replay {
+        run_dir: PathBuf,
+        #[arg(long)]
+        subdomain: usize,
+        /// Refine the SPH spacing by this factor.
+        #[arg(long, default_value_t = 1)]
+        refine: usize,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = default_threads())]
+        threads: usize,
+    },
     /// Benchmark the FE kernels: ns per element-cycle and peak memory.
     Bench {
         /// Target element count of the benchmark impact scene.
@@ -150,6 +164,44 @@ fn main() -> ExitCode {
             steps,
             threads,
         } => bench::bench(elements, steps, &threads),
+        Command::Replay {
+            run_dir,
+            subdomain,
+            refine,
+            out,
+            threads,
+        } => cmd_replay(&run_dir, subdomain, refine, &out, threads),
+    }
+}
+
+fn cmd_replay(
+    run_dir: &std::path::Path,
+    k: usize,
+    refine: usize,
+    out: &std::path::Path,
+    threads: usize,
+) -> ExitCode {
+    if let Err(e) = init_threads(threads) {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
+    match splat::replay::replay(run_dir, k, refine, out) {
+        Ok(r) => {
+            println!(
+                "replay of sub-domain {k} ('{}') at refine {}: {} windows, {} mismatched, max force difference {:.3e} (relative)",
+                r.subdomain, r.refine, r.windows, r.mismatched_windows, r.max_force_rel
+            );
+            println!("output: {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Err(run::RunError::Input(msg)) => {
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
     }
 }
 
@@ -248,7 +300,18 @@ fn cmd_run(
         }
     };
     let out = out.unwrap_or_else(|| PathBuf::from("runs").join(&loaded.case.name));
-    let scene = match scene::build(&loaded) {
+    // A coupled run keeps a handle on its state for handshake.h5 and the
+    // sub-domain metrics after the loop.
+    let mut coupled = None;
+    let built = if loaded.case.kind == case::Kind::Coupled {
+        splat::coupled::build_scene(&loaded).map(|(s, h)| {
+            coupled = Some(h);
+            s
+        })
+    } else {
+        scene::build(&loaded)
+    };
+    let scene = match built {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e}");
@@ -279,7 +342,12 @@ fn cmd_run(
         progress,
         checkpoint_every,
     };
-    report(run::run(scene, &opts), &out, threads)
+    let result = run::run(scene, &opts);
+    let result = match &coupled {
+        Some(h) => splat::coupled::finish(h, result, &out),
+        None => result,
+    };
+    report(result, &out, threads)
 }
 
 fn cmd_resume(dir: &std::path::Path, threads: usize, progress: bool) -> ExitCode {

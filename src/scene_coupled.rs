@@ -2,15 +2,26 @@
 //! impact, 3D) with SPH sub-domains exchanging data through handshake
 //! regions (the `coupling` crate).
 //!
-//! State of this file: the `[coupling]` table is parsed strictly and checked
-//! (each failure names its field); assembling and running the coupled
-//! impact is not available yet, and `build` refuses with a clear message.
+//! The `[coupling]` table is parsed strictly and checked (each failure
+//! names its field). [`parts`] assembles the coupled impact: the 3D hex FE
+//! impact (particle + substrate) is the parent; each sub-domain is an SPH
+//! box on the particle's contact surface (see [`boxes`] for the placement
+//! and `coupling::subdomain` for the shell/core split). The model is full
+//! 3D: the SPH side cannot honour symmetry planes (no mirror particles; a
+//! frictionless wall is not a symmetry plane for the kernel sums), so the
+//! quarter and half models are refused.
 
 use serde::Deserialize;
 
 use crate::case::{Case, CaseError, Geometry, Kind, LoadedCase};
 use crate::units::Length;
 use crate::validate::num;
+use coupling::hex::HexParent;
+use coupling::sph::SphChild;
+use coupling::subdomain::{build_child, fill, BoxRegion, ChildSpec, Region};
+use coupling::surface::FaceGeometry;
+use micro::hex::mesh::{graded_block, hex_sphere, HexMesh, Part};
+use micro::hex::solver::{BodySpec as HexBody, HexModel, HexModelSpec};
 
 /// Rough memory per SPH particle (state, trial buffers, ~55 neighbours), bytes.
 pub const BYTES_PER_PARTICLE: f64 = 1200.0;
@@ -211,20 +222,319 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
             );
         }
     }
+    // Sub-domains must not overlap (each FE element is in at most one).
+    let bx = boxes(&c, r, r + p.gap.0);
+    for i in 0..bx.len() {
+        for j in 0..i {
+            let apart = (0..2).any(|a| bx[i].lo[a] >= bx[j].hi[a] || bx[j].lo[a] >= bx[i].hi[a]);
+            if !apart {
+                return bad(
+                    format!("coupling.subdomains[{i}].angle_deg"),
+                    format!(
+                        "sub-domain '{}' overlaps sub-domain '{}'; allowed: boxes that do not overlap",
+                        c.subdomains[i].name, c.subdomains[j].name
+                    ),
+                );
+            }
+        }
+    }
     Ok(())
 }
 
-/// Build a coupled scene.
-pub fn build(lc: &LoadedCase) -> Result<Assembled, CaseError> {
+/// The sub-domain boxes. Box k is axis-aligned with edge `size` in x and
+/// y, centred over the interface point P = (r sin θ, 0, z_c − r cos θ) of
+/// the particle (centre z_c); its top lies `size` above the lowest point of
+/// the particle over the box's footprint, and its bottom is open (the
+/// particle's surface closes it), so the whole contact surface under the
+/// box is SPH.
+pub fn boxes(c: &CouplingInput, r: f64, zc: f64) -> Vec<BoxRegion> {
+    c.subdomains
+        .iter()
+        .map(|sd| {
+            let l = sd.size.0;
+            let t = sd.angle_deg.to_radians();
+            let px = r * t.sin();
+            let d = (px.abs() - 0.5 * l).max(0.0);
+            let z_lo = zc - (r * r - d * d).max(0.0).sqrt();
+            BoxRegion {
+                lo: [px - 0.5 * l, -0.5 * l, z_lo - l],
+                hi: [px + 0.5 * l, 0.5 * l, z_lo + l],
+                width: sd.handshake_width.0,
+            }
+        })
+        .collect()
+}
+
+/// Hex element count along the O-grid cube edge for about `across`
+/// elements over the diameter (as the hex impact scene).
+fn sphere_cube_edge(across: usize) -> usize {
+    ((across as f64 * 0.42).round() as usize).max(2)
+}
+
+fn fe_params(case: &Case) -> micro::Params {
+    let s = &case.solver;
+    let d = micro::Params::default();
+    micro::Params {
+        dt_safety: s.dt_safety.unwrap_or(d.dt_safety),
+        bulk_q_linear: s.bulk_q_linear.unwrap_or(d.bulk_q_linear),
+        bulk_q_quadratic: s.bulk_q_quadratic.unwrap_or(d.bulk_q_quadratic),
+        hourglass: s.hourglass.unwrap_or(d.hourglass),
+        contact_penalty: s.contact_penalty.unwrap_or(d.contact_penalty),
+        erosion: s.erosion.unwrap_or(d.erosion),
+        erode_on_failure: s.erode_on_failure.unwrap_or(d.erode_on_failure),
+        ..d
+    }
+}
+
+/// The coupled impact before it is wrapped for the run loop.
+pub struct Parts {
+    pub parent: HexParent,
+    pub children: Vec<SphChild>,
+    pub input: CouplingInput,
+    pub boxes: Vec<BoxRegion>,
+    pub plan: BTreeMap<String, String>,
+}
+
+/// The FE parent (weights set) and every child, with the SPH spacing
+/// divided by `refine` (1 for a run; > 1 for refined replays).
+pub fn parts(lc: &LoadedCase, refine: usize) -> Result<Parts, CaseError> {
     validate(lc)?;
-    Err(CaseError::new(
-        lc.file(),
-        "kind",
-        "the coupled impact is not assembled in this build yet (the coupling itself is verified in the coupling crate's tests); allowed here: splat validate",
-    ))
+    let file = lc.file();
+    let case = &lc.case;
+    let bad = |field: &str, msg: String| CaseError::new(&file, field, msg);
+    if case.geometry != Geometry::Full {
+        return Err(bad(
+            "geometry",
+            "a coupled impact is full 3D: the SPH sub-domains cannot honour symmetry planes (no mirror particles); allowed: full".into(),
+        ));
+    }
+    if case.second_particle.is_some() {
+        return Err(bad(
+            "second_particle",
+            "the coupled impact has one particle; allowed: no [second_particle]".into(),
+        ));
+    }
+    let (p, s) = (
+        case.particle.as_ref().unwrap(),
+        case.substrate.as_ref().unwrap(),
+    );
+    let pm = lc.material(&p.material, "particle.material")?;
+    let sm = lc.material(&s.material, "substrate.material")?;
+    let input = parse(lc)?;
+    let r = 0.5 * p.diameter.0;
+    let zc = r + p.gap.0;
+    let bx = boxes(&input, r, zc);
+    let mut sphere = hex_sphere(
+        [0.0, 0.0, zc],
+        r,
+        sphere_cube_edge(p.elements_across),
+        Part::Full,
+    );
+    // SPH particles of each box, from the uncut sphere.
+    let points: Vec<Vec<([f64; 3], bool)>> = bx
+        .iter()
+        .zip(&input.subdomains)
+        .map(|(b, sd)| {
+            fill(
+                &sphere.nodes,
+                &sphere.elems,
+                b,
+                sd.spacing.0 / refine as f64,
+            )
+        })
+        .collect();
+    for (k, pts) in points.iter().enumerate() {
+        if !pts.iter().any(|q| !q.1) || !pts.iter().any(|q| q.1) {
+            return Err(bad(
+                &format!("coupling.subdomains[{k}].size"),
+                format!(
+                    "the box holds {} SPH particles, {} of them in the handshake shell: it needs both a core and a shell of FE elements (box larger than 2 handshake widths + 1 FE element)",
+                    pts.len(),
+                    pts.iter().filter(|q| q.1).count()
+                ),
+            ));
+        }
+    }
+    let core = |c: [f64; 3]| bx.iter().any(|b| b.region(c) == Region::Core);
+    sphere.select(|c| !core(c));
+    let w = s.half_width.0;
+    let block = graded_block(
+        [-w, w],
+        [-w, w],
+        [-s.depth.0, 0.0],
+        s.fine_size.0,
+        s.fine_extent.0,
+        s.growth,
+        Part::Full,
+    );
+    let (np, nb) = (sphere.elems.len(), block.elems.len());
+    let sub_off = sphere.nodes.len();
+    let (mesh, mut elem_body) = HexMesh::merge(&[&sphere, &block]);
+    // Shell elements: body 2, in no contact pair (see coupling::subdomain).
+    let shell = |c: [f64; 3]| bx.iter().any(|b| b.region(c) == Region::Shell);
+    let mut n_shell = 0;
+    for (e, b) in elem_body.iter_mut().enumerate().take(np) {
+        if shell(mesh.centroid(e)) {
+            *b = 2;
+            n_shell += 1;
+        }
+    }
+    let mut spec = HexModelSpec::new(
+        mesh,
+        elem_body,
+        vec![
+            HexBody {
+                name: "particle".into(),
+                material: pm.clone(),
+                velocity: [0.0, 0.0, -p.velocity.0],
+                temperature: p.temperature.0,
+            },
+            HexBody {
+                name: "substrate".into(),
+                material: sm.clone(),
+                velocity: [0.0; 3],
+                temperature: s.temperature.0,
+            },
+            HexBody {
+                name: "handshake".into(),
+                material: pm.clone(),
+                velocity: [0.0, 0.0, -p.velocity.0],
+                temperature: p.temperature.0,
+            },
+        ],
+    );
+    let tol = 1e-9 * w;
+    let depth = s.depth.0;
+    let side = |x: [f64; 3]| {
+        (x[0] - w).abs() < tol
+            || (x[1] - w).abs() < tol
+            || (x[1] + w).abs() < tol
+            || (x[0] + w).abs() < tol
+            || (x[2] + depth).abs() < tol
+    };
+    let is_sub = |f: &[u32; 4]| f.iter().all(|&v| v as usize >= sub_off);
+    let faces: Vec<[u32; 4]> = spec
+        .mesh
+        .faces_where(side)
+        .into_iter()
+        .filter(is_sub)
+        .collect();
+    if s.non_reflecting {
+        spec.non_reflecting = faces;
+    } else {
+        let mut fixed: Vec<u32> = faces.iter().flatten().copied().collect();
+        fixed.sort_unstable();
+        fixed.dedup();
+        spec.fixed = fixed;
+    }
+    spec.contact = vec![(0, 1)];
+    spec.params = fe_params(case);
+    // Substrate top faces under each box (and one box edge around it).
+    let tops: Vec<Vec<[u32; 4]>> = bx
+        .iter()
+        .zip(&input.subdomains)
+        .map(|(b, sd)| {
+            let m = sd.size.0;
+            let nodes = &spec.mesh.nodes;
+            spec.mesh
+                .faces_where(|x| x[2].abs() < tol)
+                .into_iter()
+                .filter(is_sub)
+                .filter(|f| {
+                    let c = f.iter().fold([0.0; 2], |a, &n| {
+                        let x = nodes[n as usize];
+                        [a[0] + 0.25 * x[0], a[1] + 0.25 * x[1]]
+                    });
+                    (0..2).all(|k| c[k] >= b.lo[k] - m && c[k] <= b.hi[k] + m)
+                })
+                .collect()
+        })
+        .collect();
+    let model = HexModel::new(spec).map_err(|e| bad("mesh", e))?;
+    let x0 = model.initial_positions().to_vec();
+    let body = model.element_body().to_vec();
+    let weights: Vec<f64> = model
+        .elements()
+        .iter()
+        .enumerate()
+        .map(|(e, el)| {
+            let mut c = [0.0; 3];
+            for &n in el {
+                for a in 0..3 {
+                    c[a] += 0.125 * x0[n as usize][a];
+                }
+            }
+            debug_assert_eq!(body[e] == 2, body[e] != 1 && shell(c));
+            if body[e] == 2 {
+                0.0
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let mut parent = HexParent::new(model);
+    parent.set_weights(weights);
+    let el = &sm.elastic;
+    let sub_compliance = nano::contact::compliance(el.youngs(), el.poisson());
+    let mut children = Vec::new();
+    let mut plan = crate::scene::plan_base(
+        "full 3D hex FE impact with SPH sub-domains",
+        "SPH boxes on the contact interface cannot honour symmetry planes",
+    );
+    plan.insert("elements_particle".into(), (np - n_shell).to_string());
+    plan.insert("elements_handshake".into(), n_shell.to_string());
+    plan.insert("elements_substrate".into(), nb.to_string());
+    for (k, sd) in input.subdomains.iter().enumerate() {
+        let dx = sd.spacing.0 / refine as f64;
+        let geo = FaceGeometry::from_quads(
+            &tops[k],
+            |n| x0[n as usize],
+            [0.0, 0.0, 1.0],
+            sub_compliance,
+            0.5 * s.fine_size.0,
+        );
+        let spec = ChildSpec {
+            material: pm.clone(),
+            velocity: [0.0, 0.0, -p.velocity.0],
+            temperature: p.temperature.0,
+            spacing: dx,
+            params: nano::Params::default(),
+        };
+        let child = build_child(&points[k], &spec, geo)
+            .map_err(|e| bad(&format!("coupling.subdomains[{k}]"), e))?;
+        plan.insert(
+            format!("subdomain.{}", sd.name),
+            format!(
+                "box x [{:.3e}, {:.3e}] y [{:.3e}, {:.3e}] z ≤ {:.3e} m: {} SPH particles ({} handshake), {} substrate faces",
+                bx[k].lo[0],
+                bx[k].hi[0],
+                bx[k].lo[1],
+                bx[k].hi[1],
+                bx[k].hi[2],
+                points[k].len(),
+                child.slaves().len(),
+                tops[k].len()
+            ),
+        );
+        children.push(child);
+    }
+    Ok(Parts {
+        parent,
+        children,
+        input,
+        boxes: bx,
+        plan,
+    })
+}
+
+/// Build a coupled scene (for `splat check`; `splat run` uses
+/// [`crate::coupled::build_scene`], which keeps a handle on the state).
+pub fn build(lc: &LoadedCase) -> Result<Assembled, CaseError> {
+    crate::coupled::assemble(lc).map(|(a, _)| a)
 }
 
 use crate::scene::Assembled;
+use std::collections::BTreeMap;
 
 /// Element + particle count estimate (memory check).
 pub fn estimate_size(case: &Case) -> usize {

@@ -54,6 +54,41 @@ impl HexParent {
         });
     }
 
+    /// Explicit per-element energy weights (0 or 1): the sub-domain regions
+    /// of the coupled impact are not planar ramps.
+    pub fn set_weights(&mut self, weight: Vec<f64>) {
+        self.weight = weight;
+        self.reset_mass();
+        self.model.coupling_scale_forces(&self.weight);
+    }
+
+    /// The energy account of the FE share of a coupled model: kinetic
+    /// energy of the own mass, weighted internal energy and hourglass work;
+    /// contact, erosion, boundary and external work as the model books them.
+    pub fn account(&self) -> micro::EnergyAccount {
+        let e = self.model.energy();
+        let v = self.model.velocities();
+        let kinetic: f64 = (0..v.len())
+            .map(|n| {
+                0.5 * self.own_mass[n] * (v[n][0] * v[n][0] + v[n][1] * v[n][1] + v[n][2] * v[n][2])
+            })
+            .sum();
+        let internal: f64 = self
+            .model
+            .element_states()
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.status != micro::hex::element::Status::Eroded)
+            .map(|(e, s)| self.weight[e] * s.pt.e_int * self.model.initial_volume(e))
+            .sum();
+        micro::EnergyAccount {
+            kinetic,
+            internal,
+            hourglass: self.hourglass,
+            ..e
+        }
+    }
+
     /// Momentum of the FE's own (weighted) mass, kg·m/s.
     pub fn momentum(&self) -> [f64; 3] {
         let v = self.model.velocities();
@@ -87,7 +122,7 @@ impl HexParent {
 }
 
 /// Trilinear shape functions at natural coordinates ξ.
-fn shape(xi: [f64; 3]) -> [f64; 8] {
+pub(crate) fn shape(xi: [f64; 3]) -> [f64; 8] {
     const S: [[f64; 3]; 8] = [
         [-1., -1., -1.],
         [1., -1., -1.],
@@ -105,7 +140,7 @@ fn shape(xi: [f64; 3]) -> [f64; 8] {
 
 /// Natural coordinates of `p` in the hex `x` (Newton on the trilinear map,
 /// Jacobian by central differences of the exact map).
-fn invert(x: &[[f64; 3]; 8], p: &[f64; 3]) -> Option<[f64; 3]> {
+pub(crate) fn invert(x: &[[f64; 3]; 8], p: &[f64; 3]) -> Option<[f64; 3]> {
     let map = |xi: [f64; 3]| {
         let n = shape(xi);
         let mut q = [0.0; 3];
@@ -194,6 +229,7 @@ impl Participant for HexParent {
             .element_states()
             .iter()
             .zip(&self.weight)
+            .filter(|(s, _)| s.status != micro::hex::element::Status::Eroded)
             .map(|(s, w)| w * s.hg_work)
             .sum::<f64>();
         Ok(())
@@ -296,5 +332,10 @@ impl Parent for HexParent {
             .collect();
         self.model.coupling_add_velocity(nodes, &dv);
         self.model.coupling_add_heat(nodes, heat);
+    }
+
+    fn positions(&self, nodes: &[u32]) -> Vec<f64> {
+        let x = self.model.positions();
+        nodes.iter().flat_map(|&n| x[n as usize]).collect()
     }
 }

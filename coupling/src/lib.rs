@@ -9,16 +9,24 @@
 //! - [`record`]: per-window handshake records and replay of a child alone;
 //! - [`bar`]: 1D reference participants used by the verification tests;
 //! - [`hex`] / [`sph`]: the micro hex FE model as parent and the nano SPH
-//!   model as child.
+//!   model as child;
+//! - [`hierarchy`]: one parent with several children, variable windows,
+//!   per-window records and replay of one window;
+//! - [`subdomain`]: an SPH box inside an FE body (shell / core regions);
+//! - [`surface`]: SPH particles meeting FE faces (frictionless penalty).
 
 pub mod bar;
 pub mod hex;
+pub mod hierarchy;
 pub mod map;
 pub mod participant;
 pub mod record;
 pub mod sph;
+pub mod subdomain;
+pub mod surface;
 pub mod window;
 
+pub use hierarchy::{drive_window, replay_window, Hierarchy, SubdomainRecording, WindowData};
 pub use map::HandshakeMap;
 pub use participant::{Blend, Child, CouplingError, Parent, Participant, Stencil};
 pub use record::{replay_child, Recording, ReplayReport, WindowRecord};

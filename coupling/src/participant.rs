@@ -91,6 +91,11 @@ pub trait Parent: Participant {
     /// End-of-window correction: impulse (3 per node, N·s) and heat (J) to
     /// add at once; the participant divides by its (augmented) inertia.
     fn apply_correction(&mut self, nodes: &[u32], impulse: &[f64], heat: &[f64]);
+    /// Current positions (3 per node) of `nodes`; only parents that carry
+    /// contact surfaces for their children need it.
+    fn positions(&self, _nodes: &[u32]) -> Vec<f64> {
+        Vec::new()
+    }
 }
 
 /// A nano (SPH) child sub-domain. Its handshake points are the particles
@@ -117,4 +122,20 @@ pub trait Child: Participant {
     fn take_window_sums(&mut self) -> (Vec<f64>, Vec<f64>);
     /// Set handshake velocities and temperatures at once (end-of-window jump).
     fn set_state(&mut self, velocity: &[f64], temperature: &[f64]);
+    /// Parent nodes of a contact surface the child's particles meet (none
+    /// by default).
+    fn surface_nodes(&self) -> Vec<u32> {
+        Vec::new()
+    }
+    /// Surface node positions (3 per node) at the end of the next `advance`.
+    fn set_surface(&mut self, _positions: &[f64]) {}
+    /// Reaction force (3 per surface node, N) on the surface now.
+    fn surface_reaction(&self) -> Vec<f64> {
+        Vec::new()
+    }
+    /// Reaction impulse (3 per surface node, N·s) the child's particles
+    /// delivered to the surface since the last call; resets it.
+    fn take_surface_impulse(&mut self) -> Vec<f64> {
+        Vec::new()
+    }
 }

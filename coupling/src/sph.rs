@@ -6,10 +6,63 @@
 //! them is the trapezoid of m·a over each sub-step, which is exactly what
 //! leapfrog gives the free particles, so momentum balances pair by pair.
 //! Heat generated at slaved particles is not yet returned (zero).
+//!
+//! With a [`SurfaceLink`] the particles also meet an FE surface of the
+//! parent ([`crate::surface`]); the reaction impulse is integrated with
+//! the same trapezoid the leapfrog gives the particles, so the parent gets
+//! exactly the impulse they lost.
 
 use nano::SphModel;
 
 use crate::participant::{Blend, Child, CouplingError, Participant};
+use crate::surface::FaceSurface;
+
+/// An FE surface of the parent the child's particles meet.
+#[derive(Debug)]
+pub struct SurfaceLink {
+    pub surface: FaceSurface,
+    /// Contact radius per particle (store order) and (1 − ν²)/E of the
+    /// child's material (one lattice body).
+    pub radius: Vec<f64>,
+    pub compliance: f64,
+    /// Reaction at the last force evaluation (3 per surface node).
+    r_prev: Vec<f64>,
+    r_new: Vec<f64>,
+    impulse: Vec<f64>,
+}
+
+impl SurfaceLink {
+    pub fn new(surface: FaceSurface, radius: Vec<f64>, compliance: f64) -> Self {
+        SurfaceLink {
+            surface,
+            radius,
+            compliance,
+            r_prev: Vec::new(),
+            r_new: Vec::new(),
+            impulse: Vec::new(),
+        }
+    }
+
+    fn evaluate(&mut self, x: &[[f64; 3]]) {
+        let g = self.surface.geometry.read().expect("surface lock");
+        g.reaction(x, &self.radius, self.compliance, &mut self.r_new);
+    }
+
+    /// Energy stored in the surface penalty now, J.
+    pub fn potential(&self, x: &[[f64; 3]]) -> f64 {
+        let g = self.surface.geometry.read().expect("surface lock");
+        g.potential(x, &self.radius, self.compliance)
+    }
+
+    pub fn nodes(&self) -> Vec<u32> {
+        self.surface
+            .geometry
+            .read()
+            .expect("surface lock")
+            .nodes
+            .clone()
+    }
+}
 
 pub struct SphChild {
     pub model: SphModel,
@@ -21,11 +74,13 @@ pub struct SphChild {
     impulse: Vec<f64>,
     heat: Vec<f64>,
     mid: Vec<f64>,
+    pub surface: Option<SurfaceLink>,
 }
 
 impl SphChild {
     pub fn new(model: SphModel) -> Self {
         SphChild {
+            surface: None,
             x_ref: model.coupling_positions().to_vec(),
             model,
             slaves: Vec::new(),
@@ -40,6 +95,26 @@ impl SphChild {
 
     pub fn slaves(&self) -> &[u32] {
         &self.slaves
+    }
+
+    /// Slave the particles `idx` (store order) instead of a planar blend.
+    pub fn set_slaves(&mut self, idx: Vec<u32>) {
+        let n = idx.len();
+        self.slaves = idx;
+        self.cur_v = vec![0.0; 3 * n];
+        self.target_v = vec![0.0; 3 * n];
+        self.target_t = vec![0.0; n];
+        self.impulse = vec![0.0; 3 * n];
+        self.heat = vec![0.0; n];
+    }
+
+    /// Let the particles meet `link`'s surface from now on.
+    pub fn attach_surface(&mut self, mut link: SurfaceLink) {
+        self.model.add_surface(Box::new(link.surface.clone()));
+        link.evaluate(self.model.coupling_positions());
+        std::mem::swap(&mut link.r_prev, &mut link.r_new);
+        link.impulse = vec![0.0; link.r_prev.len()];
+        self.surface = Some(link);
     }
 }
 
@@ -73,6 +148,13 @@ impl Participant for SphChild {
         let f_new = self.model.coupling_forces(&self.slaves);
         for k in 0..f_new.len() {
             self.impulse[k] += 0.5 * dt * (f_old[k] + f_new[k]);
+        }
+        if let Some(s) = self.surface.as_mut() {
+            s.evaluate(self.model.coupling_positions());
+            for k in 0..s.impulse.len() {
+                s.impulse[k] += 0.5 * dt * (s.r_prev[k] + s.r_new[k]);
+            }
+            std::mem::swap(&mut s.r_prev, &mut s.r_new);
         }
         Ok(())
     }
@@ -122,5 +204,24 @@ impl Child for SphChild {
         self.model
             .coupling_set_state(&self.slaves, velocity, temperature);
         self.cur_v.copy_from_slice(velocity);
+    }
+    fn surface_nodes(&self) -> Vec<u32> {
+        self.surface.as_ref().map_or(Vec::new(), |s| s.nodes())
+    }
+    fn set_surface(&mut self, positions: &[f64]) {
+        if let Some(s) = &self.surface {
+            s.surface.set_positions(positions);
+        }
+    }
+    fn surface_reaction(&self) -> Vec<f64> {
+        self.surface
+            .as_ref()
+            .map_or(Vec::new(), |s| s.r_prev.clone())
+    }
+    fn take_surface_impulse(&mut self) -> Vec<f64> {
+        self.surface.as_mut().map_or(Vec::new(), |s| {
+            let n = s.impulse.len();
+            std::mem::replace(&mut s.impulse, vec![0.0; n])
+        })
     }
 }

@@ -1,0 +1,361 @@
+//! SPH particles meeting an FE surface: a frictionless elastic penalty
+//! between each particle and the triangles of FE boundary faces.
+//!
+//! The force on a particle of contact radius a at signed gap g from the
+//! nearest triangle it projects into is the Hertz law of a sphere on a
+//! half-space, F = 4/3 E* √(a δ) δ along the triangle normal, δ = a − g
+//! (the same law as `nano::Wall`, without damping: restitution 1, so the
+//! penalty stores and returns its energy). The reaction −F goes to the
+//! triangle's three nodes with its linear shape functions at the
+//! projection point; they sum to 1, so the FE receives exactly the
+//! impulse the particle lost (momentum to round-off).
+//!
+//! [`FaceSurface`] is a `nano::ContactSurface`: any SPH model can carry it
+//! (the coupled impact, and the nano state-2 scene later). The geometry is
+//! shared (`Arc`) with the owner, who moves the nodes between steps.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, RwLock};
+
+use nano::{ContactLaw, ContactSurface, Probe};
+
+/// One evaluated contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Touch {
+    /// Triangle index.
+    pub tri: u32,
+    /// Shape-function weights of the triangle's three nodes (Σ = 1).
+    pub weights: [f64; 3],
+    /// Force on the particle, N.
+    pub force: [f64; 3],
+    /// Tangent stiffness, N/m.
+    pub stiffness: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Tri {
+    v0: [f64; 3],
+    e1: [f64; 3],
+    e2: [f64; 3],
+    n: [f64; 3],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    d00: f64,
+    d01: f64,
+    d11: f64,
+    inv_den: f64,
+}
+
+/// Triangulated surface over a set of nodes whose positions are updated
+/// by the owner.
+#[derive(Debug, Clone)]
+pub struct FaceGeometry {
+    /// Node ids of the owner (e.g. FE node numbers), one per local node.
+    pub nodes: Vec<u32>,
+    /// Triangles over local node indices, normals pointing to the particle side.
+    pub tris: Vec<[u32; 3]>,
+    x: Vec<[f64; 3]>,
+    data: Vec<Tri>,
+    /// (1 − ν²)/E of the surface material.
+    pub compliance: f64,
+    /// Particles deeper than this below a triangle are not caught by it
+    /// (the far side of a thin body), m.
+    pub depth: f64,
+    zmax: f64,
+}
+
+#[inline]
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+#[inline]
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[inline]
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+impl FaceGeometry {
+    /// Quads (owner node ids, any orientation) → triangles oriented so that
+    /// their normal has a positive component along `outward` at the start.
+    pub fn from_quads(
+        quads: &[[u32; 4]],
+        positions: impl Fn(u32) -> [f64; 3],
+        outward: [f64; 3],
+        compliance: f64,
+        depth: f64,
+    ) -> Self {
+        let mut nodes: Vec<u32> = quads.iter().flatten().copied().collect();
+        nodes.sort_unstable();
+        nodes.dedup();
+        let local = |n: u32| nodes.binary_search(&n).unwrap() as u32;
+        let mut tris = Vec::with_capacity(2 * quads.len());
+        for q in quads {
+            for t in [[q[0], q[1], q[2]], [q[0], q[2], q[3]]] {
+                let x = t.map(&positions);
+                let n = cross(sub(x[1], x[0]), sub(x[2], x[0]));
+                let t = if dot(n, outward) >= 0.0 {
+                    t
+                } else {
+                    [t[0], t[2], t[1]]
+                };
+                tris.push(t.map(local));
+            }
+        }
+        let x: Vec<[f64; 3]> = nodes.iter().map(|&n| positions(n)).collect();
+        let mut g = FaceGeometry {
+            nodes,
+            tris,
+            x: Vec::new(),
+            data: Vec::new(),
+            compliance,
+            depth,
+            zmax: f64::NEG_INFINITY,
+        };
+        g.set_positions(&x.iter().flatten().copied().collect::<Vec<_>>());
+        g
+    }
+
+    /// New node positions (3 per local node).
+    pub fn set_positions(&mut self, flat: &[f64]) {
+        self.x.clear();
+        self.x
+            .extend(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+        self.data.clear();
+        let mut zmax = f64::NEG_INFINITY;
+        for t in &self.tris {
+            let [a, b, c] = t.map(|i| self.x[i as usize]);
+            let e1 = sub(b, a);
+            let e2 = sub(c, a);
+            let nr = cross(e1, e2);
+            let len = dot(nr, nr).sqrt();
+            let n = [nr[0] / len, nr[1] / len, nr[2] / len];
+            let (d00, d01, d11) = (dot(e1, e1), dot(e1, e2), dot(e2, e2));
+            let lo = std::array::from_fn(|k| a[k].min(b[k]).min(c[k]));
+            let hi: [f64; 3] = std::array::from_fn(|k| a[k].max(b[k]).max(c[k]));
+            zmax = zmax.max(hi[2]);
+            self.data.push(Tri {
+                v0: a,
+                e1,
+                e2,
+                n,
+                lo,
+                hi,
+                d00,
+                d01,
+                d11,
+                inv_den: 1.0 / (d00 * d11 - d01 * d01),
+            });
+        }
+        self.zmax = zmax;
+    }
+
+    pub fn positions(&self) -> &[[f64; 3]] {
+        &self.x
+    }
+
+    /// Highest point of the surface, m.
+    pub fn zmax(&self) -> f64 {
+        self.zmax
+    }
+
+    /// Signed gap of `x` to the nearest triangle it projects into (+ on the
+    /// particle side), with that triangle; `None` when it projects into none
+    /// within `reach` above or `depth` below.
+    pub fn gap(&self, x: &[f64; 3], reach: f64) -> Option<(u32, f64, [f64; 3])> {
+        let mut best: Option<(u32, f64, [f64; 3])> = None;
+        let tol = 1e-9;
+        for (k, t) in self.data.iter().enumerate() {
+            if (0..3).any(|c| x[c] < t.lo[c] - reach || x[c] > t.hi[c] + reach) {
+                continue;
+            }
+            let d = sub(*x, t.v0);
+            let g = dot(d, t.n);
+            if g >= reach || g < -self.depth {
+                continue;
+            }
+            let (d20, d21) = (dot(d, t.e1), dot(d, t.e2));
+            let u = (t.d11 * d20 - t.d01 * d21) * t.inv_den;
+            let v = (t.d00 * d21 - t.d01 * d20) * t.inv_den;
+            if u < -tol || v < -tol || u + v > 1.0 + tol {
+                continue;
+            }
+            if best.is_none_or(|b| g < b.1) {
+                let u = u.clamp(0.0, 1.0);
+                let v = v.clamp(0.0, 1.0 - u);
+                best = Some((k as u32, g, [1.0 - u - v, u, v]));
+            }
+        }
+        best
+    }
+
+    /// Height of the surface above (x, y): the highest triangle whose
+    /// projection on the xy-plane holds the point.
+    pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
+        let mut best: Option<f64> = None;
+        for t in &self.data {
+            if x < t.lo[0] || x > t.hi[0] || y < t.lo[1] || y > t.hi[1] {
+                continue;
+            }
+            // Barycentric coordinates in the xy-projection.
+            let (a, b) = ([t.e1[0], t.e1[1]], [t.e2[0], t.e2[1]]);
+            let d = [x - t.v0[0], y - t.v0[1]];
+            let den = a[0] * b[1] - a[1] * b[0];
+            if den.abs() < 1e-300 {
+                continue;
+            }
+            let u = (d[0] * b[1] - d[1] * b[0]) / den;
+            let v = (a[0] * d[1] - a[1] * d[0]) / den;
+            if u < -1e-9 || v < -1e-9 || u + v > 1.0 + 1e-9 {
+                continue;
+            }
+            let z = t.v0[2] + u * t.e1[2] + v * t.e2[2];
+            if best.is_none_or(|b| z > b) {
+                best = Some(z);
+            }
+        }
+        best
+    }
+
+    /// The contact of a particle of radius `a` and compliance `c` at `x`.
+    pub fn touch(&self, x: &[f64; 3], a: f64, c: f64) -> Option<Touch> {
+        let (tri, g, weights) = self.gap(x, a)?;
+        let delta = a - g;
+        let e_eff = 1.0 / (c + self.compliance);
+        let k = 4.0 / 3.0 * e_eff;
+        let root = (a * delta).sqrt();
+        let f = k * root * delta;
+        let n = self.data[tri as usize].n;
+        Some(Touch {
+            tri,
+            weights,
+            force: [f * n[0], f * n[1], f * n[2]],
+            stiffness: 1.5 * k * root,
+        })
+    }
+
+    /// Energy stored in the penalty by particles `x` (radii `a`,
+    /// compliance `c`): Σ 8/15 E* √a δ^{5/2}, J.
+    pub fn potential(&self, x: &[[f64; 3]], a: &[f64], c: f64) -> f64 {
+        let mut e = 0.0;
+        for (p, &a) in x.iter().zip(a) {
+            if p[2] - a > self.zmax {
+                continue;
+            }
+            if let Some((_, g, _)) = self.gap(p, a) {
+                let delta = a - g;
+                let e_eff = 1.0 / (c + self.compliance);
+                e += 8.0 / 15.0 * e_eff * a.sqrt() * delta.powf(2.5);
+            }
+        }
+        e
+    }
+
+    /// Reaction (3 per local node) of the particles `x` (radii `a`,
+    /// compliance `c`) on the surface, added into `out` in particle order.
+    pub fn reaction(&self, x: &[[f64; 3]], a: &[f64], c: f64, out: &mut Vec<f64>) {
+        out.clear();
+        out.resize(3 * self.x.len(), 0.0);
+        for (p, &a) in x.iter().zip(a) {
+            if p[2] - a > self.zmax {
+                continue;
+            }
+            if let Some(t) = self.touch(p, a, c) {
+                let tri = self.tris[t.tri as usize];
+                for (j, &n) in tri.iter().enumerate() {
+                    for k in 0..3 {
+                        out[3 * n as usize + k] -= t.weights[j] * t.force[k];
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The shared handle an SPH model holds as one of its contact surfaces.
+#[derive(Debug, Clone)]
+pub struct FaceSurface {
+    pub geometry: Arc<RwLock<FaceGeometry>>,
+    /// Bits of the surface's highest z: a lock-free early out for particles
+    /// far above it.
+    zmax: Arc<AtomicU64>,
+}
+
+impl FaceSurface {
+    pub fn new(g: FaceGeometry) -> Self {
+        let z = g.zmax();
+        FaceSurface {
+            geometry: Arc::new(RwLock::new(g)),
+            zmax: Arc::new(AtomicU64::new(z.to_bits())),
+        }
+    }
+
+    /// Move the nodes (3 per local node); call between steps only.
+    pub fn set_positions(&self, flat: &[f64]) {
+        let mut g = self.geometry.write().expect("surface lock");
+        g.set_positions(flat);
+        self.zmax.store(g.zmax().to_bits(), Ordering::Relaxed);
+    }
+}
+
+impl ContactSurface for FaceSurface {
+    fn contact(&self, _law: &ContactLaw, p: &Probe) -> Option<([f64; 3], f64)> {
+        if p.x[2] - p.radius > f64::from_bits(self.zmax.load(Ordering::Relaxed)) {
+            return None;
+        }
+        let g = self.geometry.read().ok()?;
+        g.touch(&p.x, p.radius, p.compliance)
+            .map(|t| (t.force, t.stiffness))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit square at z = 0 split into two triangles.
+    fn square() -> FaceGeometry {
+        let x = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.0, 1.0, 0.0],
+        ];
+        FaceGeometry::from_quads(
+            &[[0, 3, 2, 1]],
+            |n| x[n as usize],
+            [0.0, 0.0, 1.0],
+            1e-11,
+            0.5,
+        )
+    }
+
+    #[test]
+    fn hertz_force_on_a_plane_and_reaction_balances() {
+        let g = square();
+        let (a, c) = (0.1, 1e-11);
+        let p = [0.3, 0.6, 0.08];
+        let t = g.touch(&p, a, c).unwrap();
+        let delta: f64 = 0.02;
+        let f = 4.0 / 3.0 / (2e-11) * (a * delta).sqrt() * delta;
+        let rel = (t.force[2] - f).abs() / f;
+        let mut r = Vec::new();
+        g.reaction(&[p], &[a], c, &mut r);
+        let sum: [f64; 3] = std::array::from_fn(|k| r.iter().skip(k).step_by(3).sum::<f64>());
+        let bal = (0..3)
+            .map(|k| (sum[k] + t.force[k]).abs())
+            .fold(0.0, f64::max)
+            / f;
+        println!("surface: Hertz force error {rel:.2e} (tol 1e-12), reaction + force = {bal:.2e} (tol 1e-14)");
+        assert!(rel < 1e-12 && bal < 1e-14);
+        assert!(t.force[0] == 0.0 && t.force[1] == 0.0);
+        assert!(g.touch(&[0.3, 0.6, 0.11], a, c).is_none());
+        assert!(g.touch(&[1.3, 0.6, 0.05], a, c).is_none());
+    }
+}

@@ -1,0 +1,634 @@
+//! The coupled micro/nano impact as a [`Simulation`]: the hex FE impact is
+//! the parent, each `[[coupling.subdomains]]` an SPH child (see
+//! `scene_coupled::parts`), stepped one coupling window (= one FE step) at
+//! a time by `coupling::Hierarchy`.
+//!
+//! Output beyond the FE run's: `handshake.h5` (every window's handshake
+//! data, written `.partial` then renamed) and, in `summary.json`, per
+//! sub-domain `subdomain.<name>.{area_ratio, interface_layer_thickness_m,
+//! max_interface_temperature_k}` and the coupled momentum.
+//!
+//! Sub-domain metrics (s = SPH spacing, L = box edge, the substrate surface
+//! is the deformed FE surface):
+//! - area_ratio: lateral s × s cells holding a child particle within one
+//!   spacing of the surface, times s², over L²;
+//! - interface_layer_thickness_m: as `nano::metrics` (slabs of height s over
+//!   the child's lateral cells where particle and substrate volume fractions
+//!   both exceed 10 %), with the substrate volume taken from the FE surface
+//!   height in each cell;
+//! - max_interface_temperature_k: the largest temperature of a child particle
+//!   within one spacing of the surface, sampled every 10 windows and at the end.
+//!
+//! Energy account of the whole coupled system: FE kinetic energy of its
+//! own (weighted) mass, weighted internal and hourglass energy, the FE's
+//! contact/erosion/boundary terms, plus each child's kinetic, internal,
+//! artificial-stress and contact terms; the SPH–FE surface penalty enters
+//! `contact` as the energy stored in it.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use coupling::hex::HexParent;
+use coupling::sph::SphChild;
+use coupling::{Hierarchy, Participant, SubdomainRecording};
+use micro::{EnergyAccount, StateBlob};
+
+use crate::case::{CaseError, LoadedCase};
+use crate::metrics::{MetricKind, MetricsTracker};
+use crate::run::{BuiltScene, Ended, RunError};
+use crate::scene::Assembled;
+use crate::sim::{Simulation, Snapshot};
+
+/// Per sub-domain facts for metrics and output.
+#[derive(Debug, Clone)]
+pub struct SubInfo {
+    pub name: String,
+    pub spacing: f64,
+    pub edge: f64,
+    pub max_interface_t: f64,
+}
+
+pub struct CoupledState {
+    pub h: Hierarchy<HexParent, SphChild>,
+    pub subs: Vec<SubInfo>,
+    /// Total energy at t = 0, J.
+    pub initial: f64,
+    /// Total momentum at t = 0, kg·m/s.
+    pub p0: [f64; 3],
+    pub case_name: String,
+}
+
+/// Sub-domain metrics of one child.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SubMetrics {
+    pub area_ratio: f64,
+    pub interface_layer_thickness_m: f64,
+    pub interface_temperature_k: f64,
+}
+
+fn cell(x: &[f64; 3], s: f64) -> (i64, i64) {
+    ((x[0] / s).floor() as i64, (x[1] / s).floor() as i64)
+}
+
+/// The metrics of child `c` (spacing `s`, box edge `l`) now.
+pub fn sub_metrics(c: &SphChild, s: f64, l: f64) -> SubMetrics {
+    let f = c.model.fields();
+    let Some(link) = c.surface.as_ref() else {
+        return SubMetrics::default();
+    };
+    let g = link.surface.geometry.read().expect("surface lock");
+    let mut foot = std::collections::BTreeSet::new();
+    let mut cells = std::collections::BTreeSet::new();
+    let mut t_max: f64 = 0.0;
+    for (i, x) in f.positions.iter().enumerate() {
+        cells.insert(cell(x, s));
+        if let Some((_, gap, _)) = g.gap(x, s) {
+            if gap < s {
+                foot.insert(cell(x, s));
+                t_max = t_max.max(f.temperature[i]);
+            }
+        }
+    }
+    // Slabs of height s from z = 0 (the substrate's initial top).
+    let mut slabs: BTreeMap<i64, (f64, f64)> = BTreeMap::new();
+    for (i, x) in f.positions.iter().enumerate() {
+        let k = (x[2] / s).floor() as i64;
+        slabs.entry(k).or_insert((0.0, 0.0)).0 += f.volume[i];
+    }
+    let heights: Vec<f64> = cells
+        .iter()
+        .filter_map(|&(i, j)| g.height_at((i as f64 + 0.5) * s, (j as f64 + 0.5) * s))
+        .collect();
+    let (kmin, kmax) = match (slabs.keys().next(), slabs.keys().next_back()) {
+        (Some(&a), Some(&b)) => (a, b),
+        _ => (0, -1),
+    };
+    for k in kmin..=kmax {
+        let z0 = k as f64 * s;
+        let vs: f64 = heights.iter().map(|h| s * s * (h - z0).clamp(0.0, s)).sum();
+        slabs.entry(k).or_insert((0.0, 0.0)).1 += vs;
+    }
+    let slab_vol = cells.len() as f64 * s * s * s;
+    let count = slabs
+        .values()
+        .filter(|(vp, vs)| vp / slab_vol > 0.1 && vs / slab_vol > 0.1)
+        .count();
+    SubMetrics {
+        area_ratio: foot.len() as f64 * s * s / (l * l),
+        interface_layer_thickness_m: count as f64 * s,
+        interface_temperature_k: t_max,
+    }
+}
+
+impl CoupledState {
+    /// Energy account of the whole coupled system.
+    pub fn account(&self) -> EnergyAccount {
+        let mut a = self.h.parent.account();
+        for c in &self.h.children {
+            let e = c.model.energy();
+            a.kinetic += e.kinetic;
+            a.internal += e.internal;
+            a.hourglass += e.artificial;
+            // The surface penalty enters as its stored energy (the SPH's own
+            // `boundary` term is its work on the moving surface).
+            a.contact += e.total() - e.kinetic - e.internal - e.artificial - e.boundary;
+            if let Some(s) = c.surface.as_ref() {
+                a.contact += s.potential(c.model.coupling_positions());
+            }
+        }
+        a.initial = self.initial;
+        a
+    }
+
+    /// Total momentum, kg·m/s.
+    pub fn momentum(&self) -> [f64; 3] {
+        let mut p = self.h.parent.momentum();
+        for c in &self.h.children {
+            let q = c.model.momentum();
+            for a in 0..3 {
+                p[a] += q[a];
+            }
+        }
+        p
+    }
+
+    /// Sample the interface temperatures into the running maxima.
+    pub fn sample(&mut self) -> Vec<SubMetrics> {
+        let mut out = Vec::new();
+        for (c, s) in self.h.children.iter().zip(self.subs.iter_mut()) {
+            let m = sub_metrics(c, s.spacing, s.edge);
+            s.max_interface_t = s.max_interface_t.max(m.interface_temperature_k);
+            out.push(m);
+        }
+        out
+    }
+
+    pub fn sph_particles(&self) -> usize {
+        self.h.children.iter().map(|c| c.model.len()).sum()
+    }
+}
+
+/// The run loop's handle; the state stays reachable after the loop ends.
+pub struct CoupledSim {
+    pub state: Arc<Mutex<CoupledState>>,
+}
+
+impl CoupledSim {
+    fn lock(&self) -> MutexGuard<'_, CoupledState> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// The shared state of a coupled run.
+pub type Handle = Arc<Mutex<CoupledState>>;
+
+impl Simulation for CoupledSim {
+    fn time(&self) -> f64 {
+        self.lock().h.parent.time()
+    }
+    fn steps(&self) -> u64 {
+        self.lock().h.windows()
+    }
+    fn stable_dt(&self) -> f64 {
+        self.lock().h.window()
+    }
+    fn step(&mut self) -> Result<(), String> {
+        let mut st = self.lock();
+        st.h.step().map_err(|e| e.to_string())?;
+        if st.h.windows().is_multiple_of(10) {
+            st.sample();
+        }
+        Ok(())
+    }
+    fn energy(&self) -> EnergyAccount {
+        self.lock().account()
+    }
+    fn live(&self) -> usize {
+        let st = self.lock();
+        micro::FeModel::live_elements(&st.h.parent.model) + st.sph_particles()
+    }
+    fn snapshot(&self) -> Snapshot {
+        Snapshot::Fe(micro::FeModel::fields(&self.lock().h.parent.model))
+    }
+    fn save_state(&self) -> Result<StateBlob, String> {
+        Err("coupled runs have no checkpoints yet".into())
+    }
+    fn restore_state(&mut self, _s: &StateBlob) -> Result<(), String> {
+        Err("coupled runs have no checkpoints yet".into())
+    }
+    fn unit(&self) -> &'static str {
+        "element"
+    }
+}
+
+/// Build the coupled state from a case (`refine` = 1 for a run).
+pub fn state(
+    lc: &LoadedCase,
+    subcycles: u32,
+) -> Result<(CoupledState, BTreeMap<String, String>), CaseError> {
+    let parts = crate::scene_coupled::parts(lc, 1)?;
+    let record = parts.input.record;
+    let subs = parts
+        .input
+        .subdomains
+        .iter()
+        .map(|sd| SubInfo {
+            name: sd.name.clone(),
+            spacing: sd.spacing.0,
+            edge: sd.size.0,
+            max_interface_t: 0.0,
+        })
+        .collect();
+    let h = Hierarchy::new(parts.parent, parts.children, subcycles, record)
+        .map_err(|e| CaseError::new(lc.file(), "coupling", e.to_string()))?;
+    let mut st = CoupledState {
+        h,
+        subs,
+        initial: 0.0,
+        p0: [0.0; 3],
+        case_name: lc.case.name.clone(),
+    };
+    st.initial = st.account().total();
+    st.p0 = st.momentum();
+    st.sample();
+    Ok((st, parts.plan))
+}
+
+/// The model for the run loop and `splat check`.
+pub fn assemble(lc: &LoadedCase) -> Result<(Assembled, Handle), CaseError> {
+    let (st, mut plan) = state(lc, 0)?;
+    let p = lc.case.particle.as_ref().unwrap();
+    plan.insert(
+        "coupling".into(),
+        format!(
+            "{} sub-domain(s), one window per FE step, SPH sub-cycling at its own dt; record: {}",
+            st.subs.len(),
+            st.h.records.is_some()
+        ),
+    );
+    let handle = Arc::new(Mutex::new(st));
+    let model = CoupledSim {
+        state: handle.clone(),
+    };
+    Ok((
+        Assembled {
+            model: Box::new(model),
+            metrics: MetricKind::Impact {
+                particle_body: 0,
+                substrate_body: 1,
+                d0: p.diameter.0,
+            },
+            plan,
+            sample_every_step: false,
+        },
+        handle,
+    ))
+}
+
+/// The scene for `splat run`, with the handle [`finish`] needs.
+pub fn build_scene(lc: &LoadedCase) -> Result<(BuiltScene, Handle), CaseError> {
+    let (a, h) = assemble(lc)?;
+    let mut plan = a.plan;
+    let dt = a.model.stable_dt();
+    plan.insert("dt_initial".into(), format!("{dt:.3e} s"));
+    plan.insert(
+        "steps_estimated".into(),
+        format!(
+            "{:.0} windows (before deformation shrinks dt)",
+            (lc.case.end_time.0 / dt).ceil()
+        ),
+    );
+    if !lc.case.probes.is_empty() {
+        return Err(CaseError::new(
+            lc.file(),
+            "probes",
+            "coupled runs have no probes yet; allowed: none",
+        ));
+    }
+    Ok((
+        BuiltScene {
+            case_name: lc.case.name.clone(),
+            model: a.model,
+            metrics: MetricsTracker::new(a.metrics),
+            probes: Vec::new(),
+            end_time: lc.case.end_time.0,
+            frames: lc.case.frames,
+            sample_every_step: false,
+            plan,
+        },
+        h,
+    ))
+}
+
+/// After the run loop: write `handshake.h5` and the sub-domain metrics.
+pub fn finish(h: &Handle, result: Result<Ended, RunError>, out: &Path) -> Result<Ended, RunError> {
+    let mut st = h.lock().unwrap_or_else(|e| e.into_inner());
+    let status = match &result {
+        Ok(Ended::Complete(_)) => "complete",
+        _ => "failed",
+    };
+    let mut extra = BTreeMap::new();
+    let now = st.sample();
+    for (s, m) in st.subs.iter().zip(&now) {
+        let k = |q: &str| format!("subdomain.{}.{q}", s.name);
+        extra.insert(k("area_ratio"), m.area_ratio);
+        extra.insert(
+            k("interface_layer_thickness_m"),
+            m.interface_layer_thickness_m,
+        );
+        extra.insert(k("max_interface_temperature_k"), s.max_interface_t);
+    }
+    let p = st.momentum();
+    let scale = st
+        .p0
+        .iter()
+        .map(|v| v.abs())
+        .fold(0.0, f64::max)
+        .max(1e-300);
+    let dp = (0..3).map(|a| (p[a] - st.p0[a]).abs()).fold(0.0, f64::max) / scale;
+    extra.insert("coupled_momentum_change_rel".into(), dp);
+    let t = st.h.timing;
+    extra.insert("coupling_overhead_fraction".into(), t.overhead_fraction());
+    if let Err(e) = write_handshake(&st, out, status) {
+        return Err(RunError::Output(format!(
+            "{}: {e}",
+            out.join("handshake.h5").display()
+        )));
+    }
+    add_metrics(out, &extra).map_err(|e| RunError::Output(format!("summary.json: {e}")))?;
+    match result {
+        Ok(Ended::Complete(mut s)) => {
+            s.metrics.extend(extra);
+            Ok(Ended::Complete(s))
+        }
+        other => other,
+    }
+}
+
+fn add_metrics(out: &Path, extra: &BTreeMap<String, f64>) -> Result<(), String> {
+    let path = out.join("summary.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| e.to_string())?;
+    let mut v: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+    if let Some(m) = v.get_mut("metrics").and_then(|m| m.as_object_mut()) {
+        for (k, x) in extra {
+            m.insert(k.clone(), serde_json::json!(x));
+        }
+    }
+    let json = serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?;
+    crate::output::write_atomic(&path, json.as_bytes()).map_err(|e| e.to_string())
+}
+
+// ---- handshake.h5 -------------------------------------------------------
+
+/// Per-window fields of a [`coupling::WindowData`], in file order.
+pub const WINDOW_FIELDS: [&str; 14] = [
+    "node_v_start",
+    "node_v_end",
+    "node_v_final",
+    "node_t_start",
+    "node_t_end",
+    "node_t_final",
+    "surface_start",
+    "surface_end",
+    "positions",
+    "velocity",
+    "temperature",
+    "force_mean",
+    "heat",
+    "surface_impulse",
+];
+
+fn field<'a>(w: &'a coupling::WindowData, name: &str) -> &'a [f64] {
+    match name {
+        "node_v_start" => &w.node_v_start,
+        "node_v_end" => &w.node_v_end,
+        "node_v_final" => &w.node_v_final,
+        "node_t_start" => &w.node_t_start,
+        "node_t_end" => &w.node_t_end,
+        "node_t_final" => &w.node_t_final,
+        "surface_start" => &w.surface_start,
+        "surface_end" => &w.surface_end,
+        "positions" => &w.positions,
+        "velocity" => &w.velocity,
+        "temperature" => &w.temperature,
+        "force_mean" => &w.force_mean,
+        "heat" => &w.heat,
+        _ => &w.surface_impulse,
+    }
+}
+
+fn field_mut<'a>(w: &'a mut coupling::WindowData, name: &str) -> &'a mut Vec<f64> {
+    match name {
+        "node_v_start" => &mut w.node_v_start,
+        "node_v_end" => &mut w.node_v_end,
+        "node_v_final" => &mut w.node_v_final,
+        "node_t_start" => &mut w.node_t_start,
+        "node_t_end" => &mut w.node_t_end,
+        "node_t_final" => &mut w.node_t_final,
+        "surface_start" => &mut w.surface_start,
+        "surface_end" => &mut w.surface_end,
+        "positions" => &mut w.positions,
+        "velocity" => &mut w.velocity,
+        "temperature" => &mut w.temperature,
+        "force_mean" => &mut w.force_mean,
+        "heat" => &mut w.heat,
+        _ => &mut w.surface_impulse,
+    }
+}
+
+fn h5e<E: std::fmt::Display>(e: E) -> hdf5::Error {
+    hdf5::Error::from(e.to_string().as_str())
+}
+
+fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
+    let v: hdf5::types::VarLenUnicode = value.parse().map_err(h5e)?;
+    loc.new_attr::<hdf5::types::VarLenUnicode>()
+        .create(name)?
+        .write_scalar(&v)
+}
+
+/// Layout: `/` attributes `case`, `status`, `subdomains`; one group
+/// `/subdomain_K` per child with attributes `name`, `spacing`, `subcycles`,
+/// `windows`; datasets `map_nodes`, `surface_nodes` (u32), `points` (N×3),
+/// `initial_node_v`, `initial_node_t`, `dt`, `substeps`, then one row per
+/// window of every [`WINDOW_FIELDS`] entry (windows × values), and the
+/// child's final fields `final/{coords, velocity, temperature, eps_p,
+/// pressure, density}` in particle insertion order.
+fn write_handshake(st: &CoupledState, out: &Path, status: &str) -> hdf5::Result<()> {
+    let Some(recs) = st.h.records.as_ref() else {
+        return Ok(());
+    };
+    let partial = out.join("handshake.h5.partial");
+    let file = hdf5::File::create(&partial)?;
+    str_attr(&file, "case", &st.case_name)?;
+    str_attr(&file, "status", status)?;
+    str_attr(&file, "units", "SI (m, s, kg, K, N)")?;
+    file.new_attr::<u64>()
+        .create("subdomains")?
+        .write_scalar(&(recs.len() as u64))?;
+    for (k, rec) in recs.iter().enumerate() {
+        let g = file.create_group(&format!("subdomain_{k}"))?;
+        str_attr(&g, "name", &st.subs[k].name)?;
+        g.new_attr::<f64>()
+            .create("spacing")?
+            .write_scalar(&st.subs[k].spacing)?;
+        g.new_attr::<u32>()
+            .create("subcycles")?
+            .write_scalar(&rec.subcycles)?;
+        g.new_attr::<u64>()
+            .create("windows")?
+            .write_scalar(&(rec.windows.len() as u64))?;
+        let u32s = |name: &str, v: &[u32]| -> hdf5::Result<()> {
+            g.new_dataset::<u32>()
+                .shape(v.len())
+                .create(name)?
+                .write_raw(v)
+        };
+        let f64s = |name: &str, v: &[f64], cols: usize| -> hdf5::Result<()> {
+            let rows = v.len().checked_div(cols).unwrap_or(0);
+            g.new_dataset::<f64>()
+                .shape((rows, cols))
+                .create(name)?
+                .write_raw(v)
+        };
+        u32s("map_nodes", &rec.map_nodes)?;
+        u32s("surface_nodes", &rec.surface_nodes)?;
+        let pts: Vec<f64> = rec.points.iter().flatten().copied().collect();
+        f64s("points", &pts, 3)?;
+        f64s("initial_node_v", &rec.initial_node_v, 3)?;
+        f64s("initial_node_t", &rec.initial_node_t, 1)?;
+        let dt: Vec<f64> = rec.windows.iter().map(|w| w.dt).collect();
+        f64s("dt", &dt, 1)?;
+        let sub: Vec<u32> = rec.windows.iter().map(|w| w.substeps).collect();
+        u32s("substeps", &sub)?;
+        for name in WINDOW_FIELDS {
+            let cols = rec.windows.first().map_or(0, |w| field(w, name).len());
+            let flat: Vec<f64> = rec
+                .windows
+                .iter()
+                .flat_map(|w| field(w, name).iter().copied())
+                .collect();
+            g.new_dataset::<f64>()
+                .shape((rec.windows.len(), cols))
+                .create(name)?
+                .write_raw(&flat[..])?;
+        }
+        write_final(&g.create_group("final")?, &st.h.children[k].model.fields())?;
+    }
+    file.flush()?;
+    file.close()?;
+    std::fs::rename(&partial, out.join("handshake.h5")).map_err(h5e)
+}
+
+/// A child's fields in insertion order (the store is Morton-sorted).
+pub fn insertion_order(f: &nano::ParticleFields) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..f.id.len()).collect();
+    order.sort_by_key(|&i| f.id[i]);
+    order
+}
+
+/// Final child fields into `g` (insertion order).
+pub fn write_final(g: &hdf5::Group, f: &nano::ParticleFields) -> hdf5::Result<()> {
+    let order = insertion_order(f);
+    let v3 = |v: &[[f64; 3]]| -> Vec<f64> { order.iter().flat_map(|&i| v[i]).collect() };
+    let v1 = |v: &[f64]| -> Vec<f64> { order.iter().map(|&i| v[i]).collect() };
+    for (name, data, cols) in [
+        ("coords", v3(&f.positions), 3),
+        ("velocity", v3(&f.velocity), 3),
+        ("temperature", v1(&f.temperature), 1),
+        ("eps_p", v1(&f.eps_p), 1),
+        ("pressure", v1(&f.pressure), 1),
+        ("density", v1(&f.density), 1),
+    ] {
+        g.new_dataset::<f64>()
+            .shape((data.len() / cols, cols))
+            .create(name)?
+            .write_raw(&data[..])?;
+    }
+    Ok(())
+}
+
+/// Read sub-domain `k` of a handshake file back.
+pub fn read_handshake(path: &Path, k: usize) -> Result<(SubdomainRecording, String), String> {
+    let f = |e: hdf5::Error| format!("{}: {e}", path.display());
+    let file = hdf5::File::open(path).map_err(f)?;
+    let g = file
+        .group(&format!("subdomain_{k}"))
+        .map_err(|e| format!("{}: no sub-domain {k}: {e}", path.display()))?;
+    let name: hdf5::types::VarLenUnicode =
+        g.attr("name").and_then(|a| a.read_scalar()).map_err(f)?;
+    let subcycles: u32 = g
+        .attr("subcycles")
+        .and_then(|a| a.read_scalar())
+        .map_err(f)?;
+    let u32s = |n: &str| g.dataset(n).and_then(|d| d.read_raw::<u32>()).map_err(f);
+    let f64s = |n: &str| g.dataset(n).and_then(|d| d.read_raw::<f64>()).map_err(f);
+    let pts = f64s("points")?;
+    let dt = f64s("dt")?;
+    let sub = u32s("substeps")?;
+    if sub.len() != dt.len() {
+        return Err(format!(
+            "{}: dt and substeps differ in length",
+            path.display()
+        ));
+    }
+    let mut rec = SubdomainRecording {
+        subcycles,
+        map_nodes: u32s("map_nodes")?,
+        surface_nodes: u32s("surface_nodes")?,
+        points: pts.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        initial_node_v: f64s("initial_node_v")?,
+        initial_node_t: f64s("initial_node_t")?,
+        windows: dt
+            .iter()
+            .zip(&sub)
+            .enumerate()
+            .map(|(i, (&dt, &substeps))| coupling::WindowData {
+                index: i as u64,
+                dt,
+                substeps,
+                ..Default::default()
+            })
+            .collect(),
+    };
+    let n = rec.windows.len();
+    for name in WINDOW_FIELDS {
+        let d = g.dataset(name).map_err(f)?;
+        let flat = d.read_raw::<f64>().map_err(f)?;
+        let shape = d.shape();
+        if shape.len() != 2 || shape[0] != n || flat.len() != n * shape[1] {
+            return Err(format!(
+                "{}: dataset subdomain_{k}/{name} has shape {shape:?}, expected ({n}, …)",
+                path.display()
+            ));
+        }
+        let cols = shape[1];
+        for (w, row) in rec.windows.iter_mut().zip(flat.chunks(cols.max(1))) {
+            *field_mut(w, name) = if cols == 0 { Vec::new() } else { row.to_vec() };
+        }
+    }
+    Ok((rec, name.to_string()))
+}
+
+/// Read a child's final fields (insertion order) from a handshake or replay file.
+pub fn read_final(path: &Path, group: &str) -> Result<BTreeMap<String, Vec<f64>>, String> {
+    let f = |e: hdf5::Error| format!("{}: {e}", path.display());
+    let file = hdf5::File::open(path).map_err(f)?;
+    let g = file.group(group).map_err(f)?;
+    let mut out = BTreeMap::new();
+    for n in [
+        "coords",
+        "velocity",
+        "temperature",
+        "eps_p",
+        "pressure",
+        "density",
+    ] {
+        out.insert(
+            n.to_string(),
+            g.dataset(n).and_then(|d| d.read_raw::<f64>()).map_err(f)?,
+        );
+    }
+    Ok(out)
+}
