@@ -29,6 +29,8 @@ pub fn agglomerate_impact(lc: &LoadedCase) -> Result<Assembled, CaseError> {
     params.xsph_eps = s.xsph.unwrap_or(params.xsph_eps);
     params.restitution = s.restitution.unwrap_or(params.restitution);
     params.surface_energy = s.surface_energy.map_or(params.surface_energy, |e| e.0);
+    // The same switch as the FE solvers': erode a failed particle and carry on.
+    params.erode_on_failure = case.solver.erode_on_failure.unwrap_or(false);
     if s.density.as_deref() == Some("summation") {
         params.density = DensityMode::Summation;
     }

@@ -117,21 +117,29 @@ impl Simulation for Sph {
             hourglass: e.artificial,
             contact: e.contact,
             boundary: e.boundary,
+            eroded: e.eroded,
             initial: e.initial,
             ..Default::default()
         }
     }
     fn live(&self) -> usize {
-        self.0.len()
+        self.0.live()
     }
     fn snapshot(&self) -> Snapshot {
         Snapshot::Sph(self.0.fields())
     }
     fn save_state(&self) -> Result<StateBlob, String> {
-        Err("SPH checkpoints are not supported yet".into())
+        let s = self.0.save_state();
+        Ok(StateBlob {
+            f64s: s.f64s,
+            u64s: s.u64s,
+        })
     }
-    fn restore_state(&mut self, _s: &StateBlob) -> Result<(), String> {
-        Err("SPH checkpoints are not supported yet".into())
+    fn restore_state(&mut self, s: &StateBlob) -> Result<(), String> {
+        self.0.restore_state(&nano::SphState {
+            f64s: s.f64s.clone(),
+            u64s: s.u64s.clone(),
+        })
     }
     fn unit(&self) -> &'static str {
         "particle"

@@ -184,6 +184,7 @@ impl SphModel {
         let st_old = &self.state;
         let inv_dim = 1.0 / p.dim as f64;
         let c_old = &self.c;
+        let active = &self.active;
         let flags: Vec<Option<String>> = (
             &mut self.rho_new,
             &mut self.h_new,
@@ -193,6 +194,14 @@ impl SphModel {
             .into_par_iter()
             .enumerate()
             .map(|(i, (rho_n, h_n, st_n, bal))| {
+                if !active[i] {
+                    // Eroded: frozen, in no list.
+                    *rho_n = rho_old[i];
+                    *h_n = h[i];
+                    *st_n = st_old[i];
+                    *bal = 1.0;
+                    return None;
+                }
                 let xi = x[i];
                 let vi = v[i];
                 let hi = h[i];
@@ -299,9 +308,9 @@ impl SphModel {
     }
 
     /// Pass B on the trial state: writes a_new, a_art, a_con, a_wall, heat,
-    /// xsph; returns (min stable dt, its particle index). Uses x_new, v_new, rho_new, h_new and the derived
+    /// xsph; returns (min stable dt, its particle index, interacting pairs). Uses x_new, v_new, rho_new, h_new and the derived
     /// arrays (which must describe the trial state).
-    pub(crate) fn accelerations(&mut self) -> (f64, usize) {
+    pub(crate) fn accelerations(&mut self) -> (f64, usize, u64) {
         let kern = self.kernel;
         let p = self.params;
         let law = self.law;
@@ -326,6 +335,7 @@ impl SphModel {
         let (alpha, beta) = (p.av_alpha, p.av_beta);
         let xsph_eps = p.xsph_eps;
         let dim = p.dim;
+        let active = &self.active;
         (
             &mut self.a_new,
             &mut self.a_art,
@@ -337,6 +347,15 @@ impl SphModel {
             .into_par_iter()
             .enumerate()
             .map(|(i, (ai, aart, acon, awall, heat, xs))| {
+                if !active[i] {
+                    *ai = [0.0; 3];
+                    *aart = [0.0; 3];
+                    *acon = [0.0; 3];
+                    *awall = [0.0; 3];
+                    *heat = 0.0;
+                    *xs = [0.0; 3];
+                    return (f64::INFINITY, i, 0);
+                }
                 let xi = x[i];
                 let vi = v[i];
                 let hi = h[i];
@@ -354,6 +373,7 @@ impl SphModel {
                 let mut q_heat = 0.0;
                 let mut xsph = [0.0f64; 3];
                 let mut k_sum = 0.0;
+                let mut pairs = 0u64;
                 for &j in nl.of(i) {
                     let j = j as usize;
                     let d = [xi[0] - x[j][0], xi[1] - x[j][1], xi[2] - x[j][2]];
@@ -365,20 +385,22 @@ impl SphModel {
                         if r2 >= 4.0 * hij * hij {
                             continue;
                         }
+                        pairs += 1;
                         let r = r2.sqrt();
                         let inv_h = if h[j] == hi { inv_hi } else { 1.0 / hij };
                         let (w, gf) = kern.w_and_grad_factor_inv(r, inv_h);
                         let g = [gf * d[0], gf * d[1], gf * d[2]];
                         let vr = vij[0] * d[0] + vij[1] * d[1] + vij[2] * d[2];
                         let rho_bar = 0.5 * (ri + rho[j]);
-                        let pi_ij = if vr < 0.0 {
-                            let mu = hij * vr / (r2 + 0.01 * hij * hij);
-                            0.5 * (bal[i] + bal[j])
-                                * (-alpha * 0.5 * (ci + c[j]) * mu + beta * mu * mu)
-                                / rho_bar
-                        } else {
-                            0.0
-                        };
+                        // Π = b̄ (−α c̄ μ + β μ²)/ρ̄, μ = h v·r/(r² + 0.01 h²) for
+                        // approaching pairs (0 otherwise), with one division.
+                        let mu_num = hij * vr.min(0.0);
+                        let den = r2 + 0.01 * hij * hij;
+                        let pi_ij = 0.5
+                            * (bal[i] + bal[j])
+                            * mu_num
+                            * (-alpha * 0.5 * (ci + c[j]) * den + beta * mu_num)
+                            / (den * den * rho_bar);
                         let srj = &sr[j];
                         let t = [
                             sri[0] + srj[0] - pi_ij,
@@ -431,6 +453,7 @@ impl SphModel {
                         if r2 >= rs * rs {
                             continue;
                         }
+                        pairs += 1;
                         let r = r2.sqrt();
                         let delta = rs - r;
                         let inv_r = 1.0 / r;
@@ -484,16 +507,17 @@ impl SphModel {
                 if k_sum > 0.0 {
                     dt_i = dt_i.min(p.cfl / (k_sum / mi).sqrt());
                 }
-                (dt_i, i)
+                (dt_i, i, pairs)
             })
             // Exact min with ties to the lower index: independent of scheduling.
             .reduce(
-                || (f64::INFINITY, usize::MAX),
+                || (f64::INFINITY, usize::MAX, 0),
                 |a, b| {
+                    let pairs = a.2 + b.2;
                     if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) || a.0.is_nan() {
-                        b
+                        (b.0, b.1, pairs)
                     } else {
-                        a
+                        (a.0, a.1, pairs)
                     }
                 },
             )

@@ -85,7 +85,11 @@ impl CubicSpline {
     }
 
     /// As [`w_and_grad_factor`](Self::w_and_grad_factor) with 1/h given.
-    #[inline]
+    ///
+    /// Branch-free (both pieces computed, one selected): in a pair loop the
+    /// piece changes from one neighbour to the next, and a mispredicted
+    /// branch costs more than the few extra multiplies.
+    #[inline(always)]
     pub fn w_and_grad_factor_inv(&self, r: f64, inv_h: f64) -> (f64, f64) {
         let n = match self.dim {
             1 => self.sigma * inv_h,
@@ -93,19 +97,20 @@ impl CubicSpline {
             _ => self.sigma * inv_h * inv_h * inv_h,
         };
         let q = r * inv_h;
-        if q >= 2.0 {
-            return (0.0, 0.0);
-        }
-        let (f, df) = if q <= 1.0 {
-            (
-                1.0 - 1.5 * q * q + 0.75 * q * q * q,
-                -3.0 * q + 2.25 * q * q,
-            )
+        let t = (2.0 - q).max(0.0);
+        let inner = q <= 1.0;
+        let f = if inner {
+            1.0 - 1.5 * q * q + 0.75 * q * q * q
         } else {
-            let t = 2.0 - q;
-            (0.25 * t * t * t, -0.75 * t * t)
+            0.25 * t * t * t
+        };
+        let df = if inner {
+            -3.0 * q + 2.25 * q * q
+        } else {
+            -0.75 * t * t
         };
         // df/q is finite at q → 0 (≈ −3); r = 0 never occurs between distinct particles.
-        (n * f, if r > 0.0 { n * df * inv_h / r } else { 0.0 })
+        let inv_r = if r > 0.0 { 1.0 / r } else { 0.0 };
+        (n * f, n * df * inv_h * inv_r)
     }
 }

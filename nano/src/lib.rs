@@ -12,6 +12,7 @@
 
 pub mod agglomerate;
 pub mod bench;
+pub mod checkpoint;
 pub mod contact;
 pub mod forces;
 pub mod kernel;
@@ -23,6 +24,7 @@ pub mod solver;
 
 pub use agglomerate::{Agglomerate, AgglomerateSpec, Shape};
 pub use bench::bench_model;
+pub use checkpoint::SphState;
 pub use contact::{ContactLaw, ContactSurface, Probe, Wall};
 pub use kernel::CubicSpline;
 pub use metrics::{Metrics, MetricsSpec};

@@ -117,8 +117,10 @@ pub fn fragment_count(f: &ParticleFields, idx: &[usize], link_factor: f64) -> us
 
 pub fn compute(f: &ParticleFields, spec: &MetricsSpec, neighbours_mean: f64) -> Metrics {
     let n = f.positions.len();
+    // Eroded particles take no part in the deposit.
+    let live = |i: usize| f.active.get(i).copied().unwrap_or(true);
     let part: Vec<usize> = (0..n)
-        .filter(|&i| f.body[i] == spec.particle_body)
+        .filter(|&i| f.body[i] == spec.particle_body && live(i))
         .collect();
     let s = spec.spacing;
     let zs = spec.substrate_z;
@@ -160,8 +162,8 @@ pub fn compute(f: &ParticleFields, spec: &MetricsSpec, neighbours_mean: f64) -> 
     if let Some(sb) = spec.substrate_body {
         let mut slabs: BTreeMap<i64, (f64, f64)> = BTreeMap::new();
         for i in 0..n {
-            let is_p = f.body[i] == spec.particle_body;
-            let is_s = f.body[i] == sb;
+            let is_p = f.body[i] == spec.particle_body && live(i);
+            let is_s = f.body[i] == sb && live(i);
             if !(is_p || is_s) || !all_cells.contains(&cell2(&f.positions[i], s)) {
                 continue;
             }

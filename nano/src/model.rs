@@ -51,6 +51,10 @@ pub struct Params {
     pub failed_no_tension: bool,
     /// Stop when dt falls below this fraction of the first step's dt.
     pub dt_collapse_ratio: f64,
+    /// On a non-finite particle or a collapsed dt, erode (deactivate) the
+    /// offending particle, book its kinetic and internal energy as eroded,
+    /// and carry on, instead of stopping (default false).
+    pub erode_on_failure: bool,
 }
 
 impl Default for Params {
@@ -71,6 +75,7 @@ impl Default for Params {
             surface_energy: 0.0,
             failed_no_tension: true,
             dt_collapse_ratio: 1e-4,
+            erode_on_failure: false,
         }
     }
 }
@@ -108,13 +113,16 @@ pub struct Energy {
     pub artificial: f64,
     /// Diagnostic: the part of `internal` that came from artificial viscosity.
     pub viscous: f64,
+    /// Kinetic + internal energy removed with eroded particles (their
+    /// finite parts: a particle poisoned to NaN carries none).
+    pub eroded: f64,
     /// Total at t = 0.
     pub initial: f64,
 }
 
 impl Energy {
     pub fn total(&self) -> f64 {
-        self.kinetic + self.internal + self.contact + self.boundary + self.artificial
+        self.kinetic + self.internal + self.contact + self.boundary + self.artificial + self.eroded
     }
 
     /// |total − initial| / max(|initial|, |total|).
@@ -153,6 +161,8 @@ pub struct ParticleFields {
     pub body: Vec<u32>,
     pub primary: Vec<u32>,
     pub material: Vec<u32>,
+    /// False for eroded particles (they stay where they were, at rest).
+    pub active: Vec<bool>,
 }
 
 /// SPH solid model: structure of arrays, one entry per particle.
@@ -184,6 +194,8 @@ pub struct SphModel {
     pub(crate) id: Vec<u32>,
     pub(crate) body: Vec<u32>,
     pub(crate) primary: Vec<u32>,
+    /// False once a particle is eroded: it leaves every interaction.
+    pub(crate) active: Vec<bool>,
     // Derived from the committed state (recomputed on rollback).
     pub(crate) c: Vec<f64>,
     /// σ/ρ².
@@ -221,6 +233,12 @@ pub struct SphModel {
     pub(crate) e_artificial: f64,
     pub(crate) e_viscous: f64,
     pub(crate) e_initial: f64,
+    pub(crate) e_eroded: f64,
+    /// Particles eroded so far.
+    pub(crate) eroded_count: usize,
+    /// Interacting pairs (SPH inside the support + contacts), counted both
+    /// ways, in the last force pass.
+    pub(crate) pairs: u64,
     /// Print per-phase timings (env NANO_PROFILE).
     pub(crate) profile: bool,
 }
@@ -236,6 +254,11 @@ impl SphModel {
 
     pub fn is_empty(&self) -> bool {
         self.x.is_empty()
+    }
+
+    /// Particles not eroded.
+    pub fn live(&self) -> usize {
+        self.len() - self.eroded_count
     }
 
     pub fn time(&self) -> f64 {
@@ -255,8 +278,15 @@ impl SphModel {
         &self.materials
     }
 
-    /// Mean neighbour-list length (including the skin).
+    /// Mean number of interacting neighbours per live particle (SPH pairs
+    /// inside the kernel support and contacts) in the last force pass. It
+    /// depends on the state only, not on when the lists were built.
     pub fn neighbours_mean(&self) -> f64 {
+        self.pairs as f64 / self.live().max(1) as f64
+    }
+
+    /// Mean neighbour-list length (including the skin).
+    pub fn list_len_mean(&self) -> f64 {
         self.nl.mean_len()
     }
 
@@ -295,10 +325,14 @@ impl SphModel {
             boundary: self.e_boundary,
             artificial: self.e_artificial,
             viscous: self.e_viscous,
+            eroded: self.e_eroded,
             initial: self.e_initial,
             ..Default::default()
         };
         for i in 0..self.len() {
+            if !self.active[i] {
+                continue;
+            }
             let v = self.v[i];
             e.kinetic += 0.5 * self.mass[i] * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
             let rho0 = self.materials[self.mat[i] as usize].density;
@@ -324,6 +358,7 @@ impl SphModel {
             primary: self.primary.clone(),
             material: self.mat.clone(),
             id: self.id.clone(),
+            active: self.active.clone(),
             ..Default::default()
         };
         f.volume = (0..n).map(|i| self.mass[i] / self.rho[i]).collect();

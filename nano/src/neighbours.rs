@@ -7,6 +7,10 @@
 //! collisions only add candidates that the distance test rejects; buckets
 //! reached twice from one particle are scanned once.
 //!
+//! Each list is sorted by neighbour index, so a sum over the pairs inside
+//! the support visits them in the same order whenever the list was built:
+//! a restored run rebuilds its lists and continues bitwise identically.
+//!
 //! The list is reused until some particle has moved more than skin/2 since
 //! the build (or the cutoff has grown by more than the remaining skin).
 
@@ -129,7 +133,27 @@ impl NeighbourList {
         skin: f64,
         dim: usize,
     ) {
+        self.build_active(x, reach, None, cutoff, skin, dim)
+    }
+
+    /// Force the next [`needs_rebuild`](Self::needs_rebuild) to say yes.
+    pub fn invalidate(&mut self) {
+        self.x_build.clear();
+    }
+
+    /// As [`build_with_reach`](Self::build_with_reach); particles with
+    /// `active[i] == false` get empty lists and appear in no list.
+    pub fn build_active(
+        &mut self,
+        x: &[[f64; 3]],
+        reach: Option<&[f64]>,
+        active: Option<&[bool]>,
+        cutoff: f64,
+        skin: f64,
+        dim: usize,
+    ) {
         let n = x.len();
+        let live = |i: usize| active.is_none_or(|a| a[i]);
         let r_list = cutoff + skin;
         let r2 = r_list * r_list;
         let inv = 1.0 / r_list;
@@ -137,8 +161,10 @@ impl NeighbourList {
         let cells: Vec<[i64; 3]> = x.par_iter().map(|p| cell_of(p, inv)).collect();
         // Stable counting sort by bucket.
         let mut bstart = vec![0u32; nb + 1];
-        for c in &cells {
-            bstart[bucket(*c, nb) + 1] += 1;
+        for (i, c) in cells.iter().enumerate() {
+            if live(i) {
+                bstart[bucket(*c, nb) + 1] += 1;
+            }
         }
         for b in 0..nb {
             bstart[b + 1] += bstart[b];
@@ -146,6 +172,9 @@ impl NeighbourList {
         let mut fill = bstart.clone();
         let mut sorted = vec![0u32; n];
         for (i, c) in cells.iter().enumerate() {
+            if !live(i) {
+                continue;
+            }
             let b = bucket(*c, nb);
             sorted[fill[b] as usize] = i as u32;
             fill[b] += 1;
@@ -169,6 +198,10 @@ impl NeighbourList {
                 let mut seen = [usize::MAX; 27];
                 for i in lo..hi {
                     let before = list.len();
+                    if !live(i) {
+                        counts.push(0);
+                        continue;
+                    }
                     let xi = x[i];
                     let ci = cells[i];
                     let mut nseen = 0;
@@ -198,6 +231,9 @@ impl NeighbourList {
                             }
                         }
                     }
+                    // Ascending j: the pair sums then depend only on which pairs
+                    // interact, not on the build history (skin, restart).
+                    list[before..].sort_unstable();
                     counts.push((list.len() - before) as u32);
                 }
                 (counts, list)

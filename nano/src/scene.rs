@@ -353,6 +353,7 @@ impl SceneBuilder {
             id: ids,
             body: ps.iter().map(|q| q.body).collect(),
             primary: ps.iter().map(|q| q.primary).collect(),
+            active: vec![true; n],
             c: z1.clone(),
             sr: vec![[0.0; 6]; n],
             rart: vec![[0.0; 6]; n],
@@ -383,6 +384,9 @@ impl SceneBuilder {
             e_artificial: 0.0,
             e_viscous: 0.0,
             e_initial: 0.0,
+            e_eroded: 0.0,
+            eroded_count: 0,
+            pairs: 0,
             profile: std::env::var_os("NANO_PROFILE").is_some(),
         };
         m.refresh_forces();

@@ -19,6 +19,9 @@ use rayon::prelude::*;
 /// Fixed chunk for deterministic parallel sums.
 const SUM_CHUNK: usize = 1024;
 
+/// Erosions allowed within one step before the failure is reported anyway.
+const MAX_ERODE_PER_STEP: usize = 64;
+
 #[inline]
 fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -70,8 +73,14 @@ impl SphModel {
         if self.nl.needs_rebuild(x, cutoff, Some(&self.reach)) {
             let mean = self.reach.iter().sum::<f64>() / self.len().max(1) as f64;
             let skin = self.params.skin_fraction * mean;
-            self.nl
-                .build_with_reach(x, Some(&self.reach), cutoff, skin, self.params.dim);
+            self.nl.build_active(
+                x,
+                Some(&self.reach),
+                Some(&self.active),
+                cutoff,
+                skin,
+                self.params.dim,
+            );
         }
     }
 
@@ -84,7 +93,8 @@ impl SphModel {
         self.h_new.clone_from(&self.h);
         self.ensure_neighbours(false);
         self.derive(false);
-        let (dt, at) = self.accelerations();
+        let (dt, at, pairs) = self.accelerations();
+        self.pairs = pairs;
         std::mem::swap(&mut self.a, &mut self.a_new);
         self.dt_next = dt;
         self.dt_at = at;
@@ -92,23 +102,81 @@ impl SphModel {
             self.dt0 = self.dt_next;
             self.e_initial = {
                 let e = self.energy();
-                e.kinetic + e.internal
+                e.kinetic + e.internal + e.eroded
             };
         }
     }
 
+    /// Rebuild the derived state of the committed state (after a restore):
+    /// neighbour lists and cell grid from scratch, then c, σ/ρ², R.
+    pub(crate) fn rebuild_derived(&mut self) {
+        self.nl.invalidate();
+        self.ensure_neighbours(false);
+        self.derive(false);
+    }
+
+    /// Erode particle `i` (store index): it leaves every interaction and
+    /// stays at rest where it is; its finite kinetic and internal energy is
+    /// booked as eroded. Accelerations and dt are recomputed without it.
+    fn erode(&mut self, i: usize) {
+        let v = self.v[i];
+        let ke = 0.5 * self.mass[i] * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+        let rho0 = self.materials[self.mat[i] as usize].density;
+        let ie = self.state[i].e_int * self.mass[i] / rho0;
+        let finite = |e: f64| if e.is_finite() { e } else { 0.0 };
+        self.e_eroded += finite(ke) + finite(ie);
+        self.active[i] = false;
+        self.eroded_count += 1;
+        self.v[i] = [0.0; 3];
+        self.a[i] = [0.0; 3];
+        self.xsph[i] = [0.0; 3];
+        self.nl.invalidate();
+        self.refresh_forces();
+    }
+
     /// Advance one step. On error the state is left at the last good step.
+    /// With `Params::erode_on_failure` the offending particle is eroded
+    /// instead and the step retried (at most `MAX_ERODE_PER_STEP` times).
     pub fn step(&mut self) -> Result<(), StepError> {
+        let erode = self.params.erode_on_failure;
+        let mut eroded_now = 0;
+        loop {
+            // dt collapse (checked before anything moves).
+            let dt = self.dt_next;
+            let collapsed = !(dt.is_finite() && dt > 0.0)
+                || (self.steps > 0 && dt < self.params.dt_collapse_ratio * self.dt0);
+            let res = if collapsed {
+                let at = self.argmin_dt();
+                Err((
+                    StepError::DtCollapse {
+                        particle: self.id[at] as usize,
+                        time: self.time,
+                        dt,
+                        dt0: self.dt0,
+                    },
+                    at,
+                ))
+            } else {
+                self.try_step()
+            };
+            match res {
+                Ok(()) => return Ok(()),
+                Err((e, at)) => {
+                    if !erode || eroded_now >= MAX_ERODE_PER_STEP || self.live() <= 1 {
+                        return Err(e);
+                    }
+                    self.erode(at);
+                    eroded_now += 1;
+                }
+            }
+        }
+    }
+
+    /// One step; on error the state is left at the last good step and the
+    /// offending particle's store index is returned with the error.
+    fn try_step(&mut self) -> Result<(), (StepError, usize)> {
         let dt = self.dt_next;
         let n = self.len();
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(StepError::DtCollapse {
-                particle: self.id[self.argmin_dt()] as usize,
-                time: self.time,
-                dt,
-                dt0: self.dt0,
-            });
-        }
         // 1. Kick and drift into the trial buffers.
         {
             let (x, v, a, xs) = (&self.x, &self.v, &self.a, &self.xsph);
@@ -122,7 +190,9 @@ impl SphModel {
                     }
                 });
         }
-        if let Some(i) = (0..n).find(|&i| !self.x_new[i].iter().all(|c| c.is_finite())) {
+        if let Some(i) =
+            (0..n).find(|&i| self.active[i] && !self.x_new[i].iter().all(|c| c.is_finite()))
+        {
             return Err(self.fail(Bad {
                 particle: i,
                 cause: "position".into(),
@@ -140,7 +210,7 @@ impl SphModel {
         // 4. Pass B on the trial state.
         self.derive(true);
         let t3 = std::time::Instant::now();
-        let (dt_next, dt_at) = self.accelerations();
+        let (dt_next, dt_at, pairs) = self.accelerations();
         let t4 = std::time::Instant::now();
         if self.profile {
             let us = |a: std::time::Instant, b: std::time::Instant| {
@@ -170,19 +240,25 @@ impl SphModel {
             q_total += self.mass[i] * self.heat[i];
         }
         {
-            let (heat, mats, mat) = (&self.heat, &self.materials, &self.mat);
-            self.state_new
-                .par_iter_mut()
+            // The heat changes e_int, so the sound speed is re-derived: the
+            // derived arrays then describe the state committed below exactly,
+            // as a restore (which derives them afresh) will.
+            let (heat, mats, mat, rho) = (&self.heat, &self.materials, &self.mat, &self.rho_new);
+            (&mut self.state_new, &mut self.c)
+                .into_par_iter()
                 .enumerate()
-                .for_each(|(i, st)| {
-                    st.e_int += dt * heat[i] * mats[mat[i] as usize].density;
+                .for_each(|(i, (st, c))| {
+                    let m = &mats[mat[i] as usize];
+                    st.e_int += dt * heat[i] * m.density;
+                    *c = crate::forces::sound_speed(m, st, rho[i]);
                 });
         }
         let bad = (0..n).find_map(|i| {
-            let ok = self.v_new[i].iter().all(|c| c.is_finite())
-                && self.a_new[i].iter().all(|c| c.is_finite())
-                && self.xsph[i].iter().all(|c| c.is_finite())
-                && self.state_new[i].e_int.is_finite();
+            let ok = !self.active[i]
+                || self.v_new[i].iter().all(|c| c.is_finite())
+                    && self.a_new[i].iter().all(|c| c.is_finite())
+                    && self.xsph[i].iter().all(|c| c.is_finite())
+                    && self.state_new[i].e_int.is_finite();
             (!ok).then(|| Bad {
                 particle: i,
                 cause: "velocity/acceleration".into(),
@@ -203,19 +279,13 @@ impl SphModel {
         // Second-half work of aⁿ⁺¹ with next step's v½ = vⁿ⁺¹ + dt'/2 aⁿ⁺¹.
         self.dt_next = dt_next;
         self.dt_at = dt_at;
+        self.pairs = pairs;
         let art_next = self.work_half(dt_next, false);
         self.e_artificial += art_prev[0] + art_next[0];
         self.e_contact += art_prev[1] + art_next[1];
         self.e_boundary += art_prev[2] + art_next[2];
         self.e_viscous += dt * q_total;
-        if !(dt_next.is_finite() && dt_next >= self.params.dt_collapse_ratio * self.dt0) {
-            return Err(StepError::DtCollapse {
-                particle: self.id[self.argmin_dt()] as usize,
-                time: self.time,
-                dt: dt_next,
-                dt0: self.dt0,
-            });
-        }
+        // A collapsed dt_next is reported (or eroded) before the next step.
         Ok(())
     }
 
@@ -253,13 +323,16 @@ impl SphModel {
     }
 
     /// Restore derived arrays of the committed state and build the error.
-    fn fail(&mut self, bad: Bad) -> StepError {
+    fn fail(&mut self, bad: Bad) -> (StepError, usize) {
         self.derive(false);
-        StepError::NonFinite {
-            particle: self.id[bad.particle] as usize,
-            time: self.time,
-            cause: bad.cause,
-        }
+        (
+            StepError::NonFinite {
+                particle: self.id[bad.particle] as usize,
+                time: self.time,
+                cause: bad.cause,
+            },
+            bad.particle,
+        )
     }
 
     /// Run until `t_end` (or an error).

@@ -49,8 +49,9 @@ fn bench_ns_per_particle_step() {
         let ns_cpu = cpu * 1e9 / (n as f64 * steps.max(1) as f64);
         let bytes = m.memory_bytes() as f64 / n as f64;
         println!(
-            "bench: {n} particles, {threads} threads, {:.1} neighbours/list, {} list builds: wall {ns:.0} ns per particle-step, CPU {ns_cpu:.0} ns -> CPU/threads {:.0} ns (target <= 700), {bytes:.0} B per particle (target <= 1024), build {build:.2} s",
+            "bench: {n} particles, {threads} threads, {:.1} neighbours inside the support ({:.1} per list), {} list builds: wall {ns:.0} ns per particle-step, CPU {ns_cpu:.0} ns -> CPU/threads {:.0} ns (target <= 700), {bytes:.0} B per particle (target <= 1024), build {build:.2} s",
             m.neighbours_mean(),
+            m.list_len_mean(),
             m.neighbour_builds(),
             ns_cpu / threads as f64
         );

@@ -113,17 +113,23 @@ impl FieldWriter {
             let t: f64 = frames_g.group(n)?.attr("time")?.read_scalar()?;
             frames.push((n.clone(), t));
         }
-        let mesh = file.group("mesh")?;
-        let cells = mesh.dataset("cells")?.shape();
-        let nodes = mesh.dataset("coords0")?.shape()[0];
+        // FE: the mesh; SPH: the particles, one vertex each (as `create` wrote them).
+        let (nodes, cells, nodes_per_cell) = if file.link_exists("mesh") {
+            let mesh = file.group("mesh")?;
+            let cells = mesh.dataset("cells")?.shape();
+            (mesh.dataset("coords0")?.shape()[0], cells[0], cells[1])
+        } else {
+            let n = file.group("particles")?.dataset("mass")?.shape()[0];
+            (n, n, 1)
+        };
         Ok(FieldWriter {
             file,
             partial,
             final_path,
             frames,
             nodes,
-            cells: cells[0],
-            nodes_per_cell: cells[1],
+            cells,
+            nodes_per_cell,
         })
     }
 

@@ -1,0 +1,229 @@
+//! SPH checkpoint/restart and determinism through the CLI: an SPH seed case
+//! killed with SIGKILL part-way after a checkpoint and resumed ends with
+//! fields bitwise identical to an uninterrupted run; `--threads 1` and
+//! `--threads 2` agree bitwise; `solver.erode_on_failure` reaches the SPH
+//! solver.
+
+mod common;
+use common::*;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// Seed state 2 (agglomerate on the continuous substrate) at a resolution CI
+/// affords: 4 µm primaries, two SPH particles across each, so both the SPH
+/// continuum inside primaries and the contacts between them act.
+const CASE: &str = "cases/seed/sph_fe_agglomerate_500.toml";
+const SETS: [&str; 4] = [
+    "agglomerate.primary_mean_diameter=\"4 um\"",
+    "agglomerate.particles_across_primary=2",
+    "end_time=\"30 ns\"",
+    "frames=5",
+];
+
+fn args(out: &Path, threads: usize, checkpoint: bool) -> Vec<String> {
+    let mut a: Vec<String> = vec![
+        "run".into(),
+        case(CASE).display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+        "--threads".into(),
+        threads.to_string(),
+        "--quiet".into(),
+    ];
+    if checkpoint {
+        a.extend(["--checkpoint-every", "2 ns"].map(String::from));
+    }
+    for s in SETS {
+        a.push("--set".into());
+        a.push(s.into());
+    }
+    a
+}
+
+fn checkpoints(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .map(|r| {
+            r.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    let name = p.file_name().unwrap().to_string_lossy().to_string();
+                    name.starts_with("checkpoint-")
+                        && name.ends_with(".h5")
+                        && !name.ends_with(".fields.h5")
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+extern "C" {
+    #[link_name = "kill"]
+    fn libc_kill(pid: i32, sig: i32) -> i32;
+}
+
+/// Every dataset of every frame, as raw bits.
+fn frame_bits(path: &Path) -> Vec<(String, Vec<u64>)> {
+    let f = hdf5::File::open(path).unwrap();
+    let frames = f.group("frames").unwrap();
+    let mut names = frames.member_names().unwrap();
+    names.sort();
+    let mut out = Vec::new();
+    for fr in names {
+        let g = frames.group(&fr).unwrap();
+        let mut ds = g.member_names().unwrap();
+        ds.sort();
+        for d in ds {
+            let data = g.dataset(&d).unwrap();
+            let bits: Vec<u64> = if data.dtype().unwrap().size() == 8 {
+                data.read_raw::<f64>()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect()
+            } else {
+                data.read_raw::<u8>()
+                    .unwrap()
+                    .iter()
+                    .map(|&v| v as u64)
+                    .collect()
+            };
+            out.push((format!("{fr}/{d}"), bits));
+        }
+    }
+    out
+}
+
+/// summary.json, with the wall-clock cost figure dropped from the metrics
+/// (it is the only field that may differ between identical runs).
+fn summary(dir: &Path) -> serde_json::Value {
+    let mut s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    if let Some(m) = s["metrics"].as_object_mut() {
+        m.remove("ns_per_particle_step");
+    }
+    s
+}
+
+/// Names of the datasets that differ bitwise (and checks the counts match).
+fn differing(a: &Path, b: &Path) -> (usize, Vec<String>) {
+    let fa = frame_bits(&a.join("fields.h5"));
+    let fb = frame_bits(&b.join("fields.h5"));
+    assert_eq!(fa.len(), fb.len(), "dataset count differs");
+    let d = fa
+        .iter()
+        .zip(&fb)
+        .filter(|(x, y)| x.0 != y.0 || x.1 != y.1)
+        .map(|(x, _)| x.0.clone())
+        .collect();
+    (fa.len(), d)
+}
+
+#[test]
+fn sph_sigkill_then_resume_is_bitwise_identical() {
+    let whole = out_dir("restart_sph_whole");
+    let t0 = Instant::now();
+    let o = Command::new(env!("CARGO_BIN_EXE_splat"))
+        .args(args(&whole, 2, true))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    println!("uninterrupted run: {:.2} s", t0.elapsed().as_secs_f64());
+
+    let cut = out_dir("restart_sph_cut");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_splat"))
+        .args(args(&cut, 2, true))
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let mut seen = std::collections::BTreeSet::new();
+    loop {
+        seen.extend(checkpoints(&cut));
+        if seen.len() >= 2 || t0.elapsed() > Duration::from_secs(600) {
+            break;
+        }
+        if let Some(st) = child.try_wait().unwrap() {
+            panic!("the run finished ({st}) before it could be interrupted");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    unsafe { libc_kill(child.id() as i32, 9) };
+    let st = child.wait().unwrap();
+    println!("killed after {} checkpoints: {st}", seen.len());
+    assert!(!st.success());
+    assert!(
+        !cut.join("fields.h5").exists(),
+        "a killed run must not leave a complete-looking fields.h5"
+    );
+    assert_eq!(summary(&cut)["status"], "running");
+    let o = splat(&[
+        "run",
+        "--resume",
+        cut.to_str().unwrap(),
+        "--threads",
+        "2",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (n, diff) = differing(&whole, &cut);
+    let (sa, sb) = (summary(&whole), summary(&cut));
+    println!(
+        "SPH resume after SIGKILL: {n} datasets compared bitwise, {} differ {diff:?} (tol: none); \
+         metrics identical = {}; particles {}, energy error {}",
+        diff.len(),
+        sa["metrics"] == sb["metrics"],
+        sa["metrics"]["particles"],
+        sa["energy"]["error_rel"]
+    );
+    assert!(diff.is_empty());
+    assert_eq!(sa["metrics"], sb["metrics"]);
+    assert!(
+        checkpoints(&cut).is_empty(),
+        "checkpoints removed on completion"
+    );
+}
+
+#[test]
+fn sph_one_and_two_threads_are_bitwise_identical() {
+    let a = out_dir("sph_threads_1");
+    let b = out_dir("sph_threads_2");
+    for (dir, t) in [(&a, 1), (&b, 2)] {
+        let o = Command::new(env!("CARGO_BIN_EXE_splat"))
+            .args(args(dir, t, false))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let (n, diff) = differing(&a, &b);
+    let (sa, sb) = (summary(&a), summary(&b));
+    println!(
+        "{CASE} (coarse): {n} datasets compared bitwise between --threads 1 and 2, {} differ {diff:?} (tol: none); \
+         metrics identical = {}",
+        diff.len(),
+        sa["metrics"] == sb["metrics"]
+    );
+    assert!(diff.is_empty());
+    assert_eq!(sa["metrics"], sb["metrics"]);
+}
+
+#[test]
+fn sph_case_reads_erode_on_failure() {
+    // The switch is accepted for SPH cases and the run completes (the
+    // erosion itself is tested in nano/tests/failure.rs).
+    let out = out_dir("sph_erode_switch");
+    let (o, s) = run_case(
+        CASE,
+        &out,
+        2,
+        &[
+            SETS[0],
+            SETS[1],
+            "end_time=\"5 ns\"",
+            "solver.erode_on_failure=true",
+        ],
+    );
+    println!("status {} live {}", s["status"], s["metrics"]["particles"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(s["status"], "complete");
+}
