@@ -52,6 +52,26 @@ pub fn agglomerate_impact(lc: &LoadedCase) -> Result<Assembled, CaseError> {
         ..Default::default()
     };
     let agg = Agglomerate::generate(&spec).map_err(|e| err("agglomerate", e.0))?;
+    // Contact-law and material constants for primaries.data (LAMMPS, validation/).
+    let constants = |m: &materials::Material| {
+        format!(
+            "rho={:e} E={:e} nu={:e}",
+            m.density,
+            m.elastic.youngs(),
+            m.elastic.poisson()
+        )
+    };
+    let mut consts = vec![
+        (
+            "contact_restitution".to_string(),
+            format!("{:e}", params.restitution),
+        ),
+        (
+            "contact_surface_energy_j_m2".to_string(),
+            format!("{:e}", params.surface_energy),
+        ),
+        ("material_0".to_string(), constants(&pm)),
+    ];
     let mat = b.add_material(pm);
     let z0 = r0 + a.gap.0 + 0.5 * a.primary_mean_diameter.0;
     let n_particle = b.add_agglomerate(
@@ -88,6 +108,12 @@ pub fn agglomerate_impact(lc: &LoadedCase) -> Result<Assembled, CaseError> {
             ..Default::default()
         };
         let bagg = Agglomerate::generate(&bspec).map_err(|e| err("bed", e.0))?;
+        consts.push(("material_1".into(), constants(&bm)));
+        let floor = -bed.depth.0 - bed.primary_mean_diameter.0;
+        consts.push((
+            "surface_floor".into(),
+            format!("z={floor:e} {}", constants(&bm)),
+        ));
         let m = b.add_material(bm.clone());
         let n = b.add_agglomerate(
             &bagg,
@@ -100,7 +126,7 @@ pub fn agglomerate_impact(lc: &LoadedCase) -> Result<Assembled, CaseError> {
         );
         // The bed rests on its own base: a wall of the bed material.
         b.add_surface(Box::new(Wall::floor(
-            -bed.depth.0 - bed.primary_mean_diameter.0,
+            floor,
             bm.elastic.youngs(),
             bm.elastic.poisson(),
         )));
@@ -114,6 +140,7 @@ pub fn agglomerate_impact(lc: &LoadedCase) -> Result<Assembled, CaseError> {
     }
     if let Some(w) = &case.wall {
         let wm = lc.material(&w.material, "wall.material")?;
+        consts.push(("surface_wall".into(), format!("z=0e0 {}", constants(&wm))));
         b.add_surface(Box::new(Wall::floor(
             0.0,
             wm.elastic.youngs(),
@@ -121,6 +148,11 @@ pub fn agglomerate_impact(lc: &LoadedCase) -> Result<Assembled, CaseError> {
         )));
         plan.insert("substrate".into(), format!("elastic half-space wall of {} (Hertz): stands in for the FE surface until SPH-FE coupling", w.material));
     }
+    plan.extend(consts);
+    plan.insert(
+        "lammps_data".into(),
+        "primaries.data (one atom per primary, type = body + 1)".into(),
+    );
     let model = b.build().map_err(|e| err("agglomerate", e.to_string()))?;
     let spacing = a.primary_mean_diameter.0 / a.particles_across_primary.max(1) as f64;
     plan.insert("particles".into(), model.len().to_string());

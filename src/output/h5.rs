@@ -73,7 +73,12 @@ impl FieldWriter {
         str_attr(&file, "status", "running")?;
         let (nodes, cells, k) = match snap {
             Snapshot::Fe(f) => write_mesh(&file, f)?,
-            Snapshot::Sph(p) => write_particles(&file, p)?,
+            Snapshot::Sph(p) => {
+                // The primaries for LAMMPS `pair granular` (validation/).
+                super::lammps::write(dir, case, p)
+                    .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
+                write_particles(&file, p)?
+            }
         };
         file.create_group("frames")?;
         Ok(FieldWriter {

@@ -5,6 +5,7 @@
 
 pub mod h5;
 pub mod history;
+pub mod lammps;
 pub mod summary;
 pub mod xdmf;
 

@@ -12,63 +12,63 @@ from pathlib import Path
 
 import numpy as np
 
-from . import agglomerate as agg
-from . import lammps_granular as lg
+from . import dem_limit as dem
 from . import lammps_machdyn as md
-from . import materials as mt
 from . import report, selftest, splat_runs
 
 HERE = Path(__file__).resolve().parents[1]
 
 PROFILES = {
+    # CI: checks that are meaningful and pass; no seed figures (report in work/quick/report).
     "quick": {
-        "seed_velocities": [500, 700], "coarse": True,
-        "machdyn_velocities": [500], "machdyn_spacing": 2.0e-6,
-        "granular_velocities": [500],
+        "seed_velocities": [], "coarse": True,
+        "machdyn_velocities": [], "machdyn_spacing": 2.0e-6,
+        "dem_velocities": [500], "dem_diagnostics": False,
     },
     "full": {
         "seed_velocities": [300, 400, 500, 600, 700, 900], "coarse": False,
         "machdyn_velocities": [300, 500, 700, 900], "machdyn_spacing": 1.25e-6,
-        "granular_velocities": [300, 500, 700],
+        "dem_velocities": [300, 400, 500, 700], "dem_diagnostics": True,
     },
 }
+# splat-side setting of the DEM-limit scenes: CFL 0.1 instead of the case's 0.3
+# (see the report: at 0.3 splat's adaptive step is coarse enough to move the
+# chaotic late-time metrics by a few per cent).
+DEM_SPLAT_SETS = ["sph.cfl=0.1"]
 TOL = {"area_ratio": 0.03, "interface_layer_thickness_m": 0.10, "splash_fraction": 0.05,
        "flattening_ratio": 0.10, "crater_depth_m": 0.10}
-PENDING = "pending (splat nano CLI not wired)"
 
 
-def test_agglomerate(work, seed):
-    """Seeded stand-in for splat's export (cached by seed)."""
-    path = Path(work) / f"agglomerate_seed{seed}.data"
-    if not path.exists():
-        a = agg.agglomerate(seed=seed)
-        b = agg.hcp_bed(first_id=len(a) + 1)
-        agg.write_data(path, agg.merge(a, b),
-                       title=f"splat validation test agglomerate, seed {seed} (stand-in for splat export)")
-    return path
-
-
-def granular(prof, work, data, spacing):
-    fe, al = mt.granular("paper.fe"), mt.granular("paper.al2024")
+def dem_scenes(prof, work, spacing):
     out = []
     for kind in ("wall", "bed"):
-        for v in prof["granular_velocities"]:
-            sc = lg.GranularScene(data=str(data), kind=kind, velocity=v, particle=fe,
-                                  substrate=al, out=str(Path(work) / f"gran_{kind}_{v}"))
-            res = lg.run_scene(sc)
-            m = lg.scene_metrics(sc, res, spacing)
-            print(f"  LAMMPS granular {kind} {v} m/s: " + ", ".join(f"{k} {m[k]:.4g}" for k in m)
-                  + f"  ({res['atoms']} atoms, {res['steps']} steps, {res['wall_s']:.1f} s)", flush=True)
-            out.append({"kind": kind, "velocity": v, "metrics": m, "run": res})
+        for v in prof["dem_velocities"]:
+            out.append(dem.scene(kind, v, work, spacing, splat_extra=DEM_SPLAT_SETS))
     return out
 
 
-def splat_sph_metrics(run_dir, spacing, r0):
-    from .splat_io import sph_cloud
-    from .metrics import all_metrics
+def dem_diagnostics(work, spacing, v=500):
+    """What moves the DEM-limit numbers: splat's time step (case CFL 0.3),
+    LAMMPS's time step (dt/2: the chaotic spread of one code against itself),
+    cohesion (γ = 0 in both), the sampling time (metrics at every frame), and
+    resolved primaries (2 SPH particles across, against the LAMMPS DEM run)."""
+    d = {}
+    for kind in ("wall", "bed"):
+        d[f"{kind}_cfl03"] = dem.scene(kind, v, Path(work) / "diag_cfl03", spacing)
+        d[f"{kind}_lammps_half_dt"] = dem.scene(kind, v, Path(work) / "diag_half_dt", spacing,
+                                               splat_extra=DEM_SPLAT_SETS, lammps_dt_factor=0.5)
+        d[f"{kind}_no_cohesion"] = dem.scene(kind, v, Path(work) / "diag_gamma0", spacing, cohesion=False,
+                                            splat_extra=DEM_SPLAT_SETS + ['sph.surface_energy="0 J/m2"'])
+        d[f"{kind}_resolved"] = dem.resolved(kind, v, Path(work), Path(work) / "diag_resolved", spacing)
+    d["history"] = {kind: dem.history(Path(work) / f"dem_{kind}_{v}_splat",
+                                      Path(work) / f"dem_{kind}_{v}_lammps", kind, spacing)
+                    for kind in ("wall", "bed")}
+    return d
 
-    cloud = sph_cloud(Path(run_dir) / "fields.h5")
-    return all_metrics(cloud, 0.0, r0, spacing)
+
+def report_dir(mode, work):
+    """--full writes validation/report/ (committed); --quick its own copy under work/."""
+    return HERE / "report" if mode == "full" else Path(work) / "quick" / "report"
 
 
 def machdyn(prof, work):
@@ -89,13 +89,8 @@ def main(argv=None):
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true")
     g.add_argument("--full", action="store_true")
-    ap.add_argument("--data", help="LAMMPS data file of the agglomerate's primaries (splat export); "
-                    "default: a seeded test agglomerate")
-    ap.add_argument("--splat-sph-wall", help="splat SPH run folder of the wall scene (DEM limit)")
-    ap.add_argument("--splat-sph-bed", help="splat SPH run folder of the bed scene (DEM limit)")
     ap.add_argument("--metric-spacing", type=float, default=1e-6)
     ap.add_argument("--work", default=str(HERE / "work"))
-    ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite the report from work/<mode>/results.json without running anything")
     a = ap.parse_args(argv)
@@ -104,7 +99,7 @@ def main(argv=None):
         res = json.loads((Path(a.work) / mode / "results.json").read_text())
         for k in ("seed", "fe_nosoft"):
             res[k] = {int(v): r for v, r in res[k].items()}
-        ok = report.write(res, HERE / "report")
+        ok = report.write(res, report_dir(mode, a.work))
         print("validation: " + ("all tolerances met" if ok else "a tolerance FAILED"))
         return 0 if ok else 1
     prof = PROFILES[mode]
@@ -116,17 +111,20 @@ def main(argv=None):
 
     print("== self-tests (metrics on synthetic configurations, LAMMPS Hertz)", flush=True)
     t = time.time()
-    rows = selftest.metric_tests() + selftest.lammps_tests(str(work / "selftest"))
+    rows = (selftest.metric_tests() + selftest.lammps_tests(str(work / "selftest"))
+            + selftest.dem_law_tests(str(work / "selftest")))
     selftest.print_rows(rows)
     results["selftest"] = rows
     timings["self-tests"] = time.time() - t
 
-    print(f"== seed FE sweep ({'coarse' if prof['coarse'] else 'case resolution'})", flush=True)
+    if prof["seed_velocities"]:
+        print(f"== seed FE sweep ({'coarse' if prof['coarse'] else 'case resolution'})", flush=True)
     t = time.time()
     results["seed"] = splat_runs.seed_sweep(prof["seed_velocities"], work, prof["coarse"])
     timings["splat seed sweep"] = time.time() - t
 
-    print("== LAMMPS MACHDYN vs splat FE (thermal softening off)", flush=True)
+    if prof["machdyn_velocities"]:
+        print("== LAMMPS MACHDYN vs splat FE (thermal softening off)", flush=True)
     t = time.time()
     results["machdyn"] = machdyn(prof, work)
     timings["LAMMPS MACHDYN"] = time.time() - t
@@ -145,26 +143,24 @@ def main(argv=None):
         r["shape"] = {"flattening_ratio": f, "crater_depth_m": c, "compression_ratio": k}
     timings["splat FE (no softening)"] = time.time() - t
 
-    print("== LAMMPS granular (DEM limit)", flush=True)
+    print("== DEM limit: splat SPH (one particle per primary) vs LAMMPS pair granular", flush=True)
     t = time.time()
-    data = Path(a.data) if a.data else test_agglomerate(work, a.seed)
-    results["data"] = {"path": str(data), "source": "--data" if a.data else "seeded test agglomerate",
-                       "seed": None if a.data else a.seed}
-    results["granular"] = granular(prof, work, data, a.metric_spacing)
     results["metric_spacing"] = a.metric_spacing
-    results["splat_sph"] = {}
-    for kind, d in (("wall", a.splat_sph_wall), ("bed", a.splat_sph_bed)):
-        if d:
-            r0 = next(g["run"]["r0"] for g in results["granular"] if g["kind"] == kind)
-            results["splat_sph"][kind] = splat_sph_metrics(d, a.metric_spacing, r0)
-    timings["LAMMPS granular"] = time.time() - t
+    results["dem_splat_sets"] = DEM_SPLAT_SETS
+    results["dem"] = dem_scenes(prof, work, a.metric_spacing)
+    timings["DEM limit"] = time.time() - t
+    if prof["dem_diagnostics"]:
+        t = time.time()
+        print("== DEM limit diagnostics (time steps, cohesion, sampling time, resolved primaries)", flush=True)
+        results["dem_diag"] = dem_diagnostics(work, a.metric_spacing)
+        timings["DEM diagnostics"] = time.time() - t
 
     timings["total"] = time.time() - t_start
     results["timings"] = timings
     results["platform"] = {"python": platform.python_version(), "machine": platform.machine()}
-    ok = report.write(results, HERE / "report")
     (work / "results.json").write_text(json.dumps(results, indent=1, default=_json))
-    print(f"== report: {HERE / 'report' / 'README.md'}  ({timings['total']:.0f} s)")
+    ok = report.write(results, report_dir(mode, a.work))
+    print(f"== report: {report_dir(mode, a.work) / 'README.md'}  ({timings['total']:.0f} s)")
     print("validation: " + ("all tolerances met" if ok else "a tolerance FAILED"))
     return 0 if ok else 1
 

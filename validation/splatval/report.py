@@ -15,7 +15,6 @@ SEED_TABLE4 = {300: (11889, 2369), 400: (6989, 2359), 450: (6302, 2498), 500: (9
 SEED_FIG5 = {"band_k": (600.0, 630.0), "time_s": 0.02e-6, "others_k": (450.0, 550.0), "angle_deg": 30.0}
 SEED_FIG4_THRESHOLD = (500.0, 600.0)
 FE_CRITICAL_V = (620.0, 640.0)
-PENDING = "pending (splat nano CLI not wired)"
 
 
 def _versions():
@@ -107,7 +106,7 @@ def write(res, outdir):
           f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, "
           f"Python {res['platform']['python']}, " + ", ".join(f"{k} {v}" for k, v in vers.items())
           + f". Total {res['timings']['total']:.0f} s: "
-          + ", ".join(f"{k} {v:.0f} s" for k, v in res["timings"].items() if k != "total") + ".", "",
+          + ", ".join(f"{k} {v:.0f} s" for k, v in res["timings"].items() if k != "total" and v >= 0.5) + ".", "",
           "Every number below was computed by this run; nothing is typed in except the seed's "
           "own published values, which are labelled as such.", ""]
 
@@ -139,29 +138,27 @@ def write(res, outdir):
             L.append(f"| MACHDYN vs splat FE, {v} m/s, {lab} | {_fmt(s_val, unit)} | {_fmt(l_val, unit)} "
                      f"(LAMMPS smd/tlsph) | {d*100:.1f} % | {tol[key]*100:.0f} % | "
                      f"{'PASS' if good else '**FAIL**'} |")
-    sph = res.get("splat_sph", {})
-    for g in res["granular"]:
-        kind, v, m = g["kind"], g["velocity"], g["metrics"]
-        for key, t_, unit in (("area_ratio", "3 %", ""), ("interface_layer_thickness_m", "10 %", "um"),
-                              ("splash_fraction", "5 points", "")):
-            lv = m[key]
-            if kind == "wall" and key == "interface_layer_thickness_m":
-                continue  # no substrate material against a wall
-            name = f"DEM limit ({kind}, {v} m/s), {key.replace('_m', ' µm') if unit else key}"
-            if kind in sph and v == 500:
-                sv = sph[kind][key]
-                if key == "splash_fraction":
-                    d = abs(sv - lv); good = d <= tol[key]; ds = f"{d*100:.1f} points"
-                else:
-                    d = _rel(sv, lv) if lv else abs(sv); good = d <= tol[key]; ds = f"{d*100:.1f} %"
-                ok &= good
-                L.append(f"| {name} | {_fmt(sv, unit)} | {_fmt(lv, unit)} (LAMMPS granular) | {ds} | {t_} | "
-                         f"{'PASS' if good else '**FAIL**'} |")
-            else:
-                L.append(f"| {name} | {PENDING} | {_fmt(lv, unit)} (LAMMPS granular) | – | {t_} | pending |")
-    L += ["", f"Overall: **{'all tolerances met' if ok else 'a tolerance failed'}** "
-          "(pending rows are not counted).", ""]
+    for g in res.get("dem", []):
+        for key, name, unit, sv, lv, ds, t_, good in dem_rows(g, tol):
+            ok &= good
+            L.append(f"| DEM limit ({g['kind']}, {g['velocity']} m/s), {name} | {_fmt(sv, unit)} | "
+                     f"{_fmt(lv, unit)} (LAMMPS granular) | {ds} | {t_} | {'PASS' if good else '**FAIL**'} |")
+    L += ["", f"Overall: **{'all tolerances met' if ok else 'a tolerance failed'}**.", ""]
 
+    if res.get("seed"):
+        L += _seed_section(res, outdir)
+    if res.get("machdyn"):
+        L += _machdyn_section(res)
+    L += _dem_section(res)
+    L += ["## Versions", "", "`validation/requirements.txt` pins: " + ", ".join(f"{k} {v}" for k, v in vers.items())
+          + ". LAMMPS is the PyPI wheel (MPI from the mpich wheel; `validation/run` puts the venv's `lib/` "
+          "on `LD_LIBRARY_PATH` so `liblammps.so` finds `libmpi.so.12`) and runs on 1 process.", ""]
+    (outdir / "README.md").write_text("\n".join(L) + "\n")
+    return ok
+
+
+def _seed_section(res, outdir):
+    L = []
     # ---- seed reproduced
     figs, v5, hist = _plots(res, outdir)
     seed = res["seed"]
@@ -242,8 +239,14 @@ def write(res, outdir):
               "also needs far fewer elements: compare wall times only with that in mind. The machine was "
               "shared with other jobs while this ran, so times are upper bounds."]
 
+    return L
+
+
+def _machdyn_section(res):
+    L = []
+    nos = res["fe_nosoft"]
     # ---- MACHDYN
-    L += ["", "## LAMMPS MACHDYN (smd/tlsph) vs splat FE, thermal softening off", "",
+    L += ["## LAMMPS MACHDYN (smd/tlsph) vs splat FE, thermal softening off", "",
           "LAMMPS's tlsph Johnson–Cook has its thermal-softening factor commented out, so splat runs with "
           "`--set solver.thermal_softening=false` here. Materials are read from `cases/materials/paper.toml` "
           "for both codes (JC A, B, n, C, ε̇0, shock EOS c0, s, Γ0). MACHDYN uses a Fe sphere of "
@@ -273,52 +276,144 @@ def write(res, outdir):
                  f"{r['atoms']}, {r['steps']}, {r['wall_s']:.0f} | {r['ns_per_particle_step']/1e3:.2f} |")
     L += ["", _machdyn_notes(res), ""]
 
-    # ---- granular
-    d = res["data"]
-    L += ["## DEM limit: LAMMPS `pair granular` scenes", "",
-          f"Agglomerate: {d['source']} (`{Path(d['path']).name}`"
-          + (f", seed {d['seed']}" if d["seed"] is not None else "") + "). Contact: Hertz "
-          "`hertz/material E e ν`, `damping coeff_restitution` (e = 0.5), no friction, no cohesion "
-          "(γ = 0), as nano/src/contact.rs; scene (a) against `fix wall/gran` (modulus set so the wall "
-          "contact has the Fe–Al E*), scene (b) into an HCP Al bed. Metrics from the final dump through "
-          f"`splatval.metrics` with spacing {res['metric_spacing']*1e6:.3g} µm.", "",
-          "| scene | v m/s | area ratio | interface layer µm | splash fraction | primaries+bed | steps | wall s | splat |",
-          "|---|---|---|---|---|---|---|---|---|"]
-    for g in res["granular"]:
-        m, r = g["metrics"], g["run"]
-        L.append(f"| {g['kind']} | {g['velocity']} | {_fmt(m['area_ratio'])} | "
-                 f"{_fmt(m['interface_layer_thickness_m'], 'um')} | {_fmt(m['splash_fraction'])} | "
-                 f"{r['atoms']} | {r['steps']} | {r['wall_s']:.1f} | "
-                 f"{'measured' if g['kind'] in sph and g['velocity'] == 500 else PENDING} |")
-    L.append("")
-    for g in res["granular"]:
-        if g["kind"] != "bed":
-            continue
-        from . import lammps_granular as lg
-        from .metrics import slab_fractions
+    return L
 
-        fr = lg.read_dump(g["run"]["dump"])[-1]
-        cl = lg.dump_cloud(fr, {1: 7850.0, 2: 2780.0}, h=res["metric_spacing"] / 2)
-        sf = slab_fractions(cl, g["run"]["surface_z"], res["metric_spacing"])
-        below = [v for k, v in sf.items() if k < 0]
-        t1 = fr["type"] == 1
-        fp = max((v[0] for v in below), default=0.0)
-        fs = max((v[1] for v in below), default=0.0)
-        why = (": the light, frictionless bed spheres are pushed out of the agglomerate's path rather "
-               "than mixed with it" if fp > 0.1 and fs <= 0.1 else "")
-        L.append(f"- bed, {g['velocity']} m/s: {int((fr['z'][t1] < g['run']['surface_z']).sum())} of "
-                 f"{int(t1.sum())} primaries end below the bed surface; over the deposit's columns the "
-                 f"particle fraction below the surface peaks at {fp:.2f} and the bed's at {fs:.2f}{why}; "
-                 f"interface layer {g['metrics']['interface_layer_thickness_m']*1e6:.3g} µm by the 10 % rule.")
-    L += ["", "When the nano CLI exists: export the agglomerate's primaries as a LAMMPS data file and run "
-          "`validation/run --full --data FILE --splat-sph-wall RUN_DIR --splat-sph-bed RUN_DIR` with the "
-          "splat SPH runs of the same scenes in the one-particle-per-primary limit; the same "
-          "`splatval.metrics` code then measures both.", ""]
-    L += ["## Versions", "", "`validation/requirements.txt` pins: " + ", ".join(f"{k} {v}" for k, v in vers.items())
-          + ". LAMMPS is the PyPI wheel (MPI from the mpich wheel; `validation/run` puts the venv's `lib/` "
-          "on `LD_LIBRARY_PATH` so `liblammps.so` finds `libmpi.so.12`) and runs on 1 process.", ""]
-    (outdir / "README.md").write_text("\n".join(L) + "\n")
-    return ok
+
+DEM_KEYS = (("area_ratio", "area_ratio", ""), ("interface_layer_thickness_m", "interface layer µm", "um"),
+            ("splash_fraction", "splash_fraction", ""))
+
+
+def dem_compare(key, sv, lv, tol):
+    """(difference text, pass) for one DEM-limit metric: area ratio relative,
+    interface layer relative (when LAMMPS has none, splat must have none:
+    the layer is counted in whole slabs), splash fraction in points."""
+    if key == "splash_fraction":
+        d = abs(sv - lv)
+        return f"{d*100:.2f} points", d <= tol[key]
+    if key == "interface_layer_thickness_m" and lv == 0:
+        return ("0 %" if sv == 0 else f"{sv*1e6:.3g} µm vs none"), sv == 0
+    d = _rel(sv, lv)
+    return f"{d*100:.2f} %", d <= tol[key]
+
+
+def dem_rows(g, tol):
+    out = []
+    for key, name, unit in DEM_KEYS:
+        if g["kind"] == "wall" and key == "interface_layer_thickness_m":
+            continue  # no substrate material against a wall
+        sv, lv = g["splat"][key], g["lammps"][key]
+        ds, good = dem_compare(key, sv, lv, tol)
+        t_ = "5 points" if key == "splash_fraction" else f"{tol[key]*100:.0f} %"
+        out.append((key, name, unit, sv, lv, ds, t_, good))
+    return out
+
+
+def _m3(m, kind):
+    il = "–" if kind == "wall" else _fmt(m["interface_layer_thickness_m"], "um")
+    return f"{_fmt(m['area_ratio'])}, {il}, {_fmt(m['splash_fraction'])}"
+
+
+def _dem_section(res):
+    dem = res.get("dem", [])
+    if not dem:
+        return []
+    c = dem[0]["constants"]
+    mats = c["materials"]
+    L = ["## DEM limit: splat SPH, one particle per primary, against LAMMPS `pair granular`", "",
+         "**Geometry.** splat runs `cases/seed/sph_fe_agglomerate_500.toml` (wall, state 2 analogue) and "
+         "`cases/seed/sph_sph_agglomerate_500.toml` (bed, state 3) with `agglomerate.velocity` set and "
+         "`agglomerate.particles_across_primary=1` (and `bed.particles_across_primary=1`), plus "
+         + ", ".join(f"`{x}`" for x in res.get("dem_splat_sets", [])) + ". Each run writes "
+         "`primaries.data` (src/output/lammps.rs): one atom per primary with splat's contact radius after "
+         "its overlap relaxation, the density that gives splat's mass, the position and velocity at t = 0. "
+         "LAMMPS reads that file, so both codes start from the identical state; materials and contact "
+         "constants come from the run's `summary.json` plan (`contact_*`, `material_*`, `surface_*`).", "",
+         f"**Contact law.** nano/src/contact.rs: F = k a δ − η(e) √(m* k a) v_n − 4πγR*, k = 4/3 E*, "
+         f"a = √(R*δ), η(e) = −√5 ln e / √(π² + ln² e), e = {c['restitution']:g}, γ = "
+         f"{c['surface_energy']:g} J/m², no friction; E* = 1/Σ(1−ν²)/E with Fe E = {mats[0]['E']:.4g} Pa, "
+         f"ν = {mats[0]['nu']:.3g}" + (f", Al E = {mats[1]['E']:.4g} Pa, ν = {mats[1]['nu']:.3g}" if 1 in mats else "")
+         + ". LAMMPS: `pair granular` `hertz/material E e ν damping coeff_restitution tangential "
+         "linear_nohistory 0 0` per type (its mixing gives the same E* for Fe–Al pairs; its damping prefactor "
+         "is the same η(e) times √(m* F_n/δ) = √(m* k a)), `fix wall/gran` with the same model and a modulus "
+         "chosen so that the wall contact has splat's E*(material, wall) (one fix per type), and the DMT "
+         "pull-off −4πγR* on touching pairs and walls added by `fix external` (splatval/dem_limit.py "
+         "`Cohesion`). LAMMPS's own `dmt` model cannot be used: it refuses `coeff_restitution` and `tsuji` "
+         "damping with cohesion, and it would put the pull-off inside F_n and so inside the damping, where "
+         "nano uses the elastic part k a only. With the pull-off outside the pair style the two laws are "
+         "identical term by term; the self-tests check it (a Fe sphere on the Al wall and a Fe–Al pair of "
+         "unequal radii, with γ = 1 J/m², against nano's law integrated directly: agreement ~1e-4).", "",
+         "**Time integration and sampling.** Both codes use velocity Verlet and evaluate the damping with "
+         "the half-step velocity. splat's step is adaptive (CFL on sound speed and contact stiffness); LAMMPS "
+         "runs at splat's mean step (end time / steps) for the same number of steps, and both are measured "
+         "at splat's end time, with `splatval.metrics` on sphere clouds (each primary filled with lattice "
+         f"points at half the {res['metric_spacing']*1e6:.3g} µm metric spacing), R0 = 10 µm, surface z = 0.", "",
+         "| scene | v m/s | splat: area ratio, layer µm, splash | LAMMPS: area ratio, layer µm, splash | "
+         "splat summary (point metrics, 2 µm cells) | primaries | steps | dt s | splat wall s | LAMMPS wall s |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for g in dem:
+        sm, sr, lr = g["splat_summary_metrics"], g["splat_run"], g["lammps_run"]
+        L.append(f"| {g['kind']} | {g['velocity']} | {_m3(g['splat'], g['kind'])} | {_m3(g['lammps'], g['kind'])} | "
+                 f"{_fmt(sm.get('area_ratio'))}, {_fmt(sm.get('interface_layer_thickness_m'), 'um')}, "
+                 f"{_fmt(sm.get('splash_fraction'))} | {sr['particles']} | {sr['steps']} | {lr['dt']:.3g} | "
+                 f"{sr['wall_s']:.1f} | {lr['wall_s']:.1f} |")
+    L.append("")
+    for g in dem:
+        if g["kind"] == "bed" and "splat_slab_peak" in g:
+            ps, pl = g["splat_slab_peak"], g["lammps_slab_peak"]
+            L.append(f"- bed, {g['velocity']} m/s: below the bed surface, over the deposit's columns, the "
+                     f"particle volume fraction per 1-spacing slab peaks at {ps[0]:.2f} (splat) / {pl[0]:.2f} "
+                     f"(LAMMPS) and the bed's at {ps[1]:.2f} / {pl[1]:.2f}; the interface layer counts the slabs "
+                     "where both exceed 10 %.")
+    L.append("")
+    diag = res.get("dem_diag")
+    if diag:
+        L += _dem_diag(diag, res["tol"])
+    return L
+
+
+def _dem_diag(diag, tol):
+    L = ["### What moves the DEM-limit numbers (500 m/s)", "",
+         "| variant | scene | splat: area ratio, layer µm, splash | LAMMPS: area ratio, layer µm, splash | "
+         "differences | within tolerance |", "|---|---|---|---|---|---|"]
+    labels = {"cfl03": "splat at the case's CFL 0.3 (LAMMPS at splat's mean step)",
+              "lammps_half_dt": "splat CFL 0.1, LAMMPS at half splat's mean step",
+              "no_cohesion": "γ = 0 in both (splat CFL 0.1)"}
+    for tag, lab in labels.items():
+        for kind in ("wall", "bed"):
+            g = diag.get(f"{kind}_{tag}")
+            if not g:
+                continue
+            rows = dem_rows(g, tol)
+            L.append(f"| {lab} | {kind} | {_m3(g['splat'], kind)} | {_m3(g['lammps'], kind)} | "
+                     + "; ".join(r[5] for r in rows) + " | " + ("yes" if all(r[7] for r in rows) else "**no**")
+                     + " |")
+    L += ["", "Metrics against sampling time (the main runs at 500 m/s): splat / LAMMPS.", "",
+          "| scene | t ns | area ratio | interface layer µm | splash fraction |", "|---|---|---|---|---|"]
+    for kind, rows in diag.get("history", {}).items():
+        for r in rows:
+            s, l = r["splat"], r["lammps"]
+            il = "–" if kind == "wall" else (f"{_fmt(s['interface_layer_thickness_m'], 'um')} / "
+                                             f"{_fmt(l['interface_layer_thickness_m'], 'um')}")
+            L.append(f"| {kind} | {r['t_splat']*1e9:.1f} | {_fmt(s['area_ratio'])} / {_fmt(l['area_ratio'])} | "
+                     f"{il} | {_fmt(s['splash_fraction'])} / {_fmt(l['splash_fraction'])} |")
+    res_rows = [diag.get(f"{k}_resolved") for k in ("wall", "bed")]
+    res_rows = [r for r in res_rows if r]
+    if res_rows:
+        L += ["", "### Resolved primaries against the DEM limit (500 m/s)", "",
+              "splat with the case's resolution (primaries filled with SPH particles) against the LAMMPS DEM run "
+              "of the same scene; splat is measured on its SPH particles as points (volume m/ρ), LAMMPS on "
+              "filled spheres.", "",
+              "| scene | splat resolution | status | splat: area ratio, layer µm, splash | LAMMPS DEM: area ratio, "
+              "layer µm, splash | particles | wall s |", "|---|---|---|---|---|---|---|"]
+        for r in res_rows:
+            if "splat" not in r:
+                L.append(f"| {r['kind']} | {r['plan_across']} | {r['status']}: {r.get('reason')} | – | – | "
+                         f"{r['particles']} | {r['wall_s']:.0f} |")
+                continue
+            L.append(f"| {r['kind']} | {r['plan_across']} | {r['status']} | {_m3(r['splat'], r['kind'])} | "
+                     f"{_m3(r['lammps_dem'], r['kind'])} | {r['particles']} | {r['wall_s']:.0f} |")
+    L.append("")
+    return L
 
 
 def _mono(vals):

@@ -5,6 +5,7 @@ tolerance and exits non-zero on a failure."""
 import math
 import sys
 import tempfile
+from pathlib import Path
 
 import numpy as np
 
@@ -162,6 +163,63 @@ def lammps_tests(workdir=None):
     return rows
 
 
+def dem_law_tests(workdir=None):
+    """The LAMMPS set-up of splatval.dem_limit (hertz/material + coeff_restitution
+    + fix external DMT pull-off, wall modulus mapping) against nano's contact
+    law (nano/src/contact.rs) integrated directly: rebound speeds with
+    cohesion, for a sphere on a wall and a Fe–Al pair of unequal radii."""
+    from . import dem_limit as dl
+    from . import materials as mt
+
+    workdir = workdir or tempfile.mkdtemp(prefix="splatval_")
+    Path(workdir).mkdir(parents=True, exist_ok=True)
+    fe, al = mt.load("paper.fe"), mt.load("paper.al2024")
+    mats = {0: {"E": fe["youngs"], "nu": fe["poisson"], "rho": fe["density"]},
+            1: {"E": al["youngs"], "nu": al["poisson"], "rho": al["density"]}}
+    rows = []
+    gamma, e = 1.0, 0.5
+
+    def es(a, b):
+        return 1.0 / ((1 - a["nu"] ** 2) / a["E"] + (1 - b["nu"] ** 2) / b["E"])
+
+    def mass(m, r):
+        return m["rho"] * 4.0 / 3.0 * math.pi * r**3
+
+    # (a) Fe sphere, r = 1 µm, onto an Al wall at 20 m/s: the pull-off takes a
+    # large share of the rebound energy at this speed.
+    r1, v = 1e-6, 20.0
+    k = {"restitution": e, "surface_energy": gamma, "materials": mats,
+         "surfaces": {"wall": {"z": 0.0, **mats[1]}}}
+    want = dl.nano_contact_ode(mass(mats[0], r1), r1, 0, 0, es(mats[0], mats[1]), e, gamma, v, wall=True)
+    want0 = dl.nano_contact_ode(mass(mats[0], r1), r1, 0, 0, es(mats[0], mats[1]), e, 0.0, v, wall=True)
+    data = f"{workdir}/coh_wall.data"
+    agg.write_data(data, agg.Spheres(np.array([1]), np.array([1]), np.array([2 * r1]),
+                                     np.array([mats[0]["rho"]]), np.array([[0, 0, r1 * 1.0001]])),
+                   margin=4 * r1)
+    tc = 2.87 * (mass(mats[0], r1) ** 2 / (r1 * es(mats[0], mats[1]) ** 2 * v)) ** 0.2
+    L = dl.run_lammps_data(data, k, f"{workdir}/coh_wall", tc / 2000, 6000, frames=1,
+                           extra=[f"velocity t1 set 0 0 {-v} units box"])
+    rows.append(_row(f"LAMMPS = nano law: Fe sphere on Al wall, γ 1 J/m², 20 m/s, rebound m/s "
+                     f"(without γ {want0:.4g})", float(L["frame"]["vz"][0]), want, 2e-3))
+    # (b) Fe (r 1 µm) onto a free Al sphere (r 0.7 µm) at 50 m/s: pair mixing of E*, R*, m*.
+    r2, v = 0.7e-6, 50.0
+    k = {"restitution": e, "surface_energy": gamma, "materials": mats, "surfaces": {}}
+    m1, m2 = mass(mats[0], r1), mass(mats[1], r2)
+    want = dl.nano_contact_ode(m1, r1, m2, r2, es(mats[0], mats[1]), e, gamma, v)
+    data = f"{workdir}/coh_pair.data"
+    agg.write_data(data, agg.Spheres(np.array([1, 2]), np.array([1, 2]), np.array([2 * r1, 2 * r2]),
+                                     np.array([mats[0]["rho"], mats[1]["rho"]]),
+                                     np.array([[0, 0, (r1 + r2) * 1.0001], [0, 0, 0]])), margin=4 * r1)
+    meff, reff = m1 * m2 / (m1 + m2), r1 * r2 / (r1 + r2)
+    tc = 2.87 * (meff**2 / (reff * es(mats[0], mats[1]) ** 2 * v)) ** 0.2
+    L = dl.run_lammps_data(data, k, f"{workdir}/coh_pair", tc / 2000, 6000, frames=1,
+                           extra=[f"velocity t1 set 0 0 {-v} units box"])
+    fr = L["frame"]
+    rows.append(_row("LAMMPS = nano law: Fe–Al pair (R 1, 0.7 µm), γ 1 J/m², 50 m/s, separation m/s",
+                     float(fr["vz"][0] - fr["vz"][1]), want, 2e-3))
+    return rows
+
+
 def print_rows(rows):
     for r in rows:
         kind = "rel" if r["rel"] else "abs"
@@ -173,7 +231,7 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     rows = metric_tests()
     if "--no-lammps" not in argv:
-        rows += lammps_tests()
+        rows += lammps_tests() + dem_law_tests()
     print_rows(rows)
     bad = [r for r in rows if not r["pass"]]
     print(f"selftest: {len(rows) - len(bad)} passed, {len(bad)} failed")
