@@ -356,6 +356,39 @@ pub fn parts(lc: &LoadedCase, refine: usize) -> Result<Parts, CaseError> {
         }
     }
     let core = |c: [f64; 3]| bx.iter().any(|b| b.region(c) == Region::Core);
+    // The shell must separate the core from the FE-only elements, or the
+    // hole the core leaves would have FE contact faces.
+    let regions: Vec<Region> = (0..sphere.elems.len())
+        .map(|e| {
+            let c = sphere.centroid(e);
+            bx.iter()
+                .map(|b| b.region(c))
+                .find(|r| *r != Region::Outside)
+                .unwrap_or(Region::Outside)
+        })
+        .collect();
+    let nb = micro::hex::mesh::face_neighbours(&sphere.elems);
+    for (e, re) in regions.iter().enumerate() {
+        if *re != Region::Core {
+            continue;
+        }
+        if let Some(&o) = nb[e]
+            .iter()
+            .find(|&&o| o != u32::MAX && regions[o as usize] == Region::Outside)
+        {
+            let k = bx
+                .iter()
+                .position(|b| b.region(sphere.centroid(e)) == Region::Core)
+                .unwrap_or(0);
+            return Err(bad(
+                &format!("coupling.subdomains[{k}].handshake_width"),
+                format!(
+                    "handshake shell thinner than the FE elements: core element {e} touches FE-only element {o}; allowed: a width of at least one particle surface element (≈ {} m here)",
+                    num(std::f64::consts::FRAC_PI_2 * r / sphere_cube_edge(p.elements_across) as f64)
+                ),
+            ));
+        }
+    }
     sphere.select(|c| !core(c));
     let w = s.half_width.0;
     let block = graded_block(

@@ -1,6 +1,7 @@
 //! Coupled cases (issue 4): the shipped cases validate, and bad `[coupling]`
 //! input exits 2 naming the field.
 
+use coupling::Participant;
 use std::path::Path;
 use std::process::Command;
 
@@ -104,60 +105,185 @@ fn small_case(sets: &[&str]) -> splat::case::LoadedCase {
     splat::case::load_case(Some(&p), &sets).unwrap()
 }
 
+/// Run the CI-scale coupled case through the CLI, then replay its
+/// sub-domain alone: energy of the whole coupled system, the sub-domain
+/// metrics in summary.json, bitwise replay, and a truncated handshake file.
 #[test]
-fn debug_energy_components() {
-    let lc = small_case(&[]);
-    let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
-    let mut seen = 0;
-    for w in 0..80 {
-        st.h.step().unwrap();
-        let m = &st.h.parent.model;
-        let f = micro::FeModel::fields(m);
-        let er: Vec<usize> = (0..f.eroded.len()).filter(|&e| f.eroded[e]).collect();
-        if er.len() > seen {
-            seen = er.len();
-            let x0 = m.initial_positions();
-            for &e in er.iter().take(6) {
-                let el = m.elements()[e];
-                let c: Vec<f64> = (0..3)
-                    .map(|a| el.iter().map(|&n| x0[n as usize][a]).sum::<f64>() / 8.0)
-                    .collect();
-                println!(
-                    "   w {w} t {:.3e} eroded elem {e} body {} centroid {c:?} damage {}",
-                    f.time,
-                    m.element_body()[e],
-                    f.damage[e]
-                );
-            }
-        }
-        if (15..=22).contains(&w) {
-            let pf = st.h.children[0].model.fields();
-            let (mut rmax, mut zmin, mut vmax) = (0.0f64, 1.0f64, 0.0f64);
-            for (i, x) in pf.positions.iter().enumerate() {
-                rmax = rmax.max((x[0] * x[0] + x[1] * x[1]).sqrt());
-                zmin = zmin.min(x[2]);
-                let v = pf.velocity[i];
-                vmax = vmax.max((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt());
-            }
-            let fv = micro::FeModel::fields(&st.h.parent.model).velocity;
-            let fvmax = fv
-                .iter()
-                .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
-                .fold(0.0, f64::max);
-            let fvarg = fv
-                .iter()
-                .position(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() == fvmax)
-                .unwrap();
-            println!("  w {w}: SPH rmax {rmax:.3e} zmin {zmin:.3e} vmax {vmax:.1} | FE vmax {fvmax:.1} at node {fvarg} x0 {:?} body {}", st.h.parent.model.initial_positions()[fvarg], micro::FeModel::fields(&st.h.parent.model).node_body[fvarg]);
-        }
-        if w % 10 == 0 {
-            let a = st.h.parent.account();
-            println!(
-                "w {w} FE con {:.3e} hg {:.3e} err {:.3e}",
-                a.contact,
-                a.hourglass,
-                st.account().error_rel()
-            );
+fn coupled_impact_runs_replays_bitwise_and_refuses_a_bad_handshake_file() {
+    let dir = std::env::temp_dir().join(format!("splat_coupled_{}", std::process::id()));
+    let run = dir.join("run");
+    let case = root().join("cases/coupled/fe_sph_small.toml");
+    let out = Command::new(env!("CARGO_BIN_EXE_splat"))
+        .args([
+            "run",
+            case.to_str().unwrap(),
+            "--quiet",
+            "--out",
+            run.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    println!("{}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    let m = &s["metrics"];
+    let err = s["energy"]["error_rel"].as_f64().unwrap();
+    println!(
+        "coupled impact: energy error of the whole coupled system {err:.3e} (tol 1e-2); FE area ratio {}, sub-domain 'pole': area ratio {}, interface layer {} m, max interface T {} K",
+        m["area_ratio"], m["subdomain.pole.area_ratio"], m["subdomain.pole.interface_layer_thickness_m"], m["subdomain.pole.max_interface_temperature_k"]
+    );
+    assert!(err <= 1e-2);
+    for k in [
+        "area_ratio",
+        "interface_layer_thickness_m",
+        "max_interface_temperature_k",
+    ] {
+        let v = m[format!("subdomain.pole.{k}")].as_f64().unwrap();
+        assert!(v.is_finite() && v > 0.0, "{k} = {v}");
+    }
+    assert!(
+        m["subdomain.pole.max_interface_temperature_k"]
+            .as_f64()
+            .unwrap()
+            > 500.0
+    );
+    assert!(run.join("handshake.h5").exists() && !run.join("handshake.h5.partial").exists());
+    // Replay at the recorded resolution.
+    let rep = dir.join("replay");
+    let out = Command::new(env!("CARGO_BIN_EXE_splat"))
+        .args([
+            "replay",
+            run.to_str().unwrap(),
+            "--subdomain",
+            "0",
+            "--out",
+            rep.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    println!("{}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a = splat::coupled::read_final(&run.join("handshake.h5"), "subdomain_0/final").unwrap();
+    let b = splat::coupled::read_final(&rep.join("replay.h5"), "final").unwrap();
+    let mut differing = Vec::new();
+    for (k, va) in &a {
+        let vb = &b[k];
+        if va.len() != vb.len() || va.iter().zip(vb).any(|(x, y)| x.to_bits() != y.to_bits()) {
+            differing.push(k.clone());
         }
     }
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rep.join("summary.json")).unwrap()).unwrap();
+    println!(
+        "replay of sub-domain 0: {} windows, {} mismatched windows, final fields differing bitwise from the coupled run's child: {differing:?} (tol: none)",
+        r["windows"], r["mismatched_windows"]
+    );
+    assert!(differing.is_empty() && r["mismatched_windows"].as_u64() == Some(0));
+    assert!(r["windows"].as_u64().unwrap() > 50);
+    // A truncated handshake file: exit 2 naming the file.
+    let bad = dir.join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::copy(run.join("run.json"), bad.join("run.json")).unwrap();
+    let bytes = std::fs::read(run.join("handshake.h5")).unwrap();
+    std::fs::write(bad.join("handshake.h5"), &bytes[..bytes.len() / 2]).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_splat"))
+        .args([
+            "replay",
+            bad.to_str().unwrap(),
+            "--subdomain",
+            "0",
+            "--out",
+            dir.join("r2").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    println!(
+        "truncated handshake.h5: exit {:?}: {}",
+        out.status.code(),
+        e.trim()
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(e.contains(bad.join("handshake.h5").to_str().unwrap()));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn momentum_change(st: &splat::coupled::CoupledState) -> f64 {
+    let p = st.momentum();
+    let scale = st.p0.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    (0..3).map(|a| (p[a] - st.p0[a]).abs()).fold(0.0, f64::max) / scale
+}
+
+/// Total momentum of the coupled system (FE own mass + SPH) with no
+/// external load: the particle in flight, then the first contact (before
+/// any wave reaches the non-reflecting boundaries).
+#[test]
+fn coupled_momentum_is_conserved() {
+    let lc = small_case(&["particle.gap=\"2 um\""]);
+    let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
+    while st.h.parent.time() < 3e-9 {
+        st.h.step().unwrap();
+    }
+    let dp = momentum_change(&st);
+    println!(
+        "coupled momentum before contact: {} windows, relative change {dp:.2e} (tol 1e-10)",
+        st.h.windows()
+    );
+    assert!(dp <= 1e-10);
+    let lc = small_case(&[]);
+    let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
+    while st.h.parent.time() < 0.8e-9 {
+        st.h.step().unwrap();
+    }
+    let dp = momentum_change(&st);
+    println!(
+        "coupled momentum through the first 0.8 ns of contact (FE-FE and SPH-FE penalties, handshake): relative change {dp:.2e} (tol 1e-8)"
+    );
+    assert!(dp <= 1e-8);
+}
+
+/// Sub-cycle ratios 1, 4 and 16 (R equal SPH sub-steps per window; the
+/// windows are the same for all R, min(FE dt, SPH dt), so that only the
+/// sub-cycling changes) give the same interface metrics.
+#[test]
+fn subcycle_ratios_give_the_same_interface_metrics() {
+    let lc = small_case(&["end_time=\"2 ns\""]);
+    let mut rows = Vec::new();
+    for r in [1u32, 4, 16] {
+        let (mut st, _) = splat::coupled::state(&lc, r).unwrap();
+        // The same windows for every R: one SPH stable step (or the FE step).
+        st.h.window_limit = 1;
+        while st.h.parent.time() < 2e-9 * (1.0 - 1e-12) {
+            st.h.step().unwrap();
+            st.sample();
+        }
+        let m = st.sample()[0];
+        let t = st.subs[0].max_interface_t;
+        println!(
+            "R = {r:>2}: {} windows, area ratio {:.5}, interface layer {:.3e} m, max interface T {t:.2} K, sampled every window",
+            st.h.windows(),
+            m.area_ratio,
+            m.interface_layer_thickness_m
+        );
+        rows.push((m.area_ratio, m.interface_layer_thickness_m, t));
+    }
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
+    let mut worst: f64 = 0.0;
+    for row in &rows[..2] {
+        worst = worst
+            .max(rel(row.0, rows[2].0))
+            .max(rel(row.1, rows[2].1))
+            .max(rel(row.2, rows[2].2));
+    }
+    println!("sub-cycling 1/4/16: largest relative difference of the interface metrics {worst:.3e} (tol 1e-2)");
+    assert!(worst <= 1e-2);
 }

@@ -161,6 +161,9 @@ pub struct Hierarchy<P: Parent, C: Child> {
     pub surface_nodes: Vec<Vec<u32>>,
     /// Fixed sub-steps per window (0: each child's own stable dt).
     pub subcycles: u32,
+    /// Cap the window at this many children's stable steps (0: at
+    /// `subcycles` of them when those are fixed, else no cap).
+    pub window_limit: u32,
     pub timing: Timing,
     pub records: Option<Vec<SubdomainRecording>>,
     /// Union of the children's map nodes, and each map node's place in it.
@@ -242,6 +245,7 @@ impl<P: Parent, C: Child> Hierarchy<P, C> {
             maps,
             surface_nodes,
             subcycles,
+            window_limit: 0,
             timing: Timing::default(),
             records: None,
             union,
@@ -284,9 +288,14 @@ impl<P: Parent, C: Child> Hierarchy<P, C> {
     /// The next window's length.
     pub fn window(&self) -> f64 {
         let mut w = self.parent.stable_dt();
-        if self.subcycles > 0 {
+        let cap = if self.window_limit > 0 {
+            self.window_limit
+        } else {
+            self.subcycles
+        };
+        if cap > 0 {
             for c in &self.children {
-                w = w.min(self.subcycles as f64 * c.stable_dt());
+                w = w.min(cap as f64 * c.stable_dt());
             }
         }
         w
