@@ -212,7 +212,10 @@ impl MetricsTracker {
                     })
                     .map(|(x, _)| x)
                     .map(|((_, x), _)| surface0 - x[zi])
-                    .fold(0.0_f64, f64::max);
+                    .fold(0.0_f64, f64::max)
+                    // Where erosion removed the surface nodes at the pole, the
+                    // particle's bottom still marks the crater floor it sits in.
+                    .max(surface0 - zmin);
                 let (mut eps_max, mut eps_sum, mut vol) = (0.0_f64, 0.0, 0.0);
                 for c in 0..f.cells.len() {
                     if f.cell_body[c] == pb && !f.eroded[c] {

@@ -51,12 +51,11 @@ fn fe_fe_velocity_sweep_axisymmetric() {
         craters.push(m("crater_depth_m"));
     }
     // Deeper craters at higher speed: the one trend every impact code must show.
-    // Checked over 300–600 m/s only: at 700 and 900 m/s the axisymmetric
-    // contact still lets the particle tunnel once erosion opens the substrate
-    // (a known defect, issue 2), so those rows are printed, not trusted.
+    // Over the whole range: where erosion opens the pole at 700–900 m/s the
+    // crater floor is the particle's bottom (see `crater_depth_m`).
     assert!(
-        craters[..4].windows(2).all(|w| w[1] > w[0]),
-        "crater depth not increasing with velocity over 300–600 m/s: {craters:?}"
+        craters.windows(2).all(|w| w[1] > w[0]),
+        "crater depth not increasing with velocity over 300–900 m/s: {craters:?}"
     );
 }
 

@@ -676,7 +676,8 @@ impl AxiModel {
             &self.eroded,
             &self.vol0,
         );
-        let (elem_body, bodies, p) = (&self.elem_body, &self.bodies, &self.params);
+        let (elem_body, bodies, p, mass) =
+            (&self.elem_body, &self.bodies, &self.params, &self.mass);
         self.st_new
             .par_chunks_mut(CHUNK_E)
             .zip(self.eout.par_chunks_mut(CHUNK_E))
@@ -705,8 +706,19 @@ impl AxiModel {
                         [0.5 * (xo[a][0] + xe[a][0]), 0.5 * (xo[a][1] + xe[a][1])]
                     });
                     let mat = &bodies[elem_body[e] as usize].material;
-                    let (o, s) =
-                        element_update(mat, p, &st[e], emass[e], &xm, &xe, &ve, dt, &mut fout[k]);
+                    let mn = q.map(|i| mass[i as usize]);
+                    let (o, s) = element_update(
+                        mat,
+                        p,
+                        &st[e],
+                        emass[e],
+                        &mn,
+                        &xm,
+                        &xe,
+                        &ve,
+                        dt,
+                        &mut fout[k],
+                    );
                     stn[k] = s;
                     out[k] = o;
                     if o.flag != 0 && acc.first_flag == usize::MAX {
@@ -770,6 +782,9 @@ impl AxiModel {
     }
 }
 
+/// Largest a_h Σ γ²/m · dt the viscous hourglass force may reach (stable below 2).
+const HG_RATE_LIMIT: f64 = 0.5;
+
 /// One element's update: rates at mid-step geometry `xm`, material update,
 /// forces and dt at end geometry `xe` with mid-step velocities `ve`.
 #[allow(clippy::too_many_arguments)]
@@ -779,6 +794,7 @@ fn element_update(
     p: &Params,
     old: &ElemState,
     emass: f64,
+    node_mass: &[f64; 4],
     xm: &[[f64; 2]; 4],
     xe: &[[f64; 2]; 4],
     ve: &[[f64; 2]; 4],
@@ -842,7 +858,19 @@ fn element_update(
     let mut f = stress_forces(&gn, &[s[0] - q, s[1] - q, s[2] - q, s[3]]);
     let gam = hourglass_gamma(&gn, xe);
     let qh = hourglass_velocity(&gam, ve);
-    let ah = hourglass_coefficient(p.hourglass, rho_new, c, &gn);
+    let mut ah = hourglass_coefficient(p.hourglass, rho_new, c, &gn);
+    // The viscous hourglass force is explicit: its mode decays at the rate
+    // a_h Σ γ_a²/m_a, and central differences are stable only while that
+    // rate times dt stays below 2. A distorted element (large γ) or a light
+    // corner node can push it past, and the mode then grows each step. Hold
+    // the damping at the explicit limit (with a margin) instead.
+    let rate: f64 = (0..4)
+        .filter(|&a| node_mass[a] > 0.0)
+        .map(|a| gam[a] * gam[a] / node_mass[a])
+        .sum();
+    if ah * rate * dt > HG_RATE_LIMIT {
+        ah = HG_RATE_LIMIT / (rate * dt);
+    }
     for a in 0..4 {
         f[a][0] -= ah * gam[a] * qh[0];
         f[a][1] -= ah * gam[a] * qh[1];
