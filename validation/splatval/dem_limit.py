@@ -37,7 +37,7 @@ import numpy as np
 from . import agglomerate as agg
 from . import lammps_granular as lg
 from . import splat_io, splat_runs
-from .metrics import Cloud, all_metrics, slab_fractions
+from .metrics import Cloud, all_metrics, interface_layer_thickness_interp_m, slab_fractions
 
 REPO = Path(__file__).resolve().parents[2]
 CASES = {"wall": REPO / "cases" / "seed" / "sph_fe_agglomerate_500.toml",
@@ -280,6 +280,9 @@ def measure(cloud, r0, spacing, kind):
     m = all_metrics(cloud, 0.0, r0, spacing)
     if kind == "wall":
         m["interface_layer_thickness_m"] = float("nan")
+        m["interface_layer_thickness_interp_m"] = float("nan")
+    else:
+        m["interface_layer_thickness_interp_m"] = interface_layer_thickness_interp_m(cloud, 0.0, spacing)
     return m
 
 
@@ -306,6 +309,7 @@ def scene(kind, velocity, work, spacing=1e-6, r0=10e-6, lammps_dt_factor=1.0, co
             below = [v for kk, v in sf.items() if kk < 0]
             res[f"{who}_slab_peak"] = (max((v[0] for v in below), default=0.0),
                                       max((v[1] for v in below), default=0.0))
+            res[f"{who}_slabs"] = {kk: v for kk, v in sf.items() if max(v) > 0.05 and min(v) > 0.02}
     print(f"  DEM {kind} {velocity} m/s: splat " + _fmtm(ms) + " | LAMMPS " + _fmtm(ml)
           + f"  (splat {s['cost']['steps']} steps {s_wall:.1f} s; LAMMPS dt {dt:.3e} s, "
           f"{L['steps']} steps {L['wall_s']:.1f} s)", flush=True)
@@ -313,7 +317,9 @@ def scene(kind, velocity, work, spacing=1e-6, r0=10e-6, lammps_dt_factor=1.0, co
 
 
 def _fmtm(m):
-    return ", ".join(f"{k.split('_')[0]} {v:.4g}" for k, v in m.items())
+    short = {"area_ratio": "area", "interface_layer_thickness_m": "layer(slabs)",
+             "interface_layer_thickness_interp_m": "layer", "splash_fraction": "splash"}
+    return ", ".join(f"{short.get(k, k)} {v:.4g}" for k, v in m.items())
 
 
 def history(splat_dir, lammps_dir, kind, spacing=1e-6, r0=10e-6):

@@ -22,7 +22,7 @@ PROFILES = {
     # CI: checks that are meaningful and pass; no seed figures (report in work/quick/report).
     "quick": {
         "seed_velocities": [], "coarse": True,
-        "machdyn_velocities": [], "machdyn_spacing": 2.0e-6,
+        "machdyn_velocities": [300], "machdyn_spacing": 2.0e-6,
         "dem_velocities": [500], "dem_diagnostics": False,
     },
     "full": {
@@ -35,6 +35,11 @@ PROFILES = {
 # (see the report: at 0.3 splat's adaptive step is coarse enough to move the
 # chaotic late-time metrics by a few per cent).
 DEM_SPLAT_SETS = ["sph.cfl=0.1"]
+# splat-side setting of the MACHDYN comparison: the substrate block MACHDYN has
+# (40 x 40 x 20 um, held bottom) instead of the seed case's 100 x 50 um
+# non-reflecting block: 20 um radius and depth, roller sides and base.
+MACHDYN_BLOCK = ['substrate.half_width="20 um"', 'substrate.depth="20 um"',
+                 "substrate.non_reflecting=false"]
 TOL = {"area_ratio": 0.03, "interface_layer_thickness_m": 0.10, "splash_fraction": 0.05,
        "flattening_ratio": 0.10, "crater_depth_m": 0.10}
 
@@ -71,9 +76,20 @@ def report_dir(mode, work):
     return HERE / "report" if mode == "full" else Path(work) / "quick" / "report"
 
 
-def machdyn(prof, work):
+def machdyn(prof, work, reuse=False):
+    """LAMMPS MACHDYN runs; with `reuse`, take a run of the same velocity and
+    spacing from work/<mode>/results.json when there is one (they take ~6 min each)."""
     out = []
+    old = {}
+    if reuse and (Path(work) / "results.json").exists():
+        for r in json.loads((Path(work) / "results.json").read_text()).get("machdyn", []):
+            old[(r["velocity"], r["spacing"])] = r
     for v in prof["machdyn_velocities"]:
+        if (v, prof["machdyn_spacing"]) in old:
+            r = dict(old[(v, prof["machdyn_spacing"])], reused=True)
+            print(f"  LAMMPS MACHDYN {v} m/s: reused from results.json", flush=True)
+            out.append(r)
+            continue
         case = md.MachdynCase(velocity=v, spacing=prof["machdyn_spacing"],
                               out=str(Path(work) / f"machdyn_{v}"))
         r = md.run(case)
@@ -90,6 +106,8 @@ def main(argv=None):
     g.add_argument("--quick", action="store_true")
     g.add_argument("--full", action="store_true")
     ap.add_argument("--metric-spacing", type=float, default=1e-6)
+    ap.add_argument("--reuse-machdyn", action="store_true",
+                    help="take LAMMPS MACHDYN runs of the same velocity and spacing from the previous results.json")
     ap.add_argument("--work", default=str(HERE / "work"))
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite the report from work/<mode>/results.json without running anything")
@@ -126,18 +144,24 @@ def main(argv=None):
     if prof["machdyn_velocities"]:
         print("== LAMMPS MACHDYN vs splat FE (thermal softening off)", flush=True)
     t = time.time()
-    results["machdyn"] = machdyn(prof, work)
+    results["machdyn"] = machdyn(prof, work, a.reuse_machdyn)
     timings["LAMMPS MACHDYN"] = time.time() - t
     t = time.time()
     results["fe_nosoft"] = splat_runs.seed_sweep(
         prof["machdyn_velocities"], work, prof["coarse"],
-        extra=["solver.thermal_softening=false"], tag="nosoft")
-    from .splat_io import fe_shape_metrics
+        extra=["solver.thermal_softening=false"] + MACHDYN_BLOCK, tag="nosoft")
+    results["machdyn_block"] = MACHDYN_BLOCK
+    from .splat_io import fe_crater_at_depth, fe_shape_metrics
 
     for v, r in results["fe_nosoft"].items():
-        f, c, k = fe_shape_metrics(Path(r["dir"]) / "fields.h5", 20e-6)
-        r["shape"] = {"flattening_ratio": f, "crater_depth_m": c, "compression_ratio": k}
-        print(f"  splat nosoft {v} m/s, measured like MACHDYN: flattening {f:.4g}, crater {c*1e6:.4g} um")
+        p = Path(r["dir"]) / "fields.h5"
+        f, c, k = fe_shape_metrics(p, 20e-6)
+        # MACHDYN's crater is the sinking of its top layer of particle centres, l0/2 below the surface
+        cd = fe_crater_at_depth(p, 0.5 * prof["machdyn_spacing"], 20e-6 / 8)
+        r["shape"] = {"flattening_ratio": f, "crater_depth_m": cd, "crater_surface_m": c,
+                      "compression_ratio": k}
+        print(f"  splat nosoft {v} m/s, measured like MACHDYN: flattening {f:.4g}, crater {cd*1e6:.4g} um "
+              f"at depth l0/2 (surface nodes {c*1e6:.4g} um)")
     for v, r in results["seed"].items():
         f, c, k = fe_shape_metrics(Path(r["dir"]) / "fields.h5", 20e-6)
         r["shape"] = {"flattening_ratio": f, "crater_depth_m": c, "compression_ratio": k}

@@ -173,3 +173,25 @@ def slab_fractions(cloud, substrate_z, spacing, particle_body=0, substrate_body=
         out[int(kk)] = (float(cloud.volume[m & part].sum() / slab_vol),
                         float(cloud.volume[m & (cloud.body == substrate_body)].sum() / slab_vol))
     return out
+
+
+def interface_layer_thickness_interp_m(cloud, substrate_z, spacing, particle_body=0, substrate_body=1,
+                                       threshold=0.1):
+    """The 10 % rule of interface_layer_thickness_m without its slab
+    quantisation: the slab fractions (slab_fractions) are taken at the slab
+    centres and interpolated linearly in z; the thickness is the length of z
+    over which both the particle and the substrate fraction exceed
+    `threshold`. A slab whose fraction sits at the threshold then changes the
+    thickness continuously instead of by a whole slab."""
+    sf = slab_fractions(cloud, substrate_z, spacing, particle_body, substrate_body)
+    if not sf:
+        return 0.0
+    k = np.arange(min(sf) - 1, max(sf) + 2)
+    g = np.array([min(sf.get(int(i), (0.0, 0.0))) - threshold for i in k])
+    total = 0.0
+    for a, b in zip(g[:-1], g[1:]):  # one slab-centre interval each, length `spacing`
+        if a > 0 and b > 0:
+            total += 1.0
+        elif a > 0 or b > 0:
+            total += max(a, b) / (abs(a) + abs(b))
+    return total * spacing

@@ -253,14 +253,21 @@ def _machdyn_section(res):
           f"{res['machdyn'][0]['spacing']*1e6:.3g} µm particle spacing on a 40 × 40 × 20 µm Al block whose "
           "bottom layer is held; `smd/hertz` contact between the bodies; artificial viscosity Q1 0.56, "
           "hourglass coefficient 10, `smd/adjust_dt 0.1`, no failure model.", "",
+          "splat runs on the block MACHDYN has, not the seed case's: "
+          + ", ".join(f"`{x}`" for x in res.get("machdyn_block", [])) + " (a 20 µm-radius, 20 µm-deep "
+          "cylinder with roller sides and base against MACHDYN's 40 × 40 × 20 µm block with free sides and a "
+          "held bottom; the seed case's 100 µm-wide, 50 µm-deep non-reflecting block gives a crater about "
+          "6 % deeper at 300 m/s).", "",
           "Both codes are measured by the same Python definitions (`splatval.splat_io.fe_shape_metrics`, "
-          "`splatval.metrics.crater_floor_depth`): flattening from the outermost particle node of a live "
-          "element (MACHDYN: outermost centre + l0/2, normalised by the undeformed sphere), crater = initial "
-          "substrate top minus the highest substrate point left within D0/8 of the axis. splat's own "
-          "summary values are shown in brackets: its `crater_depth_m` takes the deepest original surface "
-          "node, which after erosion can be a node that no live element holds any more, or a spike of a "
-          "distorted axis element.", "",
-          "| v m/s | MACHDYN flattening | splat flattening [summary] | MACHDYN crater µm | splat crater µm [summary] | "
+          "`fe_crater_at_depth`, `splatval.metrics.crater_floor_depth`): flattening from the outermost particle "
+          "node of a live element (MACHDYN: outermost centre + l0/2, normalised by the undeformed sphere); "
+          "crater = how far the substrate material that started l0/2 below the surface has sunk, taking the "
+          "highest such point within D0/8 of the axis. MACHDYN's top layer of particle centres starts l0/2 "
+          "below its surface, so that is what a centre-based crater measures; splat samples the same depth "
+          "by interpolating between its node layers. The displacement decays with depth under the crater, "
+          "so splat's surface nodes (in brackets, `surface`) sink about 10 % more than the material l0/2 "
+          "below: comparing splat's surface with MACHDYN's centres was most of the earlier 16 % gap.", "",
+          "| v m/s | MACHDYN flattening | splat flattening [summary] | MACHDYN crater µm (centres, l0/2 deep) | splat crater µm (l0/2 deep) [surface nodes] | "
           "MACHDYN max εp | splat max εp | MACHDYN particles, steps, wall s | µs per particle-step |",
           "|---|---|---|---|---|---|---|---|---|"]
     for r in res["machdyn"]:
@@ -271,15 +278,17 @@ def _machdyn_section(res):
         L.append(f"| {r['velocity']}{mark} | {_fmt(r['flattening_ratio'])} | {_fmt(sh['flattening_ratio'])} "
                  f"[{_fmt(m.get('flattening_ratio'))}] | "
                  f"{_fmt(r['crater_depth_m'], 'um')} | {_fmt(sh['crater_depth_m'], 'um')} "
-                 f"[{_fmt(m.get('crater_depth_m'), 'um')}] | "
+                 f"[surface {_fmt(sh.get('crater_surface_m'), 'um')}] | "
                  f"{_fmt(r['max_plastic_strain'])} | {_fmt(m.get('max_plastic_strain'))} | "
-                 f"{r['atoms']}, {r['steps']}, {r['wall_s']:.0f} | {r['ns_per_particle_step']/1e3:.2f} |")
+                 f"{r['atoms']}, {r['steps']}, {r['wall_s']:.0f}{' (reused run)' if r.get('reused') else ''} | "
+                 f"{r['ns_per_particle_step']/1e3:.2f} |")
     L += ["", _machdyn_notes(res), ""]
 
     return L
 
 
-DEM_KEYS = (("area_ratio", "area_ratio", ""), ("interface_layer_thickness_m", "interface layer µm", "um"),
+DEM_KEYS = (("area_ratio", "area_ratio", ""),
+            ("interface_layer_thickness_interp_m", "interface layer µm (10 % crossings interpolated)", "um"),
             ("splash_fraction", "splash_fraction", ""))
 
 
@@ -290,7 +299,7 @@ def dem_compare(key, sv, lv, tol):
     if key == "splash_fraction":
         d = abs(sv - lv)
         return f"{d*100:.2f} points", d <= tol[key]
-    if key == "interface_layer_thickness_m" and lv == 0:
+    if key.startswith("interface_layer") and lv == 0:
         return ("0 %" if sv == 0 else f"{sv*1e6:.3g} µm vs none"), sv == 0
     d = _rel(sv, lv)
     return f"{d*100:.2f} %", d <= tol[key]
@@ -299,17 +308,20 @@ def dem_compare(key, sv, lv, tol):
 def dem_rows(g, tol):
     out = []
     for key, name, unit in DEM_KEYS:
-        if g["kind"] == "wall" and key == "interface_layer_thickness_m":
+        if g["kind"] == "wall" and key.startswith("interface_layer"):
             continue  # no substrate material against a wall
         sv, lv = g["splat"][key], g["lammps"][key]
-        ds, good = dem_compare(key, sv, lv, tol)
-        t_ = "5 points" if key == "splash_fraction" else f"{tol[key]*100:.0f} %"
+        tk = "interface_layer_thickness_m" if key.startswith("interface_layer") else key
+        ds, good = dem_compare(key, sv, lv, tol | {key: tol[tk]})
+        t_ = "5 points" if key == "splash_fraction" else f"{tol[tk]*100:.0f} %"
         out.append((key, name, unit, sv, lv, ds, t_, good))
     return out
 
 
 def _m3(m, kind):
     il = "–" if kind == "wall" else _fmt(m["interface_layer_thickness_m"], "um")
+    if kind != "wall" and "interface_layer_thickness_interp_m" in m:
+        il = f"{_fmt(m['interface_layer_thickness_interp_m'], 'um')} [{il}]"
     return f"{_fmt(m['area_ratio'])}, {il}, {_fmt(m['splash_fraction'])}"
 
 
@@ -347,7 +359,14 @@ def _dem_section(res):
          "runs at splat's mean step (end time / steps) for the same number of steps, and both are measured "
          "at splat's end time, with `splatval.metrics` on sphere clouds (each primary filled with lattice "
          f"points at half the {res['metric_spacing']*1e6:.3g} µm metric spacing), R0 = 10 µm, surface z = 0.", "",
-         "| scene | v m/s | splat: area ratio, layer µm, splash | LAMMPS: area ratio, layer µm, splash | "
+         "**Interface layer.** Both codes' slab fractions agree to about 0.01 in volume fraction (see the "
+         "profiles below), but the layer is 2–3 slabs thick and the slab count (nano's definition, "
+         "`interface_layer_thickness_m`, in brackets) changes by a whole slab, 33–50 %, when one slab's "
+         "fraction sits at the 10 % threshold, which the chaotic divergence of the two runs decides. The "
+         "check therefore uses the same 10 % rule with the slab fractions interpolated linearly between slab "
+         "centres (`metrics.interface_layer_thickness_interp_m`), which moves continuously; for a sharp "
+         "step it reads 0.9 slab more on each side than the slab count (self-test), the same for both codes.", "",
+         "| scene | v m/s | splat: area ratio, layer µm [slabs], splash | LAMMPS: area ratio, layer µm [slabs], splash | "
          "splat summary (point metrics, 2 µm cells) | primaries | steps | dt s | splat wall s | LAMMPS wall s |",
          "|---|---|---|---|---|---|---|---|---|---|"]
     for g in dem:
@@ -357,13 +376,19 @@ def _dem_section(res):
                  f"{_fmt(sm.get('splash_fraction'))} | {sr['particles']} | {sr['steps']} | {lr['dt']:.3g} | "
                  f"{sr['wall_s']:.1f} | {lr['wall_s']:.1f} |")
     L.append("")
-    for g in dem:
-        if g["kind"] == "bed" and "splat_slab_peak" in g:
-            ps, pl = g["splat_slab_peak"], g["lammps_slab_peak"]
-            L.append(f"- bed, {g['velocity']} m/s: below the bed surface, over the deposit's columns, the "
-                     f"particle volume fraction per 1-spacing slab peaks at {ps[0]:.2f} (splat) / {pl[0]:.2f} "
-                     f"(LAMMPS) and the bed's at {ps[1]:.2f} / {pl[1]:.2f}; the interface layer counts the slabs "
-                     "where both exceed 10 %.")
+    beds = [g for g in dem if g["kind"] == "bed" and "splat_slabs" in g]
+    if beds:
+        L += ["Slab volume fractions over the deposit's columns, particle / bed, splat → LAMMPS (slabs of "
+              f"{res['metric_spacing']*1e6:.3g} µm, slab k spans z from k to k + 1 spacings; only slabs "
+              "where both materials are present):", ""]
+        for g in beds:
+            ks = sorted(set(map(int, g["splat_slabs"])) | set(map(int, g["lammps_slabs"])))
+            cell = []
+            for k in ks:
+                a = g["splat_slabs"].get(k) or g["splat_slabs"].get(str(k)) or (0.0, 0.0)
+                b = g["lammps_slabs"].get(k) or g["lammps_slabs"].get(str(k)) or (0.0, 0.0)
+                cell.append(f"{k}: {a[0]:.2f}/{a[1]:.2f} → {b[0]:.2f}/{b[1]:.2f}")
+            L.append(f"- bed, {g['velocity']} m/s: " + "; ".join(cell))
     L.append("")
     diag = res.get("dem_diag")
     if diag:
@@ -535,13 +560,13 @@ def _machdyn_notes(res):
         f = _rel(m.get("flattening_ratio", np.nan), r["flattening_ratio"])
         c = _rel(m.get("crater_depth_m", np.nan), r["crater_depth_m"])
         parts.append(f"{r['velocity']} m/s: flattening differs by {f*100:.1f} %, crater by {c*100:.1f} %")
-    return ("Why they can differ: " + "; ".join(parts) + ". MACHDYN's sphere is a staircase of "
+    return ("Why they can still differ: " + "; ".join(parts) + ". MACHDYN's sphere is a staircase of "
             "particles at the spacing above, its surfaces sit half a spacing outside the outermost centres "
-            "(the flattening ratio is normalised by the undeformed staircase; the crater is a difference of "
-            "centre heights, so the offset cancels), its contact is a penalty (`smd/hertz`) acting one "
+            "(the flattening ratio is normalised by the undeformed staircase; the crater is sampled at the "
+            "depth of its top layer of centres in both codes), its contact is a penalty (`smd/hertz`) acting one "
             "spacing apart, splat erodes failed elements while tlsph here has no failure, tlsph uses its own artificial "
-            "viscosity (Q1 0.56) and hourglass control, and the held block bottom and free sides reflect "
-            "waves where splat's boundaries absorb them. This run used "
+            "viscosity (Q1 0.56) and hourglass control, and its block has free sides and a held bottom "
+            "where splat's has rollers. This run used "
             f"{20e-6 / res['machdyn'][0]['spacing']:.0f} MACHDYN particles and "
             f"{'16' if res['mode'] == 'quick' else '40'} splat elements across the particle; "
             "`--quick` is coarse in both, `--full` refines both.")

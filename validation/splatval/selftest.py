@@ -91,6 +91,26 @@ def metric_tests():
     cl = M.Cloud.from_spheres(np.zeros((9, 3)), rr, np.zeros(9, int), 7850.0, v, h=0.05e-6)
     rows.append(_row("splash fraction: mass-weighted 0.5", M.splash_fraction(cl, 0.0, r0), 0.5, 1e-12))
     rows += sph_reader_test()
+    # interpolated 10 % rule: cell-aligned square blocks, particle z in [-1, 1] µm,
+    # substrate z in [-3, 0] µm, slabs of 0.5 µm: both fractions are 1 in the two
+    # slabs of the 1 µm overlap and 0 next to them, so the linear interpolation
+    # between slab centres adds 0.9 of a slab on each side: (1 + 2 · 0.9) · 0.5 µm.
+    sl = 0.5e-6
+    g = (np.arange(-8, 8) + 0.5) * sl / 2
+
+    def block(z0, z1, body):
+        zz = np.arange(z0 + sl / 4, z1, sl / 2)
+        X, Y, Z = np.meshgrid(g, g, zz, indexing="ij")
+        x = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
+        k = len(x)
+        return M.Cloud(x, np.full(k, (sl / 2) ** 3), np.full(k, body), np.arange(k),
+                       np.full(k, (sl / 2) ** 3), np.zeros((k, 3)))
+
+    two = _cat(block(-1e-6, 1e-6, 0), block(-3e-6, 0.0, 1))
+    rows.append(_row("interface layer, interpolated 10 % crossings: sharp 1 µm overlap",
+                     M.interface_layer_thickness_interp_m(two, 0.0, sl), 2.8 * sl, 1e-9))
+    rows.append(_row("interface layer, slab count: same blocks", M.interface_layer_thickness_m(two, 0.0, sl),
+                     1e-6, 1e-9))
     return rows
 
 

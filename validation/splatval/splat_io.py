@@ -156,3 +156,41 @@ def fe_diagnostics(path, d0, particle_body=0, substrate_body=1):
     tunnelling = bool(v_l < -100.0 and last["particle_bottom"] < -0.5 * d0
                       and abs(v_l - v_q) < 0.05 * abs(v_q))
     return {"frames": rows, "tunnelling": tunnelling, "vz_3q": v_q, "vz_end": v_l}
+
+
+def fe_crater_at_depth(path, depth, column_radius, frame=-1, substrate_body=1):
+    """Crater depth sampled like MACHDYN's particle centres: the sinking of the
+    substrate material that started `depth` below the surface (MACHDYN's top
+    layer of centres sits l0/2 below it), by metrics.crater_floor_depth on each
+    node layer (live elements only), interpolated linearly between the node
+    layers above and below `depth`."""
+    import h5py
+
+    from .metrics import crater_floor_depth
+
+    with h5py.File(path, "r") as h5:
+        kind = _attr(h5.attrs.get("cell_kind", "hex8"))
+        zi = 1 if str(kind).startswith("axisymmetric") else 2
+        mesh = h5["mesh"]
+        c0 = np.array(mesh["coords0"])
+        cells = np.array(mesh["cells"])
+        nb = np.array(mesh["node_body"])
+        g = h5["frames"][frame_names(h5)[frame]]
+        c = np.array(g["coords"])
+        eroded = np.array(g["eroded"]).astype(bool)
+    live = np.zeros(len(c0), bool)
+    live[np.unique(cells[~eroded].ravel())] = True
+    sub = (nb == substrate_body) & live
+    top = c0[nb == substrate_body, zi].max()
+
+    def lat(x):
+        return np.abs(x[:, 0]) if zi == 1 else np.hypot(x[:, 0], x[:, 1])
+
+    near = sub & (lat(c0) < 2 * column_radius) & (c0[:, zi] > top - depth - 5e-6)
+    layers = np.unique(np.round(top - c0[near, zi], 12))
+    d, cr = [], []
+    for z in layers:
+        lay = sub & (np.abs(top - c0[:, zi] - z) < 1e-12 + 1e-9 * abs(z))
+        d.append(z)
+        cr.append(crater_floor_depth(top - z, lat(c[lay]), c[lay, zi], column_radius))
+    return float(np.interp(depth, d, cr))
