@@ -350,6 +350,10 @@ pub fn finish(h: &Handle, result: Result<Ended, RunError>, out: &Path) -> Result
     extra.insert("coupled_momentum_change_rel".into(), dp);
     let t = st.h.timing;
     extra.insert("coupling_overhead_fraction".into(), t.overhead_fraction());
+    extra.insert("coupling_parent_s".into(), t.parent);
+    extra.insert("coupling_child_s".into(), t.child);
+    extra.insert("coupling_mapping_s".into(), t.mapping);
+    extra.insert("coupling_recording_s".into(), t.recording);
     if let Err(e) = write_handshake(&st, out, status) {
         return Err(RunError::Output(format!(
             "{}: {e}",
