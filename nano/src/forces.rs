@@ -27,6 +27,56 @@ fn sym_dot(t: &Sym6, g: &[f64; 3]) -> [f64; 3] {
     ]
 }
 
+/// `a[j]` for a neighbour index `j`, without the bounds check (the pair loops
+/// load ~10 arrays per neighbour, and the checks were a fifth of their work).
+///
+/// # Safety
+/// `j < a.len()`. Neighbour indices come from `NeighbourList::build_active`
+/// over `0..n` (the model's list is crate-private, so nothing else writes
+/// it), and each pass asserts that its arrays hold `n` entries.
+#[inline(always)]
+unsafe fn at<T: Copy>(a: &[T], j: usize) -> T {
+    debug_assert!(j < a.len());
+    *a.get_unchecked(j)
+}
+
+/// Neighbours per block of the pair loops.
+const BLOCK: usize = 32;
+
+/// One block of same-primary pairs of particle i, on the stack: gathered
+/// first, then the kernel of the whole block at once (vectorised, see
+/// `CubicSpline::eval_block`), then the sums in list order.
+struct PairBlock {
+    j: [u32; BLOCK],
+    d: [[f64; 3]; BLOCK],
+    r2: [f64; BLOCK],
+    inv_h: [f64; BLOCK],
+    w: [f64; BLOCK],
+    gf: [f64; BLOCK],
+}
+
+impl PairBlock {
+    fn new() -> Self {
+        PairBlock {
+            j: [0; BLOCK],
+            d: [[0.0; 3]; BLOCK],
+            r2: [1.0; BLOCK],
+            inv_h: [1.0; BLOCK],
+            w: [0.0; BLOCK],
+            gf: [0.0; BLOCK],
+        }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, m: &mut usize, j: usize, d: [f64; 3], r2: f64, inv_h: f64) {
+        self.j[*m] = j as u32;
+        self.d[*m] = d;
+        self.r2[*m] = r2;
+        self.inv_h[*m] = inv_h;
+        *m += 1;
+    }
+}
+
 /// Sound speed used for dt and viscosity.
 #[inline]
 pub(crate) fn sound_speed(mat: &Material, st: &PointState, rho: f64) -> f64 {
@@ -185,6 +235,8 @@ impl SphModel {
         let inv_dim = 1.0 / p.dim as f64;
         let c_old = &self.c;
         let active = &self.active;
+        let n = x.len();
+        assert!(v.len() == n && h.len() == n && mass.len() == n && primary.len() == n);
         let flags: Vec<Option<String>> = (
             &mut self.rho_new,
             &mut self.h_new,
@@ -193,7 +245,7 @@ impl SphModel {
         )
             .into_par_iter()
             .enumerate()
-            .map(|(i, (rho_n, h_n, st_n, bal))| {
+            .map_init(PairBlock::new, |pb, (i, (rho_n, h_n, st_n, bal))| {
                 if !active[i] {
                     // Eroded: frozen, in no list.
                     *rho_n = rho_old[i];
@@ -209,28 +261,41 @@ impl SphModel {
                 let pi = primary[i];
                 let mut l = [[0.0f64; 3]; 3];
                 let mut rho_sum = mass[i] * kern.w(0.0, hi);
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    if primary[j] != pi {
-                        continue;
+                for chunk in nl.of(i).chunks(BLOCK) {
+                    let mut m = 0;
+                    for &j in chunk {
+                        let j = j as usize;
+                        // SAFETY: j < n (see `at`).
+                        let (pj, xj, hj) = unsafe { (at(primary, j), at(x, j), at(h, j)) };
+                        if pj != pi {
+                            continue;
+                        }
+                        let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+                        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                        // No test of the support: beyond 2h the kernel is
+                        // exactly 0, and a mispredicted branch costs more
+                        // than the arithmetic. Equal h needs no division.
+                        let inv_h = if hj == hi {
+                            inv_hi
+                        } else {
+                            1.0 / (0.5 * (hi + hj))
+                        };
+                        pb.push(&mut m, j, d, r2, inv_h);
                     }
-                    let d = [xi[0] - x[j][0], xi[1] - x[j][1], xi[2] - x[j][2]];
-                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    let hij = 0.5 * (hi + h[j]);
-                    if r2 >= 4.0 * hij * hij {
-                        continue;
-                    }
-                    // Equal h (the usual case) needs no division.
-                    let inv_h = if h[j] == hi { inv_hi } else { 1.0 / hij };
-                    let (w, gf) = kern.w_and_grad_factor_inv(r2.sqrt(), inv_h);
-                    let mj = mass[j];
-                    rho_sum += mj * w;
-                    let g = [gf * d[0], gf * d[1], gf * d[2]];
-                    let dv = [v[j][0] - vi[0], v[j][1] - vi[1], v[j][2] - vi[2]];
-                    for a in 0..3 {
-                        let mdv = mj * dv[a];
-                        for b in 0..3 {
-                            l[a][b] += mdv * g[b];
+                    kern.eval_block(m, &pb.r2, &pb.inv_h, &mut pb.w, &mut pb.gf);
+                    for k in 0..m {
+                        let j = pb.j[k] as usize;
+                        // SAFETY: j < n (see `at`).
+                        let (vj, mj) = unsafe { (at(v, j), at(mass, j)) };
+                        let (w, gf, d) = (pb.w[k], pb.gf[k], pb.d[k]);
+                        rho_sum += mj * w;
+                        let g = [gf * d[0], gf * d[1], gf * d[2]];
+                        let dv = [vj[0] - vi[0], vj[1] - vi[1], vj[2] - vi[2]];
+                        for a in 0..3 {
+                            let mdv = mj * dv[a];
+                            for b in 0..3 {
+                                l[a][b] += mdv * g[b];
+                            }
                         }
                     }
                 }
@@ -336,6 +401,11 @@ impl SphModel {
         let xsph_eps = p.xsph_eps;
         let dim = p.dim;
         let active = &self.active;
+        let n = x.len();
+        assert!([v.len(), rho.len(), h.len(), mass.len(), primary.len()]
+            .iter()
+            .chain(&[c.len(), bal.len(), sr.len()])
+            .all(|&l| l == n));
         (
             &mut self.a_new,
             &mut self.a_art,
@@ -346,169 +416,205 @@ impl SphModel {
         )
             .into_par_iter()
             .enumerate()
-            .map(|(i, (ai, aart, acon, awall, heat, xs))| {
-                if !active[i] {
-                    *ai = [0.0; 3];
-                    *aart = [0.0; 3];
-                    *acon = [0.0; 3];
-                    *awall = [0.0; 3];
-                    *heat = 0.0;
-                    *xs = [0.0; 3];
-                    return (f64::INFINITY, i, 0);
-                }
-                let xi = x[i];
-                let vi = v[i];
-                let hi = h[i];
-                let inv_hi = 1.0 / hi;
-                let pi = primary[i];
-                let ri = rho[i];
-                let ci = c[i];
-                let mi = mass[i];
-                let sri = sr[i];
-                let rai = rart[i];
-                let art_i = art_on[i];
-                let mut acc = [0.0f64; 3];
-                let mut acc_art = [0.0f64; 3];
-                let mut acc_con = [0.0f64; 3];
-                let mut q_heat = 0.0;
-                let mut xsph = [0.0f64; 3];
-                let mut k_sum = 0.0;
-                let mut pairs = 0u64;
-                for &j in nl.of(i) {
-                    let j = j as usize;
-                    let d = [xi[0] - x[j][0], xi[1] - x[j][1], xi[2] - x[j][2]];
-                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    let vij = [vi[0] - v[j][0], vi[1] - v[j][1], vi[2] - v[j][2]];
-                    let mj = mass[j];
-                    if primary[j] == pi {
-                        let hij = 0.5 * (hi + h[j]);
-                        if r2 >= 4.0 * hij * hij {
-                            continue;
+            .map_init(
+                PairBlock::new,
+                |pb, (i, (ai, aart, acon, awall, heat, xs))| {
+                    if !active[i] {
+                        *ai = [0.0; 3];
+                        *aart = [0.0; 3];
+                        *acon = [0.0; 3];
+                        *awall = [0.0; 3];
+                        *heat = 0.0;
+                        *xs = [0.0; 3];
+                        return (f64::INFINITY, i, 0);
+                    }
+                    let xi = x[i];
+                    let vi = v[i];
+                    let hi = h[i];
+                    let inv_hi = 1.0 / hi;
+                    let pi = primary[i];
+                    let ri = rho[i];
+                    let ci = c[i];
+                    let mi = mass[i];
+                    let sri = sr[i];
+                    let rai = rart[i];
+                    let art_i = art_on[i];
+                    let inv_w_dp_i = 1.0 / kern.w(dx0[i], hi);
+                    let mut acc = [0.0f64; 3];
+                    let mut acc_art = [0.0f64; 3];
+                    let mut acc_con = [0.0f64; 3];
+                    let mut q_heat = 0.0;
+                    let mut xsph = [0.0f64; 3];
+                    let mut k_sum = 0.0;
+                    let mut pairs = 0u64;
+                    for chunk in nl.of(i).chunks(BLOCK) {
+                        let mut m = 0;
+                        for &j in chunk {
+                            let j = j as usize;
+                            // SAFETY: j < n (see `at`).
+                            let (xj, pj) = unsafe { (at(x, j), at(primary, j)) };
+                            let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+                            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                            if pj == pi {
+                                // Branch-free support: beyond 2h, W = ∇W = 0
+                                // exactly and every SPH term vanishes.
+                                // SAFETY: j < n (see `at`).
+                                let hj = unsafe { at(h, j) };
+                                let hij = 0.5 * (hi + hj);
+                                pairs += (r2 < 4.0 * hij * hij) as u64;
+                                let inv_h = if hj == hi { inv_hi } else { 1.0 / hij };
+                                pb.push(&mut m, j, d, r2, inv_h);
+                                continue;
+                            }
+                            let rs = radius[i] + radius[j];
+                            if r2 >= rs * rs {
+                                continue;
+                            }
+                            // SAFETY: j < n (see `at`).
+                            let (vj, mj) = unsafe { (at(v, j), at(mass, j)) };
+                            let vij = [vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]];
+                            pairs += 1;
+                            let r = r2.sqrt();
+                            let delta = rs - r;
+                            let inv_r = 1.0 / r;
+                            let n = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
+                            let r_eff = radius[i] * radius[j] / rs;
+                            let e_eff = 1.0 / (compl[i] + compl[j]);
+                            // In 1D/2D the masses are per unit area/length: give each
+                            // particle the thickness of the pair's mean spacing.
+                            let t = thickness(0.5 * (dx0[i] + dx0[j]), dim);
+                            let m_eff = mi * mj / (mi + mj) * t;
+                            let vn = vij[0] * n[0] + vij[1] * n[1] + vij[2] * n[2];
+                            let nf = law.normal(delta, r_eff, e_eff, m_eff, vn);
+                            let fm = nf.force / (mi * t);
+                            acc_con[0] += fm * n[0];
+                            acc_con[1] += fm * n[1];
+                            acc_con[2] += fm * n[2];
+                            k_sum += nf.stiffness / t;
                         }
-                        pairs += 1;
-                        let r = r2.sqrt();
-                        let inv_h = if h[j] == hi { inv_hi } else { 1.0 / hij };
-                        let (w, gf) = kern.w_and_grad_factor_inv(r, inv_h);
-                        let g = [gf * d[0], gf * d[1], gf * d[2]];
-                        let vr = vij[0] * d[0] + vij[1] * d[1] + vij[2] * d[2];
-                        let rho_bar = 0.5 * (ri + rho[j]);
-                        // Π = b̄ (−α c̄ μ + β μ²)/ρ̄, μ = h v·r/(r² + 0.01 h²) for
-                        // approaching pairs (0 otherwise), with one division.
-                        let mu_num = hij * vr.min(0.0);
-                        let den = r2 + 0.01 * hij * hij;
-                        let pi_ij = 0.5
-                            * (bal[i] + bal[j])
-                            * mu_num
-                            * (-alpha * 0.5 * (ci + c[j]) * den + beta * mu_num)
-                            / (den * den * rho_bar);
-                        let srj = &sr[j];
-                        let t = [
-                            sri[0] + srj[0] - pi_ij,
-                            sri[1] + srj[1] - pi_ij,
-                            sri[2] + srj[2] - pi_ij,
-                            sri[3] + srj[3],
-                            sri[4] + srj[4],
-                            sri[5] + srj[5],
-                        ];
-                        let f = sym_dot(&t, &g);
-                        acc[0] += mj * f[0];
-                        acc[1] += mj * f[1];
-                        acc[2] += mj * f[2];
-                        // Skip the (48-byte) load of R_j when both are zero.
-                        if use_art && (art_i || art_on[j]) {
-                            let raj = &rart[j];
-                            let rs = [
-                                rai[0] + raj[0],
-                                rai[1] + raj[1],
-                                rai[2] + raj[2],
-                                rai[3] + raj[3],
-                                rai[4] + raj[4],
-                                rai[5] + raj[5],
+                        kern.eval_block(m, &pb.r2, &pb.inv_h, &mut pb.w, &mut pb.gf);
+                        for k in 0..m {
+                            let j = pb.j[k] as usize;
+                            // SAFETY: j < n (see `at`).
+                            let (vj, mj, hj, rhoj, cj, balj, srj) = unsafe {
+                                (
+                                    at(v, j),
+                                    at(mass, j),
+                                    at(h, j),
+                                    at(rho, j),
+                                    at(c, j),
+                                    at(bal, j),
+                                    at(sr, j),
+                                )
+                            };
+                            let (d, r2, inv_h, w, gf) =
+                                (pb.d[k], pb.r2[k], pb.inv_h[k], pb.w[k], pb.gf[k]);
+                            let vij = [vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]];
+                            let hij = 0.5 * (hi + hj);
+                            let g = [gf * d[0], gf * d[1], gf * d[2]];
+                            let vr = vij[0] * d[0] + vij[1] * d[1] + vij[2] * d[2];
+                            let rho_bar = 0.5 * (ri + rhoj);
+                            // Π = b̄ (−α c̄ μ + β μ²)/ρ̄, μ = h v·r/(r² + 0.01 h²) for
+                            // approaching pairs (0 otherwise), with one division.
+                            let mu_num = hij * vr.min(0.0);
+                            let den = r2 + 0.01 * hij * hij;
+                            let pi_ij = 0.5
+                                * (bal[i] + balj)
+                                * mu_num
+                                * (-alpha * 0.5 * (ci + cj) * den + beta * mu_num)
+                                / (den * den * rho_bar);
+                            let t = [
+                                sri[0] + srj[0] - pi_ij,
+                                sri[1] + srj[1] - pi_ij,
+                                sri[2] + srj[2] - pi_ij,
+                                sri[3] + srj[3],
+                                sri[4] + srj[4],
+                                sri[5] + srj[5],
                             ];
-                            if rs.iter().any(|&e| e != 0.0) {
-                                let dp = 0.5 * (dx0[i] + dx0[j]);
-                                let fr = CubicSpline::shape(r / hij) / CubicSpline::shape(dp / hij);
-                                let fnn = if n_art == 4.0 {
-                                    let f2 = fr * fr;
-                                    f2 * f2
-                                } else {
-                                    fr.powf(n_art)
-                                };
-                                let fa = sym_dot(&rs, &g);
-                                acc_art[0] += mj * fnn * fa[0];
-                                acc_art[1] += mj * fnn * fa[1];
-                                acc_art[2] += mj * fnn * fa[2];
+                            let f = sym_dot(&t, &g);
+                            acc[0] += mj * f[0];
+                            acc[1] += mj * f[1];
+                            acc[2] += mj * f[2];
+                            // Skip the (48-byte) load of R_j when both are zero.
+                            if use_art && (art_i || art_on[j]) {
+                                let raj = &rart[j];
+                                let rs = [
+                                    rai[0] + raj[0],
+                                    rai[1] + raj[1],
+                                    rai[2] + raj[2],
+                                    rai[3] + raj[3],
+                                    rai[4] + raj[4],
+                                    rai[5] + raj[5],
+                                ];
+                                if rs.iter().any(|&e| e != 0.0) {
+                                    // f = W(r)/W(Δp): with i's spacing and h (the
+                                    // usual case) 1/W(Δp) is i's own constant.
+                                    let fr = if dx0[j] == dx0[i] && hj == hi {
+                                        w * inv_w_dp_i
+                                    } else {
+                                        let dp = 0.5 * (dx0[i] + dx0[j]);
+                                        CubicSpline::shape(r2.sqrt() * inv_h)
+                                            / CubicSpline::shape(dp * inv_h)
+                                    };
+                                    let fnn = if n_art == 4.0 {
+                                        let f2 = fr * fr;
+                                        f2 * f2
+                                    } else {
+                                        fr.powf(n_art)
+                                    };
+                                    let fa = sym_dot(&rs, &g);
+                                    acc_art[0] += mj * fnn * fa[0];
+                                    acc_art[1] += mj * fnn * fa[1];
+                                    acc_art[2] += mj * fnn * fa[2];
+                                }
+                            }
+                            q_heat +=
+                                0.5 * mj * pi_ij * (vij[0] * g[0] + vij[1] * g[1] + vij[2] * g[2]);
+                            if xsph_eps != 0.0 {
+                                let s = mj / rho_bar * w;
+                                xsph[0] -= s * vij[0];
+                                xsph[1] -= s * vij[1];
+                                xsph[2] -= s * vij[2];
                             }
                         }
-                        q_heat +=
-                            0.5 * mj * pi_ij * (vij[0] * g[0] + vij[1] * g[1] + vij[2] * g[2]);
-                        if xsph_eps != 0.0 {
-                            let s = mj / rho_bar * w;
-                            xsph[0] -= s * vij[0];
-                            xsph[1] -= s * vij[1];
-                            xsph[2] -= s * vij[2];
-                        }
-                    } else {
-                        let rs = radius[i] + radius[j];
-                        if r2 >= rs * rs {
-                            continue;
-                        }
-                        pairs += 1;
-                        let r = r2.sqrt();
-                        let delta = rs - r;
-                        let inv_r = 1.0 / r;
-                        let n = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
-                        let r_eff = radius[i] * radius[j] / rs;
-                        let e_eff = 1.0 / (compl[i] + compl[j]);
-                        // In 1D/2D the masses are per unit area/length: give each
-                        // particle the thickness of the pair's mean spacing.
-                        let t = thickness(0.5 * (dx0[i] + dx0[j]), dim);
-                        let m_eff = mi * mj / (mi + mj) * t;
-                        let vn = vij[0] * n[0] + vij[1] * n[1] + vij[2] * n[2];
-                        let nf = law.normal(delta, r_eff, e_eff, m_eff, vn);
-                        let fm = nf.force / (mi * t);
-                        acc_con[0] += fm * n[0];
-                        acc_con[1] += fm * n[1];
-                        acc_con[2] += fm * n[2];
-                        k_sum += nf.stiffness / t;
                     }
-                }
-                let mut acc_wall = [0.0f64; 3];
-                if !surfaces.is_empty() {
-                    let t = thickness(dx0[i], dim);
-                    let probe = Probe {
-                        x: xi,
-                        v: vi,
-                        radius: radius[i],
-                        mass: mi * t,
-                        compliance: compl[i],
-                    };
-                    for s in surfaces {
-                        if let Some((f, k)) = s.contact(&law, &probe) {
-                            acc_wall[0] += f[0] / (mi * t);
-                            acc_wall[1] += f[1] / (mi * t);
-                            acc_wall[2] += f[2] / (mi * t);
-                            k_sum += k / t;
+                    let mut acc_wall = [0.0f64; 3];
+                    if !surfaces.is_empty() {
+                        let t = thickness(dx0[i], dim);
+                        let probe = Probe {
+                            x: xi,
+                            v: vi,
+                            radius: radius[i],
+                            mass: mi * t,
+                            compliance: compl[i],
+                        };
+                        for s in surfaces {
+                            if let Some((f, k)) = s.contact(&law, &probe) {
+                                acc_wall[0] += f[0] / (mi * t);
+                                acc_wall[1] += f[1] / (mi * t);
+                                acc_wall[2] += f[2] / (mi * t);
+                                k_sum += k / t;
+                            }
                         }
                     }
-                }
-                *ai = [
-                    acc[0] + acc_art[0] + acc_con[0] + acc_wall[0],
-                    acc[1] + acc_art[1] + acc_con[1] + acc_wall[1],
-                    acc[2] + acc_art[2] + acc_con[2] + acc_wall[2],
-                ];
-                *aart = acc_art;
-                *acon = acc_con;
-                *awall = acc_wall;
-                *heat = q_heat;
-                *xs = [xsph_eps * xsph[0], xsph_eps * xsph[1], xsph_eps * xsph[2]];
-                let speed = (vi[0] * vi[0] + vi[1] * vi[1] + vi[2] * vi[2]).sqrt();
-                let mut dt_i = p.cfl * hi / (ci + speed);
-                if k_sum > 0.0 {
-                    dt_i = dt_i.min(p.cfl / (k_sum / mi).sqrt());
-                }
-                (dt_i, i, pairs)
-            })
+                    *ai = [
+                        acc[0] + acc_art[0] + acc_con[0] + acc_wall[0],
+                        acc[1] + acc_art[1] + acc_con[1] + acc_wall[1],
+                        acc[2] + acc_art[2] + acc_con[2] + acc_wall[2],
+                    ];
+                    *aart = acc_art;
+                    *acon = acc_con;
+                    *awall = acc_wall;
+                    *heat = q_heat;
+                    *xs = [xsph_eps * xsph[0], xsph_eps * xsph[1], xsph_eps * xsph[2]];
+                    let speed = (vi[0] * vi[0] + vi[1] * vi[1] + vi[2] * vi[2]).sqrt();
+                    let mut dt_i = p.cfl * hi / (ci + speed);
+                    if k_sum > 0.0 {
+                        dt_i = dt_i.min(p.cfl / (k_sum / mi).sqrt());
+                    }
+                    (dt_i, i, pairs)
+                },
+            )
             // Exact min with ties to the lower index: independent of scheduling.
             .reduce(
                 || (f64::INFINITY, usize::MAX, 0),

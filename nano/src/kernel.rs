@@ -113,4 +113,95 @@ impl CubicSpline {
         let inv_r = if r > 0.0 { 1.0 / r } else { 0.0 };
         (n * f, n * df * inv_h * inv_r)
     }
+
+    /// W and (dW/dr)/r of the first `m` pairs of a block given r² and 1/h.
+    /// Elementwise and
+    /// branch-free, so it vectorises; the AVX2 build of the same code is used
+    /// where the CPU has it. Each lane computes exactly what
+    /// [`w_and_grad_factor_inv`](Self::w_and_grad_factor_inv) does (IEEE
+    /// +, ×, ÷, √ and max are exact in every vector width), so the results
+    /// do not depend on the path taken.
+    pub fn eval_block<const B: usize>(
+        &self,
+        m: usize,
+        r2: &[f64; B],
+        inv_h: &[f64; B],
+        w: &mut [f64; B],
+        gf: &mut [f64; B],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { block_avx2(m, self.dim, self.sigma, r2, inv_h, w, gf) };
+            return;
+        }
+        block_any(m, self.dim, self.sigma, r2, inv_h, w, gf)
+    }
+}
+
+#[inline(always)]
+fn block_dim<const D: usize, const B: usize>(
+    m: usize,
+    sigma: f64,
+    r2: &[f64; B],
+    inv_h: &[f64; B],
+    w: &mut [f64; B],
+    gf: &mut [f64; B],
+) {
+    for k in 0..m.min(B) {
+        let ih = inv_h[k];
+        let n = match D {
+            1 => sigma * ih,
+            2 => sigma * ih * ih,
+            _ => sigma * ih * ih * ih,
+        };
+        let r = r2[k].sqrt();
+        let q = r * ih;
+        let t = (2.0 - q).max(0.0);
+        let inner = q <= 1.0;
+        let f = if inner {
+            1.0 - 1.5 * q * q + 0.75 * q * q * q
+        } else {
+            0.25 * t * t * t
+        };
+        let df = if inner {
+            -3.0 * q + 2.25 * q * q
+        } else {
+            -0.75 * t * t
+        };
+        let inv_r = if r > 0.0 { 1.0 / r } else { 0.0 };
+        w[k] = n * f;
+        gf[k] = n * df * ih * inv_r;
+    }
+}
+
+#[inline(always)]
+fn block_any<const B: usize>(
+    m: usize,
+    dim: usize,
+    sigma: f64,
+    r2: &[f64; B],
+    inv_h: &[f64; B],
+    w: &mut [f64; B],
+    gf: &mut [f64; B],
+) {
+    match dim {
+        1 => block_dim::<1, B>(m, sigma, r2, inv_h, w, gf),
+        2 => block_dim::<2, B>(m, sigma, r2, inv_h, w, gf),
+        _ => block_dim::<3, B>(m, sigma, r2, inv_h, w, gf),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn block_avx2<const B: usize>(
+    m: usize,
+    dim: usize,
+    sigma: f64,
+    r2: &[f64; B],
+    inv_h: &[f64; B],
+    w: &mut [f64; B],
+    gf: &mut [f64; B],
+) {
+    block_any(m, dim, sigma, r2, inv_h, w, gf)
 }
