@@ -66,6 +66,35 @@ impl CubicSpline {
         }
     }
 
+    /// Σ_j V_j W_ij and |Σ_j V_j ∇W_ij|·Δx at a particle of an infinite simple
+    /// cubic lattice (square in 2D, uniform in 1D) of spacing Δx = 1 with
+    /// h = `h_over_dx`. The first is the partition of unity (1 for an exact
+    /// quadrature of ∫W = 1), the second vanishes by symmetry up to round-off.
+    pub fn lattice_sums(&self, h_over_dx: f64) -> (f64, f64) {
+        let h = h_over_dx;
+        let n = (2.0 * h).ceil() as i64 + 1;
+        let range = |d: usize| if d < self.dim { -n..=n } else { 0..=0 };
+        let (mut sum_w, mut grad) = (0.0, [0.0f64; 3]);
+        for a in range(0) {
+            for b in range(1) {
+                for c in range(2) {
+                    let x = [a as f64, b as f64, c as f64];
+                    let r = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+                    sum_w += self.w(r, h);
+                    if r > 0.0 {
+                        let (_, gf) = self.w_and_grad_factor(r, h);
+                        // ∇_i W_ij with x_i − x_j = −x.
+                        for d in 0..3 {
+                            grad[d] -= gf * x[d];
+                        }
+                    }
+                }
+            }
+        }
+        let g = (grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2]).sqrt();
+        (sum_w, g)
+    }
+
     /// W(r, h).
     #[inline]
     pub fn w(&self, r: f64, h: f64) -> f64 {

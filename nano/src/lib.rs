@@ -29,4 +29,4 @@ pub use contact::{ContactLaw, ContactSurface, Probe, Wall};
 pub use kernel::CubicSpline;
 pub use metrics::{Metrics, MetricsSpec};
 pub use model::{DensityMode, Energy, Params, ParticleFields, SphModel, StepError};
-pub use scene::{BuildError, Fill, NewParticle, SceneBuilder};
+pub use scene::{default_h_factor, BuildError, Fill, NewParticle, SceneBuilder};

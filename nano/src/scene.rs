@@ -58,8 +58,27 @@ pub struct SceneBuilder {
     /// neighbours are close in memory (default true). `ParticleFields::id`
     /// keeps the insertion index.
     pub spatial_sort: bool,
-    /// h = h_factor · spacing for lattice bodies (default 1.2: Σ V W = 1 within 1e-3 in 3D, ~55 neighbours).
+    /// h = h_factor · spacing for lattice bodies; default
+    /// [`default_h_factor`]`(dim)`.
     pub h_factor: f64,
+}
+
+/// Default h/Δx per dimension, chosen inside the bands where the cubic
+/// spline's lattice sum Σ V_j W_ij is 1 within 1e-3 on the simple cubic
+/// (square, uniform) lattice the builder fills: 1D [1.00, 1.15] ∪ [1.72, 2],
+/// 2D {1.00} ∪ [1.15, 1.35] ∪ [1.78, 2], 3D [1.00, 1.01] ∪ [1.20, 1.23] ∪
+/// [1.41, 1.46] ∪ [1.77, 2] (`tests/kernel.rs` prints the sweep):
+/// - 1D: 1.0 (the sum and the first moment are exact, so waves run at the
+///   right speed; 1.2 would give 1.8e-3);
+/// - 2D: 1.2 (sum − 1 = −2.4e-4);
+/// - 3D: 1.2 (sum − 1 = +8.1e-4, ~54 neighbours; the next band at 1.41–1.46
+///   costs ~1.7× the pairs).
+pub fn default_h_factor(dim: usize) -> f64 {
+    if dim == 1 {
+        1.0
+    } else {
+        1.2
+    }
 }
 
 impl SceneBuilder {
@@ -72,7 +91,7 @@ impl SceneBuilder {
             next_primary: 0,
             relax_initial_overlaps: true,
             spatial_sort: true,
-            h_factor: 1.2,
+            h_factor: default_h_factor(params.dim),
         }
     }
 

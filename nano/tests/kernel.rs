@@ -2,69 +2,79 @@
 
 use nano::CubicSpline;
 
-fn lattice_sums(dim: usize, hdx: f64) -> (f64, f64) {
-    let k = CubicSpline::new(dim);
-    let dx = 1.0e-3;
-    let h = hdx * dx;
-    let n = 4i64; // 2h < 4 dx
-    let vol = dx.powi(dim as i32);
-    // Interior particle at the origin, offset a little so the test is not only at a symmetric point
-    // (the lattice itself stays regular; sums are over lattice neighbours of a lattice particle).
-    let mut sum_w = 0.0;
-    let mut grad = [0.0f64; 3];
-    let range = |d: usize| if d < dim { -n..=n } else { 0..=0 };
-    for a in range(0) {
-        for b in range(1) {
-            for c in range(2) {
-                let x = [a as f64 * dx, b as f64 * dx, c as f64 * dx];
-                let r = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
-                sum_w += vol * k.w(r, h);
-                if r > 0.0 {
-                    let (_, gf) = k.w_and_grad_factor(r, h);
-                    // ∇_i W_ij with x_i − x_j = −x.
-                    for d in 0..3 {
-                        grad[d] += vol * gf * (-x[d]);
-                    }
-                }
+/// Bands of h/Δx (step 0.01 over [1, 2]) where |Σ V W − 1| ≤ 1e-3.
+fn bands(ok: &[(f64, bool)]) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let mut open: Option<(f64, f64)> = None;
+    for &(h, good) in ok {
+        open = match (open, good) {
+            (None, true) => Some((h, h)),
+            (Some((a, _)), true) => Some((a, h)),
+            (Some(b), false) => {
+                out.push(b);
+                None
             }
-        }
+            (None, false) => None,
+        };
     }
-    let g = (grad[0] * grad[0] + grad[1] * grad[1] + grad[2] * grad[2]).sqrt();
-    (sum_w, g * dx) // gradient made dimensionless with dx
+    out.extend(open);
+    out
 }
 
-/// The lattice sum of the cubic spline is not exactly 1: its error oscillates
-/// with h/Δx. Within h = 1.2–1.3 Δx it is ≤ 1e-3 in 2D everywhere and in 3D for
-/// h ≤ 1.22 Δx (the solver default is 1.2); in 1D it is 1.8–3.5e-3 there and
-/// ≤ 1e-3 only for h ≤ 1.1 Δx (exact at h = Δx). The cases below are those that
-/// meet 1e-3; the others are printed for the record with their own bound.
+/// Σ V_j W_ij = 1 within 1e-3 and Σ V_j ∇W_ij = 0 within 1e-6 at interior
+/// particles of the simple cubic (square, uniform) lattice the scene builder
+/// fills. The partition-of-unity error of the cubic spline oscillates with
+/// h/Δx; the sweep prints it over h/Δx ∈ [1, 2] in each dimension with the
+/// bands that meet 1e-3, and checks that the solver's default h lies in one.
 #[test]
 fn kernel_partition_of_unity_and_zero_gradient() {
-    let strict: &[(usize, f64)] = &[
-        (1, 1.0),
-        (1, 1.1),
-        (2, 1.2),
-        (2, 1.25),
-        (2, 1.3),
-        (3, 1.2),
-        (3, 1.22),
-    ];
-    for &(dim, hdx) in strict {
-        let (s, g) = lattice_sums(dim, hdx);
+    let mut found = Vec::new();
+    for dim in 1..=3 {
+        let k = CubicSpline::new(dim);
+        let mut ok = Vec::new();
+        let mut row = String::new();
+        let mut g_max = 0.0f64;
+        for step in 0..=100 {
+            let hdx = 1.0 + step as f64 * 0.01;
+            let (s, g) = k.lattice_sums(hdx);
+            g_max = g_max.max(g);
+            ok.push((hdx, (s - 1.0).abs() <= 1e-3));
+            if step % 5 == 0 {
+                row.push_str(&format!(" {hdx:.2}:{:+.1e}", s - 1.0));
+            }
+        }
+        let b = bands(&ok);
+        println!("dim {dim}: sum V W - 1 at h/dx ={row}");
         println!(
-            "dim {dim} h/dx {hdx}: sum V W = {s:.6} (tol |1 - s| <= 1e-3), |sum V grad W|*dx = {g:.2e} (tol 1e-6)"
+            "dim {dim}: |1 - sum V W| <= 1e-3 for h/dx in {:?}; max |sum V grad W|*dx over the sweep {g_max:.1e} (tol 1e-6)",
+            b
         );
-        assert!((s - 1.0).abs() <= 1e-3, "dim {dim} h/dx {hdx}: {s}");
-        assert!(g <= 1e-6);
-    }
-    for &(dim, hdx) in &[(1, 1.2), (1, 1.3), (3, 1.25), (3, 1.3)] {
-        let (s, g) = lattice_sums(dim, hdx);
+        assert!(g_max <= 1e-6);
+        let h0 = nano::default_h_factor(dim);
+        let builder_h = nano::SceneBuilder::new(nano::Params {
+            dim,
+            ..Default::default()
+        })
+        .h_factor;
+        let (s0, g0) = k.lattice_sums(h0);
         println!(
-            "dim {dim} h/dx {hdx}: sum V W = {s:.6} (record; tol |1 - s| <= 4e-3), |sum V grad W|*dx = {g:.2e} (tol 1e-6)"
+            "dim {dim}: solver default h = {builder_h} dx: sum V W = {s0:.6} (tol |1 - s| <= 1e-3), |sum V grad W|*dx = {g0:.1e} (tol 1e-6)"
         );
-        assert!((s - 1.0).abs() <= 4e-3);
-        assert!(g <= 1e-6);
+        assert_eq!(builder_h, h0);
+        assert!((s0 - 1.0).abs() <= 1e-3 && g0 <= 1e-6);
+        found.push(b);
     }
+    // The bands the scene-builder doc quotes (the 3D 1.25-1.3 of an earlier
+    // default is outside: -1.5e-3 and -2.7e-3).
+    let inside = |d: usize, a: f64, b: f64| {
+        found[d - 1]
+            .iter()
+            .any(|&(lo, hi)| lo <= a + 1e-9 && b <= hi + 1e-9)
+    };
+    assert!(inside(1, 1.0, 1.15) && inside(1, 1.72, 2.0));
+    assert!(inside(2, 1.15, 1.35) && inside(2, 1.78, 2.0));
+    assert!(inside(3, 1.2, 1.23) && inside(3, 1.41, 1.46) && inside(3, 1.77, 2.0));
+    assert!(!inside(3, 1.25, 1.25) && !inside(3, 1.3, 1.3));
 }
 
 #[test]
