@@ -28,23 +28,67 @@ pub enum Eos {
     MieGruneisen(MieGruneisen),
 }
 
+/// The EOS at one density: `p = f + g E` and the slopes `df/dρ`, `dg/dρ`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EosAt {
+    pub f: f64,
+    pub g: f64,
+    pub df: f64,
+    pub dg: f64,
+}
+
 impl MieGruneisen {
     /// `(f, g)` with `p = f + g E`.
+    #[inline]
     pub fn coefficients(&self, rho: f64) -> (f64, f64) {
-        let mu = rho / self.rho0 - 1.0;
+        let a = self.at(rho);
+        (a.f, a.g)
+    }
+
+    /// `f`, `g` and their analytic density derivatives in one pass (the
+    /// solvers need both every step: the pressure and the sound speed).
+    #[inline]
+    pub fn at(&self, rho: f64) -> EosAt {
+        let inv_rho0 = 1.0 / self.rho0;
+        let mu = rho * inv_rho0 - 1.0;
         let k0 = self.rho0 * self.c0 * self.c0;
         let g = self.gamma0 + self.a * mu;
+        let dg = self.a * inv_rho0;
         if mu > 0.0 {
-            let num = k0 * mu * (1.0 + (1.0 - 0.5 * self.gamma0) * mu - 0.5 * self.a * mu * mu);
+            let alpha = 1.0 - 0.5 * self.gamma0;
+            let beta = 0.5 * self.a;
+            let num = k0 * mu * (1.0 + alpha * mu - beta * mu * mu);
+            let dnum = k0 * (1.0 + mu * (2.0 * alpha - 3.0 * beta * mu));
             // LS-DYNA writes the S3 term over (μ+1)²; the seed prints (μ+1).
             // Every set here has S2 = S3 = 0, so the two readings agree.
-            let den = 1.0
-                - (self.s1 - 1.0) * mu
-                - self.s2 * mu * mu / (mu + 1.0)
-                - self.s3 * mu * mu * mu / ((mu + 1.0) * (mu + 1.0));
-            (num / (den * den), g)
+            let (den, dden) = if self.s2 == 0.0 && self.s3 == 0.0 {
+                (1.0 - (self.s1 - 1.0) * mu, -(self.s1 - 1.0))
+            } else {
+                let m1 = 1.0 / (mu + 1.0);
+                (
+                    1.0 - (self.s1 - 1.0) * mu
+                        - self.s2 * mu * mu * m1
+                        - self.s3 * mu * mu * mu * m1 * m1,
+                    -(self.s1 - 1.0)
+                        - self.s2 * mu * (mu + 2.0) * m1 * m1
+                        - self.s3 * mu * mu * (mu + 3.0) * m1 * m1 * m1,
+                )
+            };
+            let inv_den = 1.0 / den;
+            let inv_den2 = inv_den * inv_den;
+            EosAt {
+                f: num * inv_den2,
+                g,
+                df: (dnum - 2.0 * num * dden * inv_den) * inv_den2 * inv_rho0,
+                dg,
+            }
         } else {
-            (k0 * mu, g)
+            EosAt {
+                f: k0 * mu,
+                g,
+                df: k0 * inv_rho0,
+                dg,
+            }
         }
     }
 
@@ -65,10 +109,23 @@ impl Eos {
     }
 
     /// `(f, g)` with `p = f + g E`.
+    #[inline]
     pub fn coefficients(&self, rho: f64) -> (f64, f64) {
+        let a = self.at(rho);
+        (a.f, a.g)
+    }
+
+    /// `f`, `g` and their density derivatives.
+    #[inline]
+    pub fn at(&self, rho: f64) -> EosAt {
         match self {
-            Eos::Linear { rho0, bulk } => (bulk * (rho / rho0 - 1.0), 0.0),
-            Eos::MieGruneisen(mg) => mg.coefficients(rho),
+            Eos::Linear { rho0, bulk } => EosAt {
+                f: bulk * (rho / rho0 - 1.0),
+                g: 0.0,
+                df: bulk / rho0,
+                dg: 0.0,
+            },
+            Eos::MieGruneisen(mg) => mg.at(rho),
         }
     }
 
@@ -79,17 +136,27 @@ impl Eos {
     }
 
     /// Isentropic bulk modulus ρ dp/dρ at (ρ, E); used for wave speeds and dt.
+    #[inline]
     pub fn tangent_bulk(&self, rho: f64, e: f64) -> f64 {
+        self.tangent_bulk_at(rho, e, &self.at(rho))
+    }
+
+    /// [`Eos::tangent_bulk`] from an evaluation `at` = `self.at(rho)`.
+    #[inline]
+    pub fn tangent_bulk_at(&self, rho: f64, e: f64, at: &EosAt) -> f64 {
+        self.tangent_bulk_inv(rho, 1.0 / rho, e, at)
+    }
+
+    /// [`Eos::tangent_bulk_at`] given also `inv_rho` = 1/ρ (no division on
+    /// the path from E).
+    #[inline]
+    pub fn tangent_bulk_inv(&self, rho: f64, inv_rho: f64, e: f64, at: &EosAt) -> f64 {
         match self {
             Eos::Linear { rho0, bulk } => bulk * rho / rho0,
             Eos::MieGruneisen(mg) => {
-                let h = 1e-6 * rho;
-                let (f1, g1) = mg.coefficients(rho + h);
-                let (f0, g0) = mg.coefficients(rho - h);
-                let p = self.pressure(rho, e);
                 // Along an isentrope dE = p ρ0/ρ² dρ (E per initial volume).
-                let dpdrho = (f1 - f0 + (g1 - g0) * e) / (2.0 * h)
-                    + mg.coefficients(rho).1 * p * mg.rho0 / (rho * rho);
+                let p = at.f + at.g * e;
+                let dpdrho = at.df + at.dg * e + at.g * p * mg.rho0 * inv_rho * inv_rho;
                 (rho * dpdrho).max(0.1 * mg.rho0 * mg.c0 * mg.c0)
             }
         }
@@ -144,6 +211,32 @@ mod tests {
         let (_, _, p) = cu().hugoniot(250.0);
         println!("Cu on Cu 500 m/s: P = {:.4} GPa (reference 9.63)", p / 1e9);
         assert!((p / 1e9 - 9.63).abs() < 0.01);
+    }
+
+    /// The analytic slopes against central differences, in compression and
+    /// expansion, with and without S2/S3 terms.
+    #[test]
+    fn analytic_slopes_match_finite_differences() {
+        let mut with_s23 = fe_seed();
+        with_s23.s2 = 0.3;
+        with_s23.s3 = -0.2;
+        let mut worst = 0.0_f64;
+        for mg in [fe_seed(), cu(), with_s23] {
+            for k in -20..=40 {
+                let rho = mg.rho0 * (1.0 + 0.01 * k as f64 + 0.0013);
+                let h = 1e-6 * rho;
+                let a = mg.at(rho);
+                let (f1, g1) = mg.coefficients(rho + h);
+                let (f0, g0) = mg.coefficients(rho - h);
+                let df = (f1 - f0) / (2.0 * h);
+                let dg = (g1 - g0) / (2.0 * h);
+                let scale = mg.rho0 * mg.c0 * mg.c0 / mg.rho0;
+                worst = worst.max((a.df - df).abs() / scale);
+                worst = worst.max((a.dg - dg).abs() / (mg.a / mg.rho0));
+            }
+        }
+        println!("MG analytic df/drho, dg/drho vs central differences: worst rel err {worst:.2e} (tol 1e-6)");
+        assert!(worst < 1e-6);
     }
 
     #[test]

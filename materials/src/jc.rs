@@ -78,8 +78,44 @@ pub fn radial_return(
     temp: f64,
     dt: f64,
 ) -> ReturnMap {
-    let q_trial = crate::tensor::von_mises(s_trial);
-    let thermal = jc.thermal_factor(temp);
+    let hard0 = jc.static_hardening(eps_p);
+    radial_return_with(
+        jc,
+        shear_modulus,
+        s_trial,
+        eps_p,
+        hard0,
+        jc.thermal_factor(temp),
+        dt,
+    )
+}
+
+impl JohnsonCook {
+    /// Hardening term A + B εpⁿ at the start of a step (A at εp = 0).
+    #[inline]
+    pub fn static_hardening(&self, eps_p: f64) -> f64 {
+        if eps_p > 0.0 {
+            self.a + self.b * eps_p.powf(self.n)
+        } else {
+            self.a
+        }
+    }
+}
+
+/// [`radial_return`] with the start-of-step hardening `hard0` =
+/// [`JohnsonCook::static_hardening`]`(eps_p)` and `thermal` =
+/// [`JohnsonCook::thermal_factor`]`(temp)` given (callers may cache them: both
+/// change only when εp or T do).
+#[inline]
+pub fn radial_return_with(
+    jc: &JohnsonCook,
+    shear_modulus: f64,
+    s_trial: &crate::Sym6,
+    eps_p: f64,
+    hard0: f64,
+    thermal: f64,
+    dt: f64,
+) -> ReturnMap {
     if thermal <= 0.0 {
         // Melted: no deviatoric strength at all.
         return ReturnMap {
@@ -88,13 +124,19 @@ pub fn radial_return(
             yield_stress: 0.0,
         };
     }
-    let hard0 = if eps_p > 0.0 {
-        jc.a + jc.b * eps_p.powf(jc.n)
-    } else {
-        jc.a
-    };
     let sy0 = hard0 * thermal;
+    // Elastic test on squares: no square root on the common elastic path.
+    let q2 = 1.5 * crate::tensor::ddot(s_trial, s_trial);
+    if q2 <= sy0 * sy0 {
+        return ReturnMap {
+            s: *s_trial,
+            d_eps_p: 0.0,
+            yield_stress: sy0,
+        };
+    }
+    let q_trial = q2.sqrt();
     if q_trial <= sy0 {
+        // Within rounding of the surface.
         return ReturnMap {
             s: *s_trial,
             d_eps_p: 0.0,
@@ -228,6 +270,10 @@ mod tests {
             ..jc
         };
         assert_eq!(off.flow_stress(0.0, 0.0, 1000.0), 792e6);
-        assert_eq!(off.flow_stress(0.0, 0.0, 2000.0), 792e6, "no melt cutoff when off");
+        assert_eq!(
+            off.flow_stress(0.0, 0.0, 2000.0),
+            792e6,
+            "no melt cutoff when off"
+        );
     }
 }

@@ -3,7 +3,7 @@
 //! in one place.
 
 use crate::damage::triaxiality;
-use crate::jc::radial_return;
+use crate::jc::radial_return_with;
 use crate::library::{Material, Strength};
 use crate::tensor::{add, ddot, deviator, jaumann_rotate, scale, von_mises, Sym6};
 use crate::thermal::plastic_heating;
@@ -77,6 +77,31 @@ pub struct PointOutcome {
     pub melted: bool,
 }
 
+/// Start-of-step strength terms of a point, kept between steps by a solver
+/// so that the elastic path needs no `powf`. Each value is keyed by the
+/// exact input it came from and recomputed when that changes, so results are
+/// bitwise those of [`update_point`]; the cache is derived state (start a
+/// restored run with [`PointCache::default`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointCache {
+    temp: f64,
+    thermal: f64,
+    eps_p: f64,
+    hardening: f64,
+}
+
+impl Default for PointCache {
+    fn default() -> Self {
+        // NaN keys never match: the first use computes.
+        PointCache {
+            temp: f64::NAN,
+            thermal: 0.0,
+            eps_p: f64::NAN,
+            hardening: 0.0,
+        }
+    }
+}
+
 /// Advance a point by one step.
 ///
 /// Deviatoric stress: Jaumann co-rotation, elastic trial, JC radial return.
@@ -84,6 +109,29 @@ pub struct PointOutcome {
 /// exactly because the EOS is linear in E; then the spall cutoff.
 /// Heating: Taylor–Quinney from the plastic increment.
 pub fn update_point(mat: &Material, st: &mut PointState, inp: &PointInput) -> PointOutcome {
+    update::<false>(mat, st, inp, &mut PointCache::default()).0
+}
+
+/// [`update_point`] with a solver-held [`PointCache`], also returning the
+/// sound speed at the new state: `mat.wave_speed(rho_new, e_int)` (to
+/// rounding) from the EOS evaluation the pressure update already made.
+#[inline]
+pub fn update_point_cached(
+    mat: &Material,
+    st: &mut PointState,
+    inp: &PointInput,
+    cache: &mut PointCache,
+) -> (PointOutcome, f64) {
+    update::<true>(mat, st, inp, cache)
+}
+
+#[inline(always)]
+fn update<const SOUND_SPEED: bool>(
+    mat: &Material,
+    st: &mut PointState,
+    inp: &PointInput,
+    cache: &mut PointCache,
+) -> (PointOutcome, f64) {
     let rho0 = mat.density;
     let d_dev = deviator(&inp.d);
     let g = mat.elastic.shear;
@@ -98,7 +146,23 @@ pub fn update_point(mat: &Material, st: &mut PointState, inp: &PointInput) -> Po
         Strength::JohnsonCook(jc) => {
             let rot = jaumann_rotate(&s_old, &inp.spin, inp.dt);
             let trial = add(&rot, &scale(&d_dev, 2.0 * g * inp.dt));
-            let r = radial_return(jc, g, &trial, st.eps_p, st.temp, inp.dt);
+            if cache.temp != st.temp {
+                cache.temp = st.temp;
+                cache.thermal = jc.thermal_factor(st.temp);
+            }
+            if cache.eps_p != st.eps_p {
+                cache.eps_p = st.eps_p;
+                cache.hardening = jc.static_hardening(st.eps_p);
+            }
+            let r = radial_return_with(
+                jc,
+                g,
+                &trial,
+                st.eps_p,
+                cache.hardening,
+                cache.thermal,
+                inp.dt,
+            );
             d_eps_p = r.d_eps_p;
             st.yield_stress = r.yield_stress;
             r.s
@@ -109,8 +173,12 @@ pub fn update_point(mat: &Material, st: &mut PointState, inp: &PointInput) -> Po
     let s_mid = scale(&add(&s_old, &s_new), 0.5);
     let w_dev = inp.dt * ddot(&s_mid, &d_dev) * v_ratio_mid;
     let dv = rho0 / inp.rho_new - rho0 / inp.rho_old;
-    let (f1, g1) = mat.eos.coefficients(inp.rho_new);
-    let mut e1 = (st.e_int + w_dev - (0.5 * st.p + 0.5 * f1 + inp.q) * dv) / (1.0 + 0.5 * g1 * dv);
+    let eos = mat.eos.at(inp.rho_new);
+    let (f1, g1) = (eos.f, eos.g);
+    // The denominator is known before the work terms: invert it off the
+    // critical path.
+    let inv_e = 1.0 / (1.0 + 0.5 * g1 * dv);
+    let mut e1 = (st.e_int + w_dev - (0.5 * st.p + 0.5 * f1 + inp.q) * dv) * inv_e;
     let mut p1 = f1 + g1 * e1;
     if p1 < mat.pressure_cutoff {
         // Spalled: the stress that acts (and does work) is the cutoff, so the
@@ -123,7 +191,11 @@ pub fn update_point(mat: &Material, st: &mut PointState, inp: &PointInput) -> Po
     st.s = s_new;
 
     st.eps_p += d_eps_p;
-    st.eps_dot_p = if inp.dt > 0.0 { d_eps_p / inp.dt } else { 0.0 };
+    st.eps_dot_p = if d_eps_p > 0.0 && inp.dt > 0.0 {
+        d_eps_p / inp.dt
+    } else {
+        0.0
+    };
     if d_eps_p > 0.0 {
         st.temp += plastic_heating(
             mat.taylor_quinney,
@@ -140,17 +212,38 @@ pub fn update_point(mat: &Material, st: &mut PointState, inp: &PointInput) -> Po
             st.s = [0.0; 6];
             melted = true;
         }
-        if let Some(dmg) = &mat.damage {
-            let eta = triaxiality(st.p, von_mises(&st.s));
-            let star = st.eps_dot_p / jc.eps_dot0;
-            st.damage += dmg.increment(d_eps_p, eta, star, jc.homologous_temperature(st.temp));
+        // Damage grows only with plastic flow (the increment is 0 otherwise).
+        if d_eps_p > 0.0 {
+            if let Some(dmg) = &mat.damage {
+                let eta = triaxiality(st.p, von_mises(&st.s));
+                let star = st.eps_dot_p / jc.eps_dot0;
+                st.damage += dmg.increment(d_eps_p, eta, star, jc.homologous_temperature(st.temp));
+            }
         }
     }
-    PointOutcome {
-        d_eps_p,
-        failed: st.damage >= 1.0,
-        melted,
-    }
+    let c = if SOUND_SPEED {
+        // Material::wave_speed, written with the EOS evaluation above.
+        let gs = match mat.strength {
+            Strength::Hydrodynamic => 0.0,
+            _ => g,
+        };
+        let inv_rho = 1.0 / inp.rho_new;
+        let k = mat
+            .eos
+            .tangent_bulk_inv(inp.rho_new, inv_rho, st.e_int, &eos)
+            .max(mat.elastic.bulk * 1e-3);
+        ((k + 4.0 * gs / 3.0) * inv_rho).sqrt()
+    } else {
+        0.0
+    };
+    (
+        PointOutcome {
+            d_eps_p,
+            failed: st.damage >= 1.0,
+            melted,
+        },
+        c,
+    )
 }
 
 #[cfg(test)]
@@ -246,6 +339,57 @@ mod tests {
         );
         assert_eq!(st.p, mat.pressure_cutoff);
         assert!(err < 1e-9);
+    }
+
+    /// The cached driver is bitwise the plain one, and its sound speed is
+    /// `wave_speed` at the new state to rounding, over a load–unload–reload path
+    /// that goes elastic, plastic, elastic again and heats the point.
+    #[test]
+    fn cached_update_is_bitwise_plain_update() {
+        let lib = lib();
+        let mut checked = 0;
+        let mut worst_c = 0.0_f64;
+        for name in ["paper.fe", "paper.al2024", "literature.ofhc_cu"] {
+            for strength in [None, Some(Strength::Elastic), Some(Strength::Hydrodynamic)] {
+                let mut mat = lib.get(name).unwrap().clone();
+                if let Some(s) = strength {
+                    mat = mat.with_strength(s);
+                }
+                let (mut a, mut b) = (PointState::new(500.0), PointState::new(500.0));
+                let mut cache = PointCache::default();
+                let (dt, mut rho) = (1e-10, mat.density);
+                for k in 0..600 {
+                    let r = match k / 100 {
+                        0 | 1 => 2e7,
+                        2 => -2e7,
+                        3 => 1e3,
+                        _ => 3e7,
+                    };
+                    let rho_new = rho * (1.0 + 0.3 * r * dt);
+                    let inp = PointInput {
+                        d: [-r, 0.4 * r, 0.3 * r, 0.2 * r, -0.1 * r, 0.05 * r],
+                        spin: [0.1 * r, -0.2 * r, 0.05 * r],
+                        dt,
+                        rho_old: rho,
+                        rho_new,
+                        q: 1e6,
+                    };
+                    let oa = update_point(&mat, &mut a, &inp);
+                    let (ob, c) = update_point_cached(&mat, &mut b, &inp, &mut cache);
+                    assert_eq!(oa, ob);
+                    assert_eq!(a, b, "{name} step {k}");
+                    let cw = mat.wave_speed(rho_new, b.e_int);
+                    worst_c = worst_c.max((c - cw).abs() / cw);
+                    rho = rho_new;
+                    checked += 1;
+                }
+            }
+        }
+        println!(
+            "cached update_point: {checked} steps bitwise equal to update_point (tol 0); \
+             sound speed vs wave_speed: worst rel diff {worst_c:.1e} (tol 1e-14)"
+        );
+        assert!(worst_c < 1e-14);
     }
 
     /// Energy: a closed elastic cycle returns to zero internal energy.

@@ -12,7 +12,7 @@ pub fn trace(a: &Sym6) -> f64 {
 /// Deviatoric part `a - tr(a)/3 I`.
 #[inline]
 pub fn deviator(a: &Sym6) -> Sym6 {
-    let m = trace(a) / 3.0;
+    let m = trace(a) * (1.0 / 3.0);
     [a[0] - m, a[1] - m, a[2] - m, a[3], a[4], a[5]]
 }
 

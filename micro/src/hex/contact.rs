@@ -63,6 +63,23 @@ pub struct Contact {
     pub hits: Vec<Hit>,
     hits_pass: Vec<Option<Hit>>,
     pub rebuilds: u64,
+    /// Positions at the last candidate rebuild: the candidates are a pure
+    /// function of these, so a checkpoint stores them and not the lists.
+    x_cand: Vec<[f64; 3]>,
+}
+
+/// What a checkpoint needs from the contact: the face data fixed at the
+/// last surface rebuild (stiffness and depth came from the geometry of that
+/// moment), the travel bound and the positions of the last candidate search.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ContactState {
+    /// Per face, body by body: 4 node ids.
+    pub face_nodes: Vec<u64>,
+    /// Per face: stiffness, depth.
+    pub face_data: Vec<f64>,
+    pub travel: f64,
+    pub rebuilds: u64,
+    pub x_cand: Vec<[f64; 3]>,
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -111,6 +128,69 @@ impl Contact {
         if !self.is_active() {
             return;
         }
+        self.surfaces = self.build_surfaces(inp);
+        self.set_margin();
+        self.rebuild_candidates(inp.x);
+    }
+
+    /// The state a checkpoint must store (see [`ContactState`]).
+    pub fn save(&self) -> ContactState {
+        let mut st = ContactState {
+            travel: self.travel,
+            rebuilds: self.rebuilds,
+            x_cand: self.x_cand.clone(),
+            ..Default::default()
+        };
+        for f in self.surfaces.iter().flat_map(|s| &s.faces) {
+            st.face_nodes.extend(f.nodes.map(u64::from));
+            st.face_data.extend([f.stiffness, f.depth]);
+        }
+        st
+    }
+
+    /// Restore from a checkpoint: the exterior faces are rebuilt from the
+    /// live elements and must match the saved ones; their stiffness and depth
+    /// are taken from the checkpoint; the candidates are searched again at
+    /// the saved positions of the last search.
+    pub fn restore(&mut self, inp: &ContactInput, st: &ContactState) -> Result<(), String> {
+        if !self.is_active() {
+            return Ok(());
+        }
+        let mut surfaces = self.build_surfaces(inp);
+        let n_faces: usize = surfaces.iter().map(|s| s.faces.len()).sum();
+        if st.face_nodes.len() != 4 * n_faces || st.face_data.len() != 2 * n_faces {
+            return Err(format!(
+                "checkpoint contact has {} faces, the live elements give {n_faces}",
+                st.face_data.len() / 2
+            ));
+        }
+        if st.x_cand.len() != inp.x.len() {
+            return Err(format!(
+                "checkpoint contact search positions: {} nodes, the model has {}",
+                st.x_cand.len(),
+                inp.x.len()
+            ));
+        }
+        for (k, f) in surfaces.iter_mut().flat_map(|s| &mut s.faces).enumerate() {
+            if st.face_nodes[4 * k..4 * k + 4] != f.nodes.map(u64::from) {
+                return Err(format!(
+                    "checkpoint contact face {k} does not match the live elements"
+                ));
+            }
+            f.stiffness = st.face_data[2 * k];
+            f.depth = st.face_data[2 * k + 1];
+        }
+        self.surfaces = surfaces;
+        self.set_margin();
+        let x_cand = st.x_cand.clone();
+        self.rebuild_candidates(&x_cand);
+        self.travel = st.travel;
+        self.rebuilds = st.rebuilds;
+        self.hits.clear();
+        Ok(())
+    }
+
+    fn build_surfaces(&self, inp: &ContactInput) -> Vec<Surface> {
         let n_bodies = inp
             .elem_body
             .iter()
@@ -162,8 +242,13 @@ impl Contact {
             s.nodes.sort_unstable();
             s.nodes.dedup();
         }
-        // Margin: a fraction of the typical face thickness.
-        let mut depths: Vec<f64> = surfaces
+        surfaces
+    }
+
+    /// Margin: a fraction of the typical face thickness.
+    fn set_margin(&mut self) {
+        let mut depths: Vec<f64> = self
+            .surfaces
             .iter()
             .flat_map(|s| s.faces.iter().map(|f| f.depth))
             .collect();
@@ -173,14 +258,14 @@ impl Contact {
         } else {
             depths[depths.len() / 10]
         };
-        self.surfaces = surfaces;
-        self.rebuild_candidates(inp.x);
     }
 
     /// Candidate (slave node, master face) pairs within the margin.
     fn rebuild_candidates(&mut self, x: &[[f64; 3]]) {
         self.rebuilds += 1;
         self.travel = 0.0;
+        self.x_cand.clear();
+        self.x_cand.extend_from_slice(x);
         let margin = self.margin;
         let mut passes = Vec::new();
         for &(a, b) in &self.pairs {

@@ -2,7 +2,8 @@
 //! (1981) uniform-strain gradient and volume, viscous hourglass control with
 //! the FB γ vectors, bulk viscosity, and the element's stable time step.
 
-use materials::{update_point, Material, PointInput, PointState};
+use materials::point::{update_point_cached, PointCache};
+use materials::{Material, PointInput, PointState};
 
 use crate::hex::mesh::HEX_CORNERS;
 #[cfg(test)]
@@ -390,6 +391,26 @@ pub fn update_element(
     dt: f64,
     force: &mut [[f64; 3]; 8],
 ) {
+    let mut cache = PointCache::default();
+    update_element_cached(mat, prm, vol0, old, new, x, v, dt, force, &mut cache);
+}
+
+/// [`update_element`] with the element's [`PointCache`] (derived state the
+/// solver keeps per element; results do not depend on it).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+pub fn update_element_cached(
+    mat: &Material,
+    prm: &ElemParams,
+    vol0: f64,
+    old: &ElemState,
+    new: &mut ElemState,
+    x: &[[f64; 3]; 8],
+    v: &[[f64; 3]; 8],
+    dt: f64,
+    force: &mut [[f64; 3]; 8],
+    cache: &mut PointCache,
+) {
     // Field by field: a whole-struct copy compiles to a memmove call.
     new.pt = old.pt;
     new.c = old.c;
@@ -466,7 +487,7 @@ pub fn update_element(
     // The nodes moved over this step under the forces of t^n (with the
     // previous q) and t^{n+1} (with this q): book the mean, as the EOS
     // update does for the pressure, so q's work matches the nodal work.
-    let out = update_point(
+    let (out, c) = update_point_cached(
         mat,
         &mut new.pt,
         &PointInput {
@@ -477,29 +498,67 @@ pub fn update_element(
             rho_new,
             q: 0.5 * (old.q + q),
         },
+        cache,
     );
     new.vol = vol;
     new.q = q;
+    new.c = c;
     // Internal forces f_I = −σ B_I with σ = s − (p + q) I.
     let s = &new.pt.s;
     let pq = new.pt.p + q;
-    let sig = [
+    let mut sig = [
         [s[0] - pq, s[3], s[5]],
         [s[3], s[1] - pq, s[4]],
         [s[5], s[4], s[2] - pq],
     ];
-    for i in 0..8 {
-        for r in 0..3 {
-            force[i][r] = -(sig[r][0] * b[i][0] + sig[r][1] * b[i][1] + sig[r][2] * b[i][2]);
-        }
-    }
-    let c = mat.wave_speed(rho_new, new.pt.e_int);
-    new.c = c;
+    // Hourglass (FB γ vectors, folded): q_α = Σ_I v_I γ_αI = h_α·v − L_end (h_α·x),
+    // and f_I −= a_h Σ_α q_α γ_αI = −a_h Σ_α q_α h_αI + (a_h/V) M B_I with
+    // M = Σ_α q_α ⊗ (h_α·x): the second term joins the stress, so the γ
+    // vectors are never formed.
+    let mut hg_q = [[0.0; 3]; 4];
+    let mut a_h = 0.0;
     new.hg_work = 0.0;
     if prm.hourglass > 0.0 {
-        let gamma = gamma_vectors(x, &b, vol);
-        let a_h = prm.hourglass * rho_new * c * vol23 / 4.0;
-        new.hg_work = dt * add_hourglass(&gamma, v, a_h, force);
+        a_h = prm.hourglass * rho_new * c * vol23 / 4.0;
+        let mut power = 0.0;
+        let mut mm = [[0.0; 3]; 3];
+        for (al, hb) in HG_BASE.iter().enumerate() {
+            let mut hx = [0.0; 3];
+            let mut hv = [0.0; 3];
+            for i in 0..8 {
+                for k in 0..3 {
+                    hx[k] += hb[i] * x[i][k];
+                    hv[k] += hb[i] * v[i][k];
+                }
+            }
+            let qa: [f64; 3] = std::array::from_fn(|r| {
+                hv[r] - (l_end[r][0] * hx[0] + l_end[r][1] * hx[1] + l_end[r][2] * hx[2])
+            });
+            power += qa[0] * qa[0] + qa[1] * qa[1] + qa[2] * qa[2];
+            for r in 0..3 {
+                for k in 0..3 {
+                    mm[r][k] += qa[r] * hx[k];
+                }
+            }
+            hg_q[al] = qa;
+        }
+        new.hg_work = dt * a_h * power;
+        let k = a_h / vol;
+        for r in 0..3 {
+            for j in 0..3 {
+                sig[r][j] -= k * mm[r][j];
+            }
+        }
+    }
+    for i in 0..8 {
+        for r in 0..3 {
+            let hg = HG_BASE[0][i] * hg_q[0][r]
+                + HG_BASE[1][i] * hg_q[1][r]
+                + HG_BASE[2][i] * hg_q[2][r]
+                + HG_BASE[3][i] * hg_q[3][r];
+            force[i][r] =
+                -(sig[r][0] * b[i][0] + sig[r][1] * b[i][1] + sig[r][2] * b[i][2]) - a_h * hg;
+        }
     }
     // Stable dt: l_e / (Q + sqrt(Q² + c²)), l_e = V / A_max.
     let le = vol / max_face_area(x);
@@ -628,6 +687,60 @@ mod tests {
             amax = amax.max(0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt());
         }
         assert!((max_face_area(&x) - amax).abs() < 1e-15);
+    }
+
+    /// The folded hourglass force equals the γ-vector form on a distorted,
+    /// moving element (stress-free material, so only hourglass remains).
+    #[test]
+    fn folded_hourglass_matches_gamma_vectors() {
+        let lib = materials::MaterialLibrary::load_dir(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../cases/materials"
+        ))
+        .unwrap();
+        let mat = lib
+            .get("paper.fe")
+            .unwrap()
+            .clone()
+            .with_strength(materials::Strength::Hydrodynamic);
+        let x = distorted();
+        let v: [[f64; 3]; 8] = std::array::from_fn(|i| {
+            let h = HG_BASE[0][i] + 0.5 * HG_BASE[3][i];
+            [3.0 * h + x[i][1], -2.0 * h, h - 0.5 * x[i][0]]
+        });
+        let (b, vol) = b_matrix(&x);
+        let prm = ElemParams {
+            q_lin: 0.0,
+            q_quad: 0.0,
+            hourglass: 0.1,
+        };
+        let old = ElemState {
+            pt: PointState::new(300.0),
+            vol,
+            c: 4000.0,
+            ..Default::default()
+        };
+        let mut new = old;
+        let mut f = [[0.0; 3]; 8];
+        update_element(&mat, &prm, vol, &old, &mut new, &x, &v, 0.0, &mut f);
+        // Reference: stress forces with the state's pressure, plus γ hourglass.
+        let p = new.pt.p;
+        let mut want = [[0.0; 3]; 8];
+        for i in 0..8 {
+            for r in 0..3 {
+                want[i][r] = p * b[i][r];
+            }
+        }
+        let a_h = 0.1 * mat.density * new.c * cbrt_and_square(vol).1 / 4.0;
+        let power = add_hourglass(&gamma_vectors(&x, &b, vol), &v, a_h, &mut want);
+        let scale = want.iter().flatten().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let err = (0..8)
+            .flat_map(|i| (0..3).map(move |r| (i, r)))
+            .map(|(i, r)| (f[i][r] - want[i][r]).abs() / scale)
+            .fold(0.0, f64::max);
+        println!("folded vs gamma-vector hourglass: max force diff {err:.1e} of max force (tol 1e-12), power {power:.3e}");
+        assert!(power > 0.0);
+        assert!(err < 1e-12);
     }
 
     #[test]

@@ -16,14 +16,17 @@
 //! booked as f·(v^{n−½} + v^{n+½})/2·Δt_avg, which makes the kinetic energy
 //! balance exact for contact, boundaries and constraints.
 
+use materials::point::PointCache;
 use materials::{Material, PointState, Strength};
 use rayon::prelude::*;
 
-use crate::hex::contact::{Contact, ContactInput};
-use crate::hex::element::{initial_dt, update_element, ElemParams, ElemState, Status};
+use crate::hex::contact::{Contact, ContactInput, ContactState};
+use crate::hex::element::{initial_dt, update_element_cached, ElemParams, ElemState, Status};
 use crate::hex::mesh::{face_neighbours, HexMesh};
-use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StepError};
+use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
 
+#[path = "checkpoint.rs"]
+mod checkpoint;
 #[path = "coupling_hooks.rs"]
 mod coupling_hooks;
 
@@ -123,6 +126,30 @@ struct ElemSums {
     hourglass: f64,
     dt: f64,
     dt_elem: usize,
+    /// Some element of the chunk failed, inverted or went non-finite.
+    flagged: bool,
+}
+
+impl ElemSums {
+    const EMPTY: ElemSums = ElemSums {
+        internal: 0.0,
+        hourglass: 0.0,
+        dt: f64::INFINITY,
+        dt_elem: 0,
+        flagged: false,
+    };
+
+    /// Adds a live element's energies and dt (the one summation order used
+    /// both in the element phase and after erosion).
+    #[inline]
+    fn add(&mut self, e: usize, st: &ElemState, vol0: f64) {
+        self.internal += st.pt.e_int * vol0;
+        self.hourglass += st.hg_work;
+        if st.dt < self.dt {
+            self.dt = st.dt;
+            self.dt_elem = e;
+        }
+    }
 }
 
 const CHUNK: usize = 1024;
@@ -136,6 +163,8 @@ pub struct HexModel {
     vol0: Vec<f64>,
     elems: Vec<ElemState>,
     elems_next: Vec<ElemState>,
+    /// Derived per-element strength terms (see `materials::point::PointCache`).
+    caches: Vec<PointCache>,
     forces: Vec<[[f64; 3]; 8]>,
     forces_next: Vec<[[f64; 3]; 8]>,
     neighbours: Vec<[u32; 6]>,
@@ -162,6 +191,9 @@ pub struct HexModel {
     dashpots: Vec<Dashpot>,
     f_ext: Vec<[f64; 3]>,
     node_contact: Vec<bool>,
+    /// Clear all of `f_ext` and `node_contact` before the next contact pass
+    /// (after a restore); otherwise only the last step's hits are cleared.
+    contact_clear_all: bool,
     contact: Contact,
     // Control.
     params: Params,
@@ -365,6 +397,7 @@ impl HexModel {
             mats,
             vol0,
             elems_next: elems.clone(),
+            caches: vec![PointCache::default(); ne],
             elems,
             forces: vec![[[0.0; 3]; 8]; ne],
             forces_next: vec![[[0.0; 3]; 8]; ne],
@@ -390,6 +423,7 @@ impl HexModel {
             dashpots,
             f_ext: vec![[0.0; 3]; nn],
             node_contact: vec![false; nn],
+            contact_clear_all: false,
             contact: Contact::new(spec.contact.clone()),
             params: p,
             eparams: ElemParams {
@@ -433,8 +467,14 @@ impl HexModel {
     }
 
     fn rebuild_contact_surfaces(&mut self) {
+        let _ = self.contact_surfaces(None);
+    }
+
+    /// Rebuild the contact surfaces from the live elements; with `saved`,
+    /// take the face data and candidate search of a checkpoint instead.
+    fn contact_surfaces(&mut self, saved: Option<&ContactState>) -> Result<(), String> {
         if !self.contact.is_active() {
-            return;
+            return Ok(());
         }
         let bulk: Vec<f64> = self.mats.iter().map(|m| m.elastic.bulk).collect();
         let elems = &self.elems;
@@ -457,7 +497,13 @@ impl HexModel {
             penalty: self.params.contact_penalty,
             on_symmetry: &on_symmetry,
         };
-        self.contact.rebuild_surfaces(&inp);
+        match saved {
+            None => {
+                self.contact.rebuild_surfaces(&inp);
+                Ok(())
+            }
+            Some(st) => self.contact.restore(&inp, st),
+        }
     }
 
     // ---- accessors -------------------------------------------------------
@@ -546,8 +592,19 @@ impl HexModel {
         if !self.contact.is_active() {
             return;
         }
-        self.f_ext.par_iter_mut().for_each(|f| *f = [0.0; 3]);
-        self.node_contact.par_iter_mut().for_each(|c| *c = false);
+        if self.contact_clear_all {
+            self.f_ext.par_iter_mut().for_each(|f| *f = [0.0; 3]);
+            self.node_contact.par_iter_mut().for_each(|c| *c = false);
+            self.contact_clear_all = false;
+        } else {
+            // Only the last step's contact nodes carry forces and flags.
+            for h in &self.contact.hits {
+                for n in std::iter::once(h.slave).chain(h.masters) {
+                    self.f_ext[n as usize] = [0.0; 3];
+                    self.node_contact[n as usize] = false;
+                }
+            }
+        }
         self.contact
             .compute(&self.x, &mut self.f_ext, &mut self.node_contact);
     }
@@ -561,6 +618,7 @@ impl HexModel {
         let adj = &self.adj;
         let adj_start = &self.adj_start;
         let f_ext = &self.f_ext;
+        let node_contact = &self.node_contact;
         let live_count = &self.live_count;
         let fix_mask = &self.fix_mask;
         let presc_of = &self.presc_of;
@@ -575,6 +633,8 @@ impl HexModel {
             .enumerate()
             .map(|(ci, (xs, vs))| {
                 let mut sums = NodeSums::default();
+                // max |v|² then one root: sqrt is monotone, so this is max |v|.
+                let mut v2max = 0.0_f64;
                 for (k, (xn, vn)) in xs.iter_mut().zip(vs.iter_mut()).enumerate() {
                     let n = ci * CHUNK + k;
                     if live_count[n] == 0 {
@@ -582,7 +642,9 @@ impl HexModel {
                         *vn = [0.0; 3];
                         continue;
                     }
-                    let mut f = f_ext[n];
+                    // Contact forces sit only on flagged nodes: skip the
+                    // 24-byte read elsewhere.
+                    let mut f = if node_contact[n] { f_ext[n] } else { [0.0; 3] };
                     for &idx in &adj[adj_start[n] as usize..adj_start[n + 1] as usize] {
                         let fe = &forces[(idx >> 3) as usize][(idx & 7) as usize];
                         f[0] += fe[0];
@@ -661,16 +723,19 @@ impl HexModel {
                         sums.bad = Some((n, "velocity or position not finite"));
                     }
                     sums.kinetic += 0.5 * m * v2;
-                    sums.vmax = sums.vmax.max(v2.sqrt());
+                    v2max = v2max.max(v2);
                     *xn = xnew;
                     *vn = vc;
                 }
+                sums.vmax = v2max.sqrt();
                 sums
             })
             .collect_into_vec(&mut self.node_sums);
     }
 
-    /// Element phase: new element states and forces into the `_next` buffers.
+    /// Element phase: new element states and forces into the `_next` buffers,
+    /// with per-chunk energy sums, the next dt and a flag for elements that
+    /// need attention (so that no second pass over the elements is needed).
     fn element_phase(&mut self, dt: f64) {
         let x = &self.x_next;
         let v = &self.v_next;
@@ -681,30 +746,40 @@ impl HexModel {
         let old = &self.elems;
         let prm = &self.eparams;
         self.elems_next
-            .par_iter_mut()
-            .zip(self.forces_next.par_iter_mut())
+            .par_chunks_mut(CHUNK)
+            .zip(self.forces_next.par_chunks_mut(CHUNK))
+            .zip(self.caches.par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(e, (st, f))| {
-                if old[e].status == Status::Eroded {
-                    *st = old[e];
-                    *f = [[0.0; 3]; 8];
-                    return;
+            .map(|(ci, ((sts, fs), cs))| {
+                let mut sums = ElemSums::EMPTY;
+                for (k, ((st, f), cache)) in sts.iter_mut().zip(fs).zip(cs).enumerate() {
+                    let e = ci * CHUNK + k;
+                    if old[e].status == Status::Eroded {
+                        *st = old[e];
+                        *f = [[0.0; 3]; 8];
+                        continue;
+                    }
+                    let el = &conn[e];
+                    let xe: [[f64; 3]; 8] = std::array::from_fn(|i| x[el[i] as usize]);
+                    let ve: [[f64; 3]; 8] = std::array::from_fn(|i| v[el[i] as usize]);
+                    update_element_cached(
+                        &mats[body[e] as usize],
+                        prm,
+                        vol0[e],
+                        &old[e],
+                        st,
+                        &xe,
+                        &ve,
+                        dt,
+                        f,
+                        cache,
+                    );
+                    sums.flagged |= st.status != Status::Ok;
+                    sums.add(e, st, vol0[e]);
                 }
-                let el = &conn[e];
-                let xe: [[f64; 3]; 8] = std::array::from_fn(|i| x[el[i] as usize]);
-                let ve: [[f64; 3]; 8] = std::array::from_fn(|i| v[el[i] as usize]);
-                update_element(
-                    &mats[body[e] as usize],
-                    prm,
-                    vol0[e],
-                    &old[e],
-                    st,
-                    &xe,
-                    &ve,
-                    dt,
-                    f,
-                );
-            });
+                sums
+            })
+            .collect_into_vec(&mut self.elem_sums);
     }
 
     /// Delete element `e` from the next state; book its energy and that of
@@ -818,13 +893,15 @@ impl HexModel {
         // Elements that need attention, in index order.
         let next = &self.elems_next;
         self.bad.clear();
-        self.bad
-            .par_extend((0..next.len()).into_par_iter().filter(|&e| {
-                matches!(
-                    next[e].status,
-                    Status::Failed | Status::Inverted | Status::NonFinite
-                )
-            }));
+        if self.elem_sums.iter().any(|s| s.flagged) {
+            self.bad
+                .par_extend((0..next.len()).into_par_iter().filter(|&e| {
+                    matches!(
+                        next[e].status,
+                        Status::Failed | Status::Inverted | Status::NonFinite
+                    )
+                }));
+        }
         let bad = std::mem::take(&mut self.bad);
         let mut eroded_now = Vec::new();
         let mut ke_removed = 0.0;
@@ -881,33 +958,25 @@ impl HexModel {
             }
         }
         self.bad = bad;
-        // Energy sums and the next dt, per fixed-size chunk then in order.
-        let vol0 = &self.vol0;
-        self.elems_next
-            .par_chunks(CHUNK)
-            .enumerate()
-            .map(|(ci, chunk)| {
-                let mut s = ElemSums {
-                    internal: 0.0,
-                    hourglass: 0.0,
-                    dt: f64::INFINITY,
-                    dt_elem: 0,
-                };
-                for (k, st) in chunk.iter().enumerate() {
-                    let e = ci * CHUNK + k;
-                    if st.status == Status::Eroded {
-                        continue;
+        // Energy sums and the next dt, per fixed-size chunk then in order:
+        // from the element phase, or recounted without the eroded elements.
+        if !eroded_now.is_empty() {
+            let vol0 = &self.vol0;
+            self.elems_next
+                .par_chunks(CHUNK)
+                .enumerate()
+                .map(|(ci, chunk)| {
+                    let mut s = ElemSums::EMPTY;
+                    for (k, st) in chunk.iter().enumerate() {
+                        let e = ci * CHUNK + k;
+                        if st.status != Status::Eroded {
+                            s.add(e, st, vol0[e]);
+                        }
                     }
-                    s.internal += st.pt.e_int * vol0[e];
-                    s.hourglass += st.hg_work;
-                    if st.dt < s.dt {
-                        s.dt = st.dt;
-                        s.dt_elem = e;
-                    }
-                }
-                s
-            })
-            .collect_into_vec(&mut self.elem_sums);
+                    s
+                })
+                .collect_into_vec(&mut self.elem_sums);
+        }
         let mut internal = 0.0;
         let mut hourglass = 0.0;
         let (mut dt_min, mut dt_elem) = (f64::INFINITY, 0);
@@ -986,6 +1055,12 @@ impl FeModel for HexModel {
     }
     fn live_elements(&self) -> usize {
         self.live
+    }
+    fn save_state(&self) -> Result<StateBlob, String> {
+        Ok(self.save_blob())
+    }
+    fn restore_state(&mut self, state: &StateBlob) -> Result<(), String> {
+        self.restore_blob(state)
     }
     fn fields(&self) -> Fields {
         let st = &self.elems;
