@@ -175,13 +175,6 @@ pub(crate) struct Bad {
     pub cause: String,
 }
 
-fn first_bad(flags: Vec<Option<String>>) -> Option<Bad> {
-    flags
-        .into_iter()
-        .enumerate()
-        .find_map(|(i, f)| f.map(|cause| Bad { particle: i, cause }))
-}
-
 impl SphModel {
     /// Recompute c, σ/ρ² and R from a state (committed or trial).
     pub(crate) fn derive(&mut self, trial: bool) {
@@ -237,7 +230,9 @@ impl SphModel {
         let active = &self.active;
         let n = x.len();
         assert!(v.len() == n && h.len() == n && mass.len() == n && primary.len() == n);
-        let flags: Vec<Option<String>> = (
+        // The failure with the lowest index, if any (a min over unique
+        // indices is independent of scheduling; no per-step array).
+        (
             &mut self.rho_new,
             &mut self.h_new,
             &mut self.state_new,
@@ -289,12 +284,13 @@ impl SphModel {
                         let (vj, mj) = unsafe { (at(v, j), at(mass, j)) };
                         let (w, gf, d) = (pb.w[k], pb.gf[k], pb.d[k]);
                         rho_sum += mj * w;
-                        let g = [gf * d[0], gf * d[1], gf * d[2]];
+                        // m_j (v_j − v_i) ⊗ ∇W with ∇W = gf·d.
+                        let mg = mj * gf;
                         let dv = [vj[0] - vi[0], vj[1] - vi[1], vj[2] - vi[2]];
                         for a in 0..3 {
-                            let mdv = mj * dv[a];
+                            let mdv = mg * dv[a];
                             for b in 0..3 {
-                                l[a][b] += mdv * g[b];
+                                l[a][b] += mdv * d[b];
                             }
                         }
                     }
@@ -368,8 +364,9 @@ impl SphModel {
                 }
                 None
             })
-            .collect();
-        first_bad(flags)
+            .enumerate()
+            .filter_map(|(i, f)| f.map(|cause| Bad { particle: i, cause }))
+            .min_by_key(|b| b.particle)
     }
 
     /// Pass B on the trial state: writes a_new, a_art, a_con, a_wall, heat,
@@ -404,7 +401,14 @@ impl SphModel {
         let n = x.len();
         assert!([v.len(), rho.len(), h.len(), mass.len(), primary.len()]
             .iter()
-            .chain(&[c.len(), bal.len(), sr.len()])
+            .chain(&[
+                c.len(),
+                bal.len(),
+                sr.len(),
+                rart.len(),
+                art_on.len(),
+                dx0.len()
+            ])
             .all(|&l| l == n));
         (
             &mut self.a_new,
@@ -440,6 +444,7 @@ impl SphModel {
                     let rai = rart[i];
                     let art_i = art_on[i];
                     let inv_w_dp_i = 1.0 / kern.w(dx0[i], hi);
+                    let (bal_i, dx0_i) = (bal[i], dx0[i]);
                     let mut acc = [0.0f64; 3];
                     let mut acc_art = [0.0f64; 3];
                     let mut acc_con = [0.0f64; 3];
@@ -511,7 +516,6 @@ impl SphModel {
                                 (pb.d[k], pb.r2[k], pb.inv_h[k], pb.w[k], pb.gf[k]);
                             let vij = [vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]];
                             let hij = 0.5 * (hi + hj);
-                            let g = [gf * d[0], gf * d[1], gf * d[2]];
                             let vr = vij[0] * d[0] + vij[1] * d[1] + vij[2] * d[2];
                             let rho_bar = 0.5 * (ri + rhoj);
                             // Π = b̄ (−α c̄ μ + β μ²)/ρ̄, μ = h v·r/(r² + 0.01 h²) for
@@ -519,7 +523,7 @@ impl SphModel {
                             let mu_num = hij * vr.min(0.0);
                             let den = r2 + 0.01 * hij * hij;
                             let pi_ij = 0.5
-                                * (bal[i] + balj)
+                                * (bal_i + balj)
                                 * mu_num
                                 * (-alpha * 0.5 * (ci + cj) * den + beta * mu_num)
                                 / (den * den * rho_bar);
@@ -531,13 +535,17 @@ impl SphModel {
                                 sri[4] + srj[4],
                                 sri[5] + srj[5],
                             ];
-                            let f = sym_dot(&t, &g);
-                            acc[0] += mj * f[0];
-                            acc[1] += mj * f[1];
-                            acc[2] += mj * f[2];
+                            // ∇W = gf·d: scale once by m_j gf instead of forming ∇W.
+                            let mg = mj * gf;
+                            let f = sym_dot(&t, &d);
+                            acc[0] += mg * f[0];
+                            acc[1] += mg * f[1];
+                            acc[2] += mg * f[2];
                             // Skip the (48-byte) load of R_j when both are zero.
-                            if use_art && (art_i || art_on[j]) {
-                                let raj = &rart[j];
+                            // SAFETY: j < n (see `at`).
+                            if use_art && (art_i || unsafe { at(art_on, j) }) {
+                                // SAFETY: j < n (see `at`).
+                                let (raj, dx0j) = unsafe { (at(rart, j), at(dx0, j)) };
                                 let rs = [
                                     rai[0] + raj[0],
                                     rai[1] + raj[1],
@@ -549,10 +557,10 @@ impl SphModel {
                                 if rs.iter().any(|&e| e != 0.0) {
                                     // f = W(r)/W(Δp): with i's spacing and h (the
                                     // usual case) 1/W(Δp) is i's own constant.
-                                    let fr = if dx0[j] == dx0[i] && hj == hi {
+                                    let fr = if dx0j == dx0_i && hj == hi {
                                         w * inv_w_dp_i
                                     } else {
-                                        let dp = 0.5 * (dx0[i] + dx0[j]);
+                                        let dp = 0.5 * (dx0_i + dx0j);
                                         CubicSpline::shape(r2.sqrt() * inv_h)
                                             / CubicSpline::shape(dp * inv_h)
                                     };
@@ -562,14 +570,15 @@ impl SphModel {
                                     } else {
                                         fr.powf(n_art)
                                     };
-                                    let fa = sym_dot(&rs, &g);
-                                    acc_art[0] += mj * fnn * fa[0];
-                                    acc_art[1] += mj * fnn * fa[1];
-                                    acc_art[2] += mj * fnn * fa[2];
+                                    let fa = sym_dot(&rs, &d);
+                                    let s = mg * fnn;
+                                    acc_art[0] += s * fa[0];
+                                    acc_art[1] += s * fa[1];
+                                    acc_art[2] += s * fa[2];
                                 }
                             }
-                            q_heat +=
-                                0.5 * mj * pi_ij * (vij[0] * g[0] + vij[1] * g[1] + vij[2] * g[2]);
+                            // v_ij·∇W = gf (v_ij·x_ij) = gf v_r.
+                            q_heat += 0.5 * pi_ij * mg * vr;
                             if xsph_eps != 0.0 {
                                 let s = mj / rho_bar * w;
                                 xsph[0] -= s * vij[0];

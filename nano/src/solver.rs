@@ -27,29 +27,31 @@ fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-/// Σ f(i) over 0..n, summed in fixed chunks combined in order (thread-count independent).
-fn det_sum3<F>(n: usize, f: F) -> [f64; 3]
+/// Σ f(i) over 0..n, summed in fixed chunks combined in order (thread-count
+/// independent). The fold/reduce keeps each chunk's partial sum in a small
+/// ordered list, so no per-step allocation of n entries is needed.
+fn det_sum<const N: usize, F>(n: usize, f: F) -> [f64; N]
 where
-    F: Fn(usize) -> [f64; 3] + Sync,
+    F: Fn(usize) -> [f64; N] + Sync,
 {
-    let parts: Vec<[f64; 3]> = (0..n.div_ceil(SUM_CHUNK))
+    let parts: Vec<[f64; N]> = (0..n.div_ceil(SUM_CHUNK))
         .into_par_iter()
         .map(|c| {
-            let mut s = [0.0; 3];
+            let mut s = [0.0; N];
             for i in c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n) {
                 let v = f(i);
-                s[0] += v[0];
-                s[1] += v[1];
-                s[2] += v[2];
+                for k in 0..N {
+                    s[k] += v[k];
+                }
             }
             s
         })
         .collect();
-    let mut s = [0.0; 3];
+    let mut s = [0.0; N];
     for p in parts {
-        s[0] += p[0];
-        s[1] += p[1];
-        s[2] += p[2];
+        for k in 0..N {
+            s[k] += p[k];
+        }
     }
     s
 }
@@ -58,13 +60,16 @@ impl SphModel {
     /// Per-particle reach max(2h, 2a) (2h with 2 % margin when h varies) and its maximum.
     fn update_reach(&mut self) -> f64 {
         let margin = if self.params.variable_h { 1.02 } else { 1.0 };
-        let mut rmax = 0.0_f64;
-        for i in 0..self.len() {
-            let r = (2.0 * margin * self.h[i]).max(2.0 * self.radius[i]);
-            self.reach[i] = r;
-            rmax = rmax.max(r);
-        }
-        rmax
+        let (h, radius) = (&self.h, &self.radius);
+        // A max is exact, so the parallel reduction is deterministic.
+        self.reach
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, r)| {
+                *r = (2.0 * margin * h[i]).max(2.0 * radius[i]);
+                *r
+            })
+            .reduce(|| 0.0, f64::max)
     }
 
     fn ensure_neighbours(&mut self, trial: bool) {
@@ -178,23 +183,30 @@ impl SphModel {
         let dt = self.dt_next;
         let n = self.len();
         // 1. Kick and drift into the trial buffers.
-        {
-            let (x, v, a, xs) = (&self.x, &self.v, &self.a, &self.xsph);
+        // The lowest index of a non-finite live position (a min is
+        // deterministic), usize::MAX if none.
+        let bad_x = {
+            let (x, v, a, xs, active) = (&self.x, &self.v, &self.a, &self.xsph, &self.active);
             (&mut self.x_new, &mut self.v_new)
                 .into_par_iter()
                 .enumerate()
-                .for_each(|(i, (xn, vn))| {
+                .map(|(i, (xn, vn))| {
                     for k in 0..3 {
                         vn[k] = v[i][k] + 0.5 * dt * a[i][k];
                         xn[k] = x[i][k] + dt * (vn[k] + xs[i][k]);
                     }
-                });
-        }
-        if let Some(i) =
-            (0..n).find(|&i| self.active[i] && !self.x_new[i].iter().all(|c| c.is_finite()))
-        {
+                    if active[i] && !xn.iter().all(|c| c.is_finite()) {
+                        i
+                    } else {
+                        usize::MAX
+                    }
+                })
+                .min()
+                .unwrap_or(usize::MAX)
+        };
+        if bad_x < n {
             return Err(self.fail(Bad {
-                particle: i,
+                particle: bad_x,
                 cause: "position".into(),
             }));
         }
@@ -225,47 +237,47 @@ impl SphModel {
             );
         }
         // 5. Final kick (into v_new) after booking the first-half work.
-        let art_prev = self.work_half(dt, true);
-        {
-            let a_new = &self.a_new;
-            self.v_new.par_iter_mut().enumerate().for_each(|(i, vn)| {
-                for k in 0..3 {
-                    vn[k] += 0.5 * dt * a_new[i][k];
-                }
-            });
-        }
-        // Viscous heat, per initial volume.
-        let mut q_total = 0.0;
-        for i in 0..n {
-            q_total += self.mass[i] * self.heat[i];
-        }
-        {
-            // The heat changes e_int, so the sound speed is re-derived: the
-            // derived arrays then describe the state committed below exactly,
-            // as a restore (which derives them afresh) will.
+        // First-half work and the viscous heat Σ m q (one pass).
+        let (art_prev, q_total) = {
+            let w = self.work_half(dt, true);
+            ([w[0], w[1], w[2]], w[3])
+        };
+        // Final kick, viscous heat into e_int, and the finiteness check in
+        // one pass. The heat changes e_int, so the sound speed is re-derived:
+        // the derived arrays then describe the state committed below
+        // exactly, as a restore (which derives them afresh) will.
+        let bad = {
+            let (a_new, xsph, active) = (&self.a_new, &self.xsph, &self.active);
             let (heat, mats, mat, rho) = (&self.heat, &self.materials, &self.mat, &self.rho_new);
-            (&mut self.state_new, &mut self.c)
+            (&mut self.v_new, &mut self.state_new, &mut self.c)
                 .into_par_iter()
                 .enumerate()
-                .for_each(|(i, (st, c))| {
+                .map(|(i, (vn, st, c))| {
+                    for k in 0..3 {
+                        vn[k] += 0.5 * dt * a_new[i][k];
+                    }
                     let m = &mats[mat[i] as usize];
                     st.e_int += dt * heat[i] * m.density;
                     *c = crate::forces::sound_speed(m, st, rho[i]);
-                });
-        }
-        let bad = (0..n).find_map(|i| {
-            let ok = !self.active[i]
-                || self.v_new[i].iter().all(|c| c.is_finite())
-                    && self.a_new[i].iter().all(|c| c.is_finite())
-                    && self.xsph[i].iter().all(|c| c.is_finite())
-                    && self.state_new[i].e_int.is_finite();
-            (!ok).then(|| Bad {
-                particle: i,
+                    let ok = !active[i]
+                        || vn.iter().all(|c| c.is_finite())
+                            && a_new[i].iter().all(|c| c.is_finite())
+                            && xsph[i].iter().all(|c| c.is_finite())
+                            && st.e_int.is_finite();
+                    if ok {
+                        usize::MAX
+                    } else {
+                        i
+                    }
+                })
+                .min()
+                .unwrap_or(usize::MAX)
+        };
+        if bad < n {
+            return Err(self.fail(Bad {
+                particle: bad,
                 cause: "velocity/acceleration".into(),
-            })
-        });
-        if let Some(bad) = bad {
-            return Err(self.fail(bad));
+            }));
         }
         // Commit.
         std::mem::swap(&mut self.x, &mut self.x_new);
@@ -281,6 +293,7 @@ impl SphModel {
         self.dt_at = dt_at;
         self.pairs = pairs;
         let art_next = self.work_half(dt_next, false);
+        let art_next = [art_next[0], art_next[1], art_next[2]];
         self.e_artificial += art_prev[0] + art_next[0];
         self.e_contact += art_prev[1] + art_next[1];
         self.e_boundary += art_prev[2] + art_next[2];
@@ -290,17 +303,24 @@ impl SphModel {
     }
 
     /// Work absorbed over a half-step by the artificial, contact and wall
-    /// accelerations (−dt/2 · m a·v½). `trial`: use v½ in v_new (before the
-    /// final kick); else the committed vⁿ⁺¹ + dt/2 aⁿ⁺¹.
-    fn work_half(&self, dt: f64, trial: bool) -> [f64; 3] {
+    /// accelerations (−dt/2 · m a·v½), and Σ m q of the viscous heat rate.
+    /// `trial`: use v½ in v_new (before the final kick); else the committed
+    /// vⁿ⁺¹ + dt/2 aⁿ⁺¹.
+    fn work_half(&self, dt: f64, trial: bool) -> [f64; 4] {
         let half = 0.5 * dt;
         let (v, a) = if trial {
             (&self.v_new, None)
         } else {
             (&self.v, Some(&self.a))
         };
-        let (m, aa, ac, aw) = (&self.mass, &self.a_art, &self.a_con, &self.a_wall);
-        let s = det_sum3(self.len(), |i| {
+        let (m, aa, ac, aw, q) = (
+            &self.mass,
+            &self.a_art,
+            &self.a_con,
+            &self.a_wall,
+            &self.heat,
+        );
+        let s = det_sum(self.len(), |i| {
             let vh = match a {
                 None => v[i],
                 Some(a) => [
@@ -313,9 +333,10 @@ impl SphModel {
                 m[i] * dot(&aa[i], &vh),
                 m[i] * dot(&ac[i], &vh),
                 m[i] * dot(&aw[i], &vh),
+                m[i] * q[i],
             ]
         });
-        [-half * s[0], -half * s[1], -half * s[2]]
+        [-half * s[0], -half * s[1], -half * s[2], s[3]]
     }
 
     fn argmin_dt(&self) -> usize {
