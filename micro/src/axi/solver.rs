@@ -17,7 +17,8 @@ use super::element::{
 };
 use super::mesh::{boundary_edges, AxiMesh};
 use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
-use materials::{update_point, Material, PointInput, PointState, Strength};
+use materials::point::{update_point_cached, PointCache};
+use materials::{Material, PointInput, PointState, Strength};
 use rayon::prelude::*;
 
 const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
@@ -201,6 +202,8 @@ pub struct AxiModel {
     surfaces: Vec<Surface>,
     surfaces_dirty: bool,
     scratch: ContactScratch,
+    /// Derived per-element strength terms (see `materials::point::PointCache`).
+    caches: Vec<PointCache>,
     epart: Vec<ElemPartial>,
     npart: Vec<NodePartial>,
     params: Params,
@@ -431,6 +434,7 @@ impl AxiModel {
             surfaces: vec![],
             surfaces_dirty: true,
             scratch: ContactScratch::default(),
+            caches: vec![PointCache::default(); ne],
             epart: vec![ElemPartial::default(); ne.div_ceil(CHUNK_E)],
             npart: vec![NodePartial::default(); nn.div_ceil(CHUNK_N)],
             params,
@@ -682,9 +686,10 @@ impl AxiModel {
             .par_chunks_mut(CHUNK_E)
             .zip(self.eout.par_chunks_mut(CHUNK_E))
             .zip(self.eforce.par_chunks_mut(CHUNK_E))
+            .zip(self.caches.par_chunks_mut(CHUNK_E))
             .zip(self.epart.par_iter_mut())
             .enumerate()
-            .for_each(|(c, (((stn, out), fout), part))| {
+            .for_each(|(c, ((((stn, out), fout), cache), part))| {
                 let base = c * CHUNK_E;
                 let mut acc = ElemPartial::default();
                 for k in 0..stn.len() {
@@ -718,6 +723,7 @@ impl AxiModel {
                         &ve,
                         dt,
                         &mut fout[k],
+                        &mut cache[k],
                     );
                     stn[k] = s;
                     out[k] = o;
@@ -800,6 +806,7 @@ fn element_update(
     ve: &[[f64; 2]; 4],
     dt: f64,
     force: &mut [[f64; 2]; 4],
+    cache: &mut PointCache,
 ) -> (ElemOut, ElemState) {
     let gm = geometry(xm);
     let gn = geometry(xe);
@@ -833,7 +840,9 @@ fn element_update(
         vol_rate,
     );
     let mut pt = old.pt;
-    let outcome = update_point(
+    // The cached update needs no powf on the elastic path and returns the
+    // sound speed from the EOS evaluation it made anyway.
+    let (outcome, c_new) = update_point_cached(
         mat,
         &mut pt,
         &PointInput {
@@ -844,16 +853,10 @@ fn element_update(
             rho_new,
             q,
         },
+        cache,
     );
-    // The EOS tangent is costly and changes slowly: re-evaluate it only when
-    // density or energy has moved (1e-4 of ρ, 1e-4 ρ c² of E) since it was.
-    let (c, rho_c, e_c) = if (rho_new - old.rho_c).abs() > 1e-4 * old.rho_c
-        || (pt.e_int - old.e_c).abs() > 1e-4 * old.rho_c * old.c * old.c
-    {
-        (mat.wave_speed(rho_new, pt.e_int), rho_new, pt.e_int)
-    } else {
-        (old.c, old.rho_c, old.e_c)
-    };
+    // The sound speed comes with the update: no need to hold a stale one.
+    let (c, rho_c, e_c) = (c_new, rho_new, pt.e_int);
     let s = pt.stress();
     let mut f = stress_forces(&gn, &[s[0] - q, s[1] - q, s[2] - q, s[3]]);
     let gam = hourglass_gamma(&gn, xe);
@@ -1221,6 +1224,9 @@ impl FeModel for AxiModel {
             *f = [0.0; 2];
         }
         self.scratch.touched.clear();
+        self.caches
+            .iter_mut()
+            .for_each(|c| *c = PointCache::default());
         self.node_contact.iter_mut().for_each(|c| *c = false);
         self.surfaces_dirty = true;
         Ok(())
