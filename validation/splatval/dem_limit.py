@@ -287,14 +287,14 @@ def measure(cloud, r0, spacing, kind):
 
 
 def scene(kind, velocity, work, spacing=1e-6, r0=10e-6, lammps_dt_factor=1.0, cohesion=True,
-          splat_extra=()):
+          splat_extra=(), tag=""):
     """One scene at one velocity: splat, then LAMMPS on splat's primaries.
     Returns splat and LAMMPS metrics plus run facts."""
     work = Path(work)
-    s, s_wall, d = run_splat(kind, velocity, work / f"dem_{kind}_{velocity}_splat", splat_extra)
+    s, s_wall, d = run_splat(kind, velocity, work / f"dem_{kind}_{velocity}{tag}_splat", splat_extra)
     c_s, t_end = splat_cloud(d, spacing / 2)
     dt = t_end / s["cost"]["steps"] * lammps_dt_factor
-    L = run_lammps(d, work / f"dem_{kind}_{velocity}_lammps", dt, t_end, cohesion=cohesion)
+    L = run_lammps(d, work / f"dem_{kind}_{velocity}{tag}_lammps", dt, t_end, cohesion=cohesion)
     c_l = lammps_cloud(L["frame"], spacing / 2)
     ms, ml = measure(c_s, r0, spacing, kind), measure(c_l, r0, spacing, kind)
     res = {"kind": kind, "velocity": velocity, "splat": ms, "lammps": ml,
@@ -359,3 +359,62 @@ def resolved(kind, velocity, dem_work, out, spacing=1e-6, r0=10e-6):
           + " | LAMMPS DEM " + _fmtm(row["lammps_dem"]) + f"  ({row['particles']} particles, {wall:.0f} s)",
           flush=True)
     return row
+
+
+METRIC_KEYS = ("area_ratio", "interface_layer_thickness_m", "interface_layer_thickness_interp_m",
+               "splash_fraction")
+
+
+def ensemble(kind, velocity, work, spacing=1e-6, cfls=(0.1,), splat_extra=(), cohesion=True):
+    """The scene as an ensemble: one splat run per CFL number and LAMMPS on
+    each run's primaries at that run's mean step. The impacts are chaotic (the
+    two codes' trajectories part after ~20 ns, and either code against itself
+    when only its step changes), so the metrics are compared as ensemble
+    means; the members' spread is kept. The first member is the reference run
+    (its folders keep the plain names)."""
+    members = []
+    for k, cfl in enumerate(cfls):
+        tag = "" if k == 0 else f"_cfl{cfl:g}"
+        members.append(scene(kind, velocity, work, spacing, splat_extra=[f"sph.cfl={cfl:g}"] + list(splat_extra),
+                             tag=tag, cohesion=cohesion))
+        members[-1]["cfl"] = cfl
+    res = dict(members[0])
+    for who in ("splat", "lammps"):
+        res[who] = {key: float(np.mean([m[who][key] for m in members])) for key in METRIC_KEYS}
+        res[f"{who}_range"] = {key: (float(np.min([m[who][key] for m in members])),
+                                     float(np.max([m[who][key] for m in members]))) for key in METRIC_KEYS}
+    res["members"] = [{"cfl": m["cfl"], "splat": m["splat"], "lammps": m["lammps"],
+                       "steps": m["splat_run"]["steps"], "dt": m["lammps_run"]["dt"],
+                       "splat_wall_s": m["splat_run"]["wall_s"], "lammps_wall_s": m["lammps_run"]["wall_s"]}
+                      for m in members]
+    if len(members) > 1:
+        print(f"  DEM {kind} {velocity} m/s, mean of {len(members)}: splat " + _fmtm(res["splat"])
+              + " | LAMMPS " + _fmtm(res["lammps"]), flush=True)
+    return res
+
+
+def divergence(splat_dir, lammps_dir):
+    """Per output frame: rms and max distance between the same primary in the
+    two codes, and both kinetic energies (primaries.data ids follow splat's
+    (body, primary) order)."""
+    import h5py
+
+    frames = lg.read_dump(Path(lammps_dir) / "dump.txt")
+    rows = []
+    with h5py.File(Path(splat_dir) / "fields.h5", "r") as h5:
+        p = h5["particles"]
+        body, prim, mass = p["body"][:], p["primary"][:], p["mass"][:]
+        keys = sorted(set(zip(body.tolist(), prim.tolist())))
+        idx = {k: i + 1 for i, k in enumerate(keys)}
+        order = np.argsort([idx[(b, q)] for b, q in zip(body.tolist(), prim.tolist())])
+        for name, f in zip(splat_io.frame_names(h5), frames):
+            g = h5["frames"][name]
+            x, v = g["coords"][:][order], g["velocity"][:][order]
+            xl = np.stack([f["x"], f["y"], f["z"]], 1)
+            vl = np.stack([f["vx"], f["vy"], f["vz"]], 1)
+            dx = np.linalg.norm(x - xl, axis=1)
+            rows.append({"t": float(g.attrs["time"]), "rms_dx": float(np.sqrt((dx**2).mean())),
+                         "max_dx": float(dx.max()),
+                         "ke_splat": float(0.5 * (mass[order] * (v**2).sum(1)).sum()),
+                         "ke_lammps": float(0.5 * (f["mass"] * (vl**2).sum(1)).sum())})
+    return rows

@@ -24,16 +24,17 @@ PROFILES = {
         "seed_velocities": [], "coarse": True,
         "machdyn_velocities": [300], "machdyn_spacing": 2.0e-6,
         "dem_velocities": [500], "dem_diagnostics": False,
+        "dem_cfls": {"wall": [0.1, 0.08, 0.12], "bed": [0.1]},
     },
     "full": {
         "seed_velocities": [300, 400, 500, 600, 700, 900], "coarse": False,
         "machdyn_velocities": [300, 500, 700, 900], "machdyn_spacing": 1.25e-6,
         "dem_velocities": [300, 400, 500, 700], "dem_diagnostics": True,
+        "dem_cfls": {"wall": [0.1, 0.08, 0.12], "bed": [0.1, 0.08, 0.12]},
     },
 }
-# splat-side setting of the DEM-limit scenes: CFL 0.1 instead of the case's 0.3
-# (see the report: at 0.3 splat's adaptive step is coarse enough to move the
-# chaotic late-time metrics by a few per cent).
+# splat-side setting of the DEM-limit scenes: CFL 0.1 (0.08, 0.12 for the other
+# ensemble members) instead of the case's 0.3 (see the report).
 DEM_SPLAT_SETS = ["sph.cfl=0.1"]
 # splat-side setting of the MACHDYN comparison: the substrate block MACHDYN has
 # (40 x 40 x 20 um, held bottom) instead of the seed case's 100 x 50 um
@@ -48,23 +49,30 @@ def dem_scenes(prof, work, spacing):
     out = []
     for kind in ("wall", "bed"):
         for v in prof["dem_velocities"]:
-            out.append(dem.scene(kind, v, work, spacing, splat_extra=DEM_SPLAT_SETS))
+            out.append(dem.ensemble(kind, v, work, spacing, cfls=prof["dem_cfls"][kind]))
     return out
 
 
-def dem_diagnostics(work, spacing, v=500):
+def dem_diagnostics(work, spacing, v=500, reuse_resolved=False):
     """What moves the DEM-limit numbers: splat's time step (case CFL 0.3),
     LAMMPS's time step (dt/2: the chaotic spread of one code against itself),
     cohesion (γ = 0 in both), the sampling time (metrics at every frame), and
     resolved primaries (2 SPH particles across, against the LAMMPS DEM run)."""
     d = {}
+    old = {}
+    if reuse_resolved and (Path(work) / "results.json").exists():
+        old = json.loads((Path(work) / "results.json").read_text()).get("dem_diag", {})
     for kind in ("wall", "bed"):
         d[f"{kind}_cfl03"] = dem.scene(kind, v, Path(work) / "diag_cfl03", spacing)
-        d[f"{kind}_lammps_half_dt"] = dem.scene(kind, v, Path(work) / "diag_half_dt", spacing,
-                                               splat_extra=DEM_SPLAT_SETS, lammps_dt_factor=0.5)
         d[f"{kind}_no_cohesion"] = dem.scene(kind, v, Path(work) / "diag_gamma0", spacing, cohesion=False,
                                             splat_extra=DEM_SPLAT_SETS + ['sph.surface_energy="0 J/m2"'])
-        d[f"{kind}_resolved"] = dem.resolved(kind, v, Path(work), Path(work) / "diag_resolved", spacing)
+        if f"{kind}_resolved" in old and "splat" in old[f"{kind}_resolved"]:
+            d[f"{kind}_resolved"] = dict(old[f"{kind}_resolved"], reused=True)
+            print(f"  resolved {kind} {v} m/s: reused from results.json", flush=True)
+        else:
+            d[f"{kind}_resolved"] = dem.resolved(kind, v, Path(work), Path(work) / "diag_resolved", spacing)
+    d["divergence"] = {kind: dem.divergence(Path(work) / f"dem_{kind}_{v}_splat",
+                                            Path(work) / f"dem_{kind}_{v}_lammps") for kind in ("wall", "bed")}
     d["history"] = {kind: dem.history(Path(work) / f"dem_{kind}_{v}_splat",
                                       Path(work) / f"dem_{kind}_{v}_lammps", kind, spacing)
                     for kind in ("wall", "bed")}
@@ -106,6 +114,8 @@ def main(argv=None):
     g.add_argument("--quick", action="store_true")
     g.add_argument("--full", action="store_true")
     ap.add_argument("--metric-spacing", type=float, default=1e-6)
+    ap.add_argument("--reuse-resolved", action="store_true",
+                    help="take the resolved-primaries SPH runs (DEM diagnostics) from the previous results.json")
     ap.add_argument("--reuse-machdyn", action="store_true",
                     help="take LAMMPS MACHDYN runs of the same velocity and spacing from the previous results.json")
     ap.add_argument("--work", default=str(HERE / "work"))
@@ -176,7 +186,7 @@ def main(argv=None):
     if prof["dem_diagnostics"]:
         t = time.time()
         print("== DEM limit diagnostics (time steps, cohesion, sampling time, resolved primaries)", flush=True)
-        results["dem_diag"] = dem_diagnostics(work, a.metric_spacing)
+        results["dem_diag"] = dem_diagnostics(work, a.metric_spacing, reuse_resolved=a.reuse_resolved)
         timings["DEM diagnostics"] = time.time() - t
 
     timings["total"] = time.time() - t_start

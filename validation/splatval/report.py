@@ -330,12 +330,12 @@ def _dem_section(res):
     if not dem:
         return []
     c = dem[0]["constants"]
-    mats = c["materials"]
+    mats = {int(k): v for k, v in c["materials"].items()}  # int keys (str after a JSON round trip)
     L = ["## DEM limit: splat SPH, one particle per primary, against LAMMPS `pair granular`", "",
          "**Geometry.** splat runs `cases/seed/sph_fe_agglomerate_500.toml` (wall, state 2 analogue) and "
          "`cases/seed/sph_sph_agglomerate_500.toml` (bed, state 3) with `agglomerate.velocity` set and "
-         "`agglomerate.particles_across_primary=1` (and `bed.particles_across_primary=1`), plus "
-         + ", ".join(f"`{x}`" for x in res.get("dem_splat_sets", [])) + ". Each run writes "
+         "`agglomerate.particles_across_primary=1` (and `bed.particles_across_primary=1`), and `sph.cfl` "
+         "0.1 (0.08 and 0.12 for the other ensemble members) instead of the case's 0.3. Each run writes "
          "`primaries.data` (src/output/lammps.rs): one atom per primary with splat's contact radius after "
          "its overlap relaxation, the density that gives splat's mass, the position and velocity at t = 0. "
          "LAMMPS reads that file, so both codes start from the identical state; materials and contact "
@@ -357,8 +357,15 @@ def _dem_section(res):
          "**Time integration and sampling.** Both codes use velocity Verlet and evaluate the damping with "
          "the half-step velocity. splat's step is adaptive (CFL on sound speed and contact stiffness); LAMMPS "
          "runs at splat's mean step (end time / steps) for the same number of steps, and both are measured "
-         "at splat's end time, with `splatval.metrics` on sphere clouds (each primary filled with lattice "
+         "at splat's end time, 60 ns, with `splatval.metrics` on sphere clouds (each primary filled with lattice "
          f"points at half the {res['metric_spacing']*1e6:.3g} µm metric spacing), R0 = 10 µm, surface z = 0.", "",
+         "**Chaos, hence ensembles.** Started from the identical state, the two codes' primaries stay "
+         "together to nanometres for the first 20 ns, then part exponentially, as they do when either code "
+         "only changes its time step (the divergence table below); the kinetic energies stay within 0.5 %. "
+         "A single run's area ratio then scatters by ±2 % and its splash fraction by ±1 point, in either code "
+         "alone. Each row is therefore the mean over an ensemble of runs that differ only in splat's CFL "
+         "number (0.1, 0.08, 0.12), LAMMPS running on each member's primaries at that member's mean step; "
+         "the members are listed below the table. Agreement is judged on the means.", "",
          "**Interface layer.** Both codes' slab fractions agree to about 0.01 in volume fraction (see the "
          "profiles below), but the layer is 2–3 slabs thick and the slab count (nano's definition, "
          "`interface_layer_thickness_m`, in brackets) changes by a whole slab, 33–50 %, when one slab's "
@@ -376,6 +383,14 @@ def _dem_section(res):
                  f"{_fmt(sm.get('splash_fraction'))} | {sr['particles']} | {sr['steps']} | {lr['dt']:.3g} | "
                  f"{sr['wall_s']:.1f} | {lr['wall_s']:.1f} |")
     L.append("")
+    if any(len(g.get("members", [])) > 1 for g in dem):
+        L += ["Ensemble members (splat → LAMMPS: area ratio, interface layer µm [slabs], splash fraction):", "",
+              "| scene | v m/s | CFL | steps | LAMMPS dt s | splat | LAMMPS |", "|---|---|---|---|---|---|---|"]
+        for g in dem:
+            for m in g.get("members", []):
+                L.append(f"| {g['kind']} | {g['velocity']} | {m['cfl']:g} | {m['steps']} | {m['dt']:.3g} | "
+                         f"{_m3(m['splat'], g['kind'])} | {_m3(m['lammps'], g['kind'])} |")
+        L.append("")
     beds = [g for g in dem if g["kind"] == "bed" and "splat_slabs" in g]
     if beds:
         L += ["Slab volume fractions over the deposit's columns, particle / bed, splat → LAMMPS (slabs of "
@@ -400,9 +415,9 @@ def _dem_diag(diag, tol):
     L = ["### What moves the DEM-limit numbers (500 m/s)", "",
          "| variant | scene | splat: area ratio, layer µm, splash | LAMMPS: area ratio, layer µm, splash | "
          "differences | within tolerance |", "|---|---|---|---|---|---|"]
-    labels = {"cfl03": "splat at the case's CFL 0.3 (LAMMPS at splat's mean step)",
+    labels = {"cfl03": "one run at the case's CFL 0.3 (LAMMPS at splat's mean step)",
               "lammps_half_dt": "splat CFL 0.1, LAMMPS at half splat's mean step",
-              "no_cohesion": "γ = 0 in both (splat CFL 0.1)"}
+              "no_cohesion": "one run with γ = 0 in both (CFL 0.1)"}
     for tag, lab in labels.items():
         for kind in ("wall", "bed"):
             g = diag.get(f"{kind}_{tag}")
@@ -412,6 +427,16 @@ def _dem_diag(diag, tol):
             L.append(f"| {lab} | {kind} | {_m3(g['splat'], kind)} | {_m3(g['lammps'], kind)} | "
                      + "; ".join(r[5] for r in rows) + " | " + ("yes" if all(r[7] for r in rows) else "**no**")
                      + " |")
+    div = diag.get("divergence", {})
+    if div:
+        L += ["", "Divergence of the two codes' trajectories (CFL 0.1 member, 500 m/s): distance between the "
+              "same primary in splat and LAMMPS, and the kinetic energies.", "",
+              "| scene | t ns | rms distance nm | max distance nm | KE splat µJ | KE LAMMPS µJ |",
+              "|---|---|---|---|---|---|"]
+        for kind, rows in div.items():
+            for r in rows:
+                L.append(f"| {kind} | {r['t']*1e9:.1f} | {r['rms_dx']*1e9:.3g} | {r['max_dx']*1e9:.3g} | "
+                         f"{r['ke_splat']*1e6:.4g} | {r['ke_lammps']*1e6:.4g} |")
     L += ["", "Metrics against sampling time (the main runs at 500 m/s): splat / LAMMPS.", "",
           "| scene | t ns | area ratio | interface layer µm | splash fraction |", "|---|---|---|---|---|"]
     for kind, rows in diag.get("history", {}).items():
@@ -437,6 +462,24 @@ def _dem_diag(diag, tol):
                 continue
             L.append(f"| {r['kind']} | {r['plan_across']} | {r['status']} | {_m3(r['splat'], r['kind'])} | "
                      f"{_m3(r['lammps_dem'], r['kind'])} | {r['particles']} | {r['wall_s']:.0f} |")
+        done = [r for r in res_rows if "splat" in r]
+        if done:
+            parts = []
+            for r in done:
+                sm = r.get("splat_summary_metrics", {})
+                parts.append(f"{r['kind']}: area ratio {r['splat']['area_ratio']:.3g} against "
+                             f"{r['lammps_dem']['area_ratio']:.3g}, splash {r['splat']['splash_fraction']:.3g} "
+                             f"against {r['lammps_dem']['splash_fraction']:.3g}, mean εp of the particle "
+                             f"{sm.get('mean_plastic_strain', float('nan')):.3g} (max "
+                             f"{sm.get('max_plastic_strain', float('nan')):.3g})")
+            L += ["", "Why they differ: " + "; ".join(parts) + ". In the DEM limit a primary is a rigid "
+                  "Hertz sphere: it stores the impact energy elastically and gives it back, less the "
+                  "restitution damping, so primaries bounce off the wall and off each other and the "
+                  "agglomerate sprays. Resolved primaries are Johnson–Cook continua that deform "
+                  "plastically: the plastic work dissipates energy the DEM limit returns, so fewer "
+                  "primaries leave, and flattened primaries and the closed gaps between them cover more "
+                  "of the surface. Part of the area difference is also sampling: the resolved run is "
+                  "measured on SPH points at its particle spacing, the DEM spheres on filled lattices."]
     L.append("")
     return L
 
