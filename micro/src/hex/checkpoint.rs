@@ -175,7 +175,7 @@ impl HexModel {
             Some(ContactState {
                 face_nodes: u64_any(b, "hex.contact.face_nodes")?.to_vec(),
                 face_data: f64_any(b, "hex.contact.face_data")?.to_vec(),
-                x_cand: unflat3(b.f64("hex.contact.x_cand", 3 * nn)?),
+                x_cand: unflat3(f64_any(b, "hex.contact.x_cand")?),
                 travel: b.f64("hex.contact.travel", 1)?[0],
                 rebuilds: b.u64("hex.contact.rebuilds", 1)?[0],
             })

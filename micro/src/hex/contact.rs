@@ -63,8 +63,11 @@ pub struct Contact {
     pub hits: Vec<Hit>,
     hits_pass: Vec<Option<Hit>>,
     pub rebuilds: u64,
-    /// Positions at the last candidate rebuild: the candidates are a pure
-    /// function of these, so a checkpoint stores them and not the lists.
+    /// Every surface node, sorted: the candidate search reads only these.
+    cand_nodes: Vec<u32>,
+    /// Positions of `cand_nodes` at the last candidate rebuild: the
+    /// candidates are a pure function of them, so a checkpoint stores them
+    /// and not the lists.
     x_cand: Vec<[f64; 3]>,
 }
 
@@ -79,6 +82,7 @@ pub struct ContactState {
     pub face_data: Vec<f64>,
     pub travel: f64,
     pub rebuilds: u64,
+    /// Positions of the surface nodes (ascending node id) at the last search.
     pub x_cand: Vec<[f64; 3]>,
 }
 
@@ -130,7 +134,19 @@ impl Contact {
         }
         self.surfaces = self.build_surfaces(inp);
         self.set_margin();
+        self.set_cand_nodes();
         self.rebuild_candidates(inp.x);
+    }
+
+    fn set_cand_nodes(&mut self) {
+        self.cand_nodes = self
+            .surfaces
+            .iter()
+            .flat_map(|s| &s.nodes)
+            .copied()
+            .collect();
+        self.cand_nodes.sort_unstable();
+        self.cand_nodes.dedup();
     }
 
     /// The state a checkpoint must store (see [`ContactState`]).
@@ -164,13 +180,6 @@ impl Contact {
                 st.face_data.len() / 2
             ));
         }
-        if st.x_cand.len() != inp.x.len() {
-            return Err(format!(
-                "checkpoint contact search positions: {} nodes, the model has {}",
-                st.x_cand.len(),
-                inp.x.len()
-            ));
-        }
         for (k, f) in surfaces.iter_mut().flat_map(|s| &mut s.faces).enumerate() {
             if st.face_nodes[4 * k..4 * k + 4] != f.nodes.map(u64::from) {
                 return Err(format!(
@@ -182,8 +191,19 @@ impl Contact {
         }
         self.surfaces = surfaces;
         self.set_margin();
-        let x_cand = st.x_cand.clone();
-        self.rebuild_candidates(&x_cand);
+        self.set_cand_nodes();
+        if st.x_cand.len() != self.cand_nodes.len() {
+            return Err(format!(
+                "checkpoint contact search positions: {} nodes, the surfaces have {}",
+                st.x_cand.len(),
+                self.cand_nodes.len()
+            ));
+        }
+        let mut xs = inp.x.to_vec();
+        for (&n, p) in self.cand_nodes.iter().zip(&st.x_cand) {
+            xs[n as usize] = *p;
+        }
+        self.rebuild_candidates(&xs);
         self.travel = st.travel;
         self.rebuilds = st.rebuilds;
         self.hits.clear();
@@ -265,7 +285,8 @@ impl Contact {
         self.rebuilds += 1;
         self.travel = 0.0;
         self.x_cand.clear();
-        self.x_cand.extend_from_slice(x);
+        self.x_cand
+            .extend(self.cand_nodes.iter().map(|&n| x[n as usize]));
         let margin = self.margin;
         let mut passes = Vec::new();
         for &(a, b) in &self.pairs {

@@ -581,6 +581,7 @@ impl HexModel {
             + 2 * std::mem::size_of::<ElemState>()
             + 2 * std::mem::size_of::<[[f64; 3]; 8]>()
             + std::mem::size_of::<[u32; 6]>()
+            + std::mem::size_of::<PointCache>()
             + 8 * 4)
             + nn * (6 * 24 + 8 + 4 + 4 + 1 + 4 + 1 + 4)
     }
