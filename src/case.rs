@@ -57,6 +57,39 @@ pub enum Geometry {
     Quarter,
     Half,
     Full,
+    /// The cheapest the scene allows; resolved when the case is parsed, so no
+    /// solver ever sees it (see [`pick_geometry`]).
+    Auto,
+}
+
+/// The cheapest geometry the scene's symmetry allows, and why.
+pub fn pick_geometry(case: &Case) -> (Geometry, &'static str) {
+    match case.kind {
+        Kind::Impact if case.second_particle.is_some() => (
+            Geometry::Half,
+            "two particles whose axes lie in one plane: that plane is a symmetry plane",
+        ),
+        Kind::Impact => (
+            Geometry::Axisymmetric,
+            "one particle on the impact axis: the scene is axisymmetric",
+        ),
+        Kind::Taylor => (
+            Geometry::Axisymmetric,
+            "a cylinder striking a wall along its axis: the scene is axisymmetric",
+        ),
+        Kind::PlateImpact | Kind::ElasticWave => (
+            Geometry::Axisymmetric,
+            "uniaxial strain: a column of axisymmetric quads carries it",
+        ),
+        Kind::AgglomerateImpact => (
+            Geometry::Full,
+            "a random packing of primaries has no symmetry plane",
+        ),
+        Kind::Coupled => (
+            Geometry::Full,
+            "SPH sub-domains cannot honour symmetry planes (no mirror particles)",
+        ),
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
@@ -75,7 +108,12 @@ pub struct Case {
     #[serde(default)]
     pub description: String,
     pub kind: Kind,
+    /// Absent or "auto": the cheapest the scene allows.
+    #[serde(default = "auto_geometry")]
     pub geometry: Geometry,
+    /// Set when the geometry was picked (absent or "auto"): the reason.
+    #[serde(skip)]
+    pub geometry_picked: Option<&'static str>,
     pub end_time: Time,
     /// Number of field frames written to fields.h5 (besides t = 0).
     #[serde(default = "default_frames")]
@@ -116,6 +154,10 @@ pub struct Case {
     /// Acceptance checks a test (or `splat check --expect`) applies to summary metrics.
     #[serde(default)]
     pub expect: Vec<Expectation>,
+}
+
+fn auto_geometry() -> Geometry {
+    Geometry::Auto
 }
 
 fn default_frames() -> usize {
@@ -361,21 +403,57 @@ pub fn apply_overrides(doc: &mut toml::Table, sets: &[String]) -> Result<(), Cas
             .and_then(|mut t| t.remove("v"))
             .unwrap_or_else(|| toml::Value::String(raw.to_string()));
         let parts: Vec<&str> = key.trim().split('.').collect();
-        let mut table = &mut *doc;
-        for (i, part) in parts.iter().enumerate() {
-            if i + 1 == parts.len() {
-                table.insert(part.to_string(), value.clone());
-            } else {
-                let entry = table
-                    .entry(part.to_string())
-                    .or_insert_with(|| toml::Value::Table(Default::default()));
-                table = entry.as_table_mut().ok_or_else(|| {
-                    CaseError::new("--set", key, format!("'{part}' is not a table"))
-                })?;
-            }
-        }
+        set_path(doc, &parts, value, key)?;
     }
     Ok(())
+}
+
+/// Set `parts` (table keys, or indices into arrays of tables such as
+/// `coupling.subdomains.0.spacing`) to `value`, creating missing tables.
+fn set_path(
+    table: &mut toml::Table,
+    parts: &[&str],
+    value: toml::Value,
+    key: &str,
+) -> Result<(), CaseError> {
+    let (part, rest) = (parts[0], &parts[1..]);
+    if rest.is_empty() {
+        table.insert(part.to_string(), value);
+        return Ok(());
+    }
+    let entry = table
+        .entry(part.to_string())
+        .or_insert_with(|| toml::Value::Table(Default::default()));
+    let not_table = |p: &str| CaseError::new("--set", key, format!("'{p}' is not a table"));
+    match entry {
+        toml::Value::Table(t) => set_path(t, rest, value, key),
+        toml::Value::Array(items) => {
+            let n = items.len();
+            let idx: usize = rest[0].parse().map_err(|_| {
+                CaseError::new(
+                    "--set",
+                    key,
+                    format!("'{part}' is an array: index it, e.g. {part}.0"),
+                )
+            })?;
+            let item = items.get_mut(idx).ok_or_else(|| {
+                CaseError::new(
+                    "--set",
+                    key,
+                    format!("'{part}' has {n} entries (index 0..{n})"),
+                )
+            })?;
+            match (item, rest.len()) {
+                (item, 1) => {
+                    *item = value;
+                    Ok(())
+                }
+                (toml::Value::Table(t), _) => set_path(t, &rest[1..], value, key),
+                _ => Err(not_table(rest[0])),
+            }
+        }
+        _ => Err(not_table(part)),
+    }
 }
 
 /// Find the material library: the case's `materials_dir`, else the nearest
@@ -405,13 +483,18 @@ pub fn parse_case(file: &str, text: &str, sets: &[String]) -> Result<Case, CaseE
     } else {
         toml::to_string(&doc).unwrap_or_default()
     };
-    let case: Case = toml::from_str(&merged).map_err(|e| {
+    let mut case: Case = toml::from_str(&merged).map_err(|e| {
         let mut err = toml_case_error(file, &merged, &e);
         if !sets.is_empty() {
             err.location = format!("{file} (with --set)");
         }
         err
     })?;
+    if case.geometry == Geometry::Auto {
+        let (g, why) = pick_geometry(&case);
+        case.geometry = g;
+        case.geometry_picked = Some(why);
+    }
     Ok(case)
 }
 
@@ -432,12 +515,13 @@ fn toml_case_error(file: &str, text: &str, e: &toml::de::Error) -> CaseError {
 
 /// The built-in default case and material library, so `splat run` works from any folder.
 pub const BUILTIN_CASE: &str = include_str!("../cases/seed/fe_fe_single_500.toml");
-const BUILTIN_MATERIALS: [(&str, &str); 2] = [
+const BUILTIN_MATERIALS: [(&str, &str); 3] = [
     ("paper", include_str!("../cases/materials/paper.toml")),
     (
         "literature",
         include_str!("../cases/materials/literature.toml"),
     ),
+    ("extreme", include_str!("../cases/materials/extreme.toml")),
 ];
 
 fn builtin_library() -> Result<MaterialLibrary, CaseError> {

@@ -1,6 +1,6 @@
 //! `splat`: multiscale simulation of metal particle deposition in thermal spraying.
 
-use splat::{bench, case, converge, output, run, scene, units};
+use splat::{bench, case, converge, output, run, scene, stress, units};
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -78,6 +78,25 @@ enum Command {
         #[arg(long, default_value_t = default_threads())]
         threads: usize,
     },
+    /// Run a case at the extremes (velocity, T0, CFL, resolution, soft
+    /// material), one factor at a time; exit 1 if any run ends in a silent
+    /// NaN, an energy error above 2 %, a crash or a hang.
+    StressTest {
+        case: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// End points of each factor only (the CI sweep).
+        #[arg(long)]
+        reduced: bool,
+        /// Wall-clock limit of one run, seconds; a run still going is a hang.
+        #[arg(long, default_value_t = 900.0)]
+        timeout: f64,
+        #[arg(long, default_value_t = default_threads())]
+        threads: usize,
+        /// Overrides applied to every run (e.g. a coarse mesh).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+    },
     /// Benchmark the FE kernels: ns per element-cycle and peak memory.
     Bench {
         /// Target element count of the benchmark impact scene.
@@ -97,6 +116,14 @@ fn default_threads() -> usize {
 }
 
 fn main() -> ExitCode {
+    // A closed pipe (`splat check CASE | head`) ends the program quietly, as
+    // Unix tools do, instead of panicking in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of one signal at start-up,
+    // before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -159,6 +186,14 @@ fn main() -> ExitCode {
                 }
             }
         }
+        Command::StressTest {
+            case,
+            out,
+            reduced,
+            timeout,
+            threads,
+            sets,
+        } => cmd_stress(&case, &out, reduced, timeout, threads, &sets),
         Command::Bench {
             elements,
             steps,
@@ -409,6 +444,50 @@ fn cmd_check(path: &std::path::Path, sets: &[String]) -> ExitCode {
             println!("{}: ok", path.display());
             print_plan(&s.plan);
             ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn cmd_stress(
+    case: &std::path::Path,
+    out: &std::path::Path,
+    reduced: bool,
+    timeout: f64,
+    threads: usize,
+    sets: &[String],
+) -> ExitCode {
+    if !(timeout.is_finite() && timeout > 0.0) {
+        eprintln!("error: --timeout: must be a positive number of seconds, got {timeout}");
+        return ExitCode::from(2);
+    }
+    let loaded = match case::load_case(Some(case), sets) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let limit = std::time::Duration::from_secs_f64(timeout);
+    match stress::stress_test(&loaded, case, sets, reduced, out, threads, limit) {
+        Ok(results) => {
+            let bad = results
+                .iter()
+                .filter(|o| o.verdict == stress::Verdict::Violation)
+                .count();
+            println!(
+                "{} runs, {bad} violations; table: {}",
+                results.len(),
+                out.join("stress.md").display()
+            );
+            if bad == 0 {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
         }
         Err(e) => {
             eprintln!("error: {e}");

@@ -49,7 +49,7 @@ pub fn estimate_elements(case: &Case) -> usize {
                 Geometry::Axisymmetric => (pi * n * n / 8.0, nr * nz),
                 Geometry::Quarter => (pi * n * n * n / 24.0, nr * nr * nz),
                 Geometry::Half => (pi * n * n * n / 12.0, 2.0 * nr * nr * nz),
-                Geometry::Full => (pi * n * n * n / 6.0, 4.0 * nr * nr * nz),
+                Geometry::Full | Geometry::Auto => (pi * n * n * n / 6.0, 4.0 * nr * nr * nz),
             };
             let particles = if case.second_particle.is_some() {
                 2.0
@@ -65,7 +65,7 @@ pub fn estimate_elements(case: &Case) -> usize {
                 Geometry::Axisymmetric => nr * na,
                 Geometry::Quarter => 3 * nr * nr * na,
                 Geometry::Half => 6 * nr * nr * na,
-                Geometry::Full => 12 * nr * nr * na,
+                Geometry::Full | Geometry::Auto => 12 * nr * nr * na,
             }
         }
         Kind::PlateImpact => {
@@ -100,7 +100,7 @@ pub fn estimate_elements(case: &Case) -> usize {
 }
 
 /// Params from the case's `[solver]` table over the documented defaults.
-fn params(case: &Case) -> Params {
+pub fn params(case: &Case) -> Params {
     let s = &case.solver;
     let d = Params::default();
     Params {
@@ -173,6 +173,7 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
         (Kind::Coupled, _) => crate::scene_coupled::build(lc)?,
     };
     let mut plan = a.plan;
+    crate::reduction::decisions(lc, &mut plan);
     let model = a.model;
     let f0 = match model.snapshot() {
         crate::sim::Snapshot::Fe(f) => f,

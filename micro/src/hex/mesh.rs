@@ -478,11 +478,9 @@ fn shell_layers(depth: f64, h_in: f64, h_out: f64) -> (usize, impl Fn(f64) -> f6
 /// six shells projected onto the sphere, no degenerate elements. `n` must be
 /// even for `Half` and `Quarter`.
 pub fn hex_sphere(center: [f64; 3], radius: f64, n: usize, part: Part) -> HexMesh {
-    let n = if part == Part::Full {
-        n.max(1)
-    } else {
-        n.max(2).div_ceil(2) * 2
-    };
+    // Even for every part, so that a half or quarter model is exactly the
+    // cut of the full one (model reductions are checked against it).
+    let n = n.max(2).div_ceil(2) * 2;
     let a = 0.42 * radius; // half-edge of the central cube
     let h_in = 2.0 * a / n as f64;
     let h_out = std::f64::consts::FRAC_PI_2 * radius / n as f64;
