@@ -4,7 +4,7 @@
 //! a time by `coupling::Hierarchy`.
 //!
 //! Output beyond the FE run's: `handshake.h5` (every window's handshake
-//! data, written `.partial` then renamed) and, in `summary.json`, per
+//! data) and, in `summary.json`, per
 //! sub-domain `subdomain.<name>.{area_ratio, interface_layer_thickness_m,
 //! max_interface_temperature_k}` and the coupled momentum.
 //!
@@ -24,6 +24,22 @@
 //! contact/erosion/boundary terms, plus each child's kinetic, internal,
 //! artificial-stress and contact terms; the SPH–FE surface penalty enters
 //! `contact` as the energy stored in it.
+//!
+//! Recording: the windows are kept in memory only until
+//! `[coupling] record_segment_mib` of them have piled up; then they go to
+//! a segment file `handshake.seg-NNNNNN.h5` (written `.tmp`, renamed when
+//! whole). At the end the segments are merged, one group each, into
+//! `handshake.h5.partial`, renamed `handshake.h5` when complete, and
+//! removed. A checkpoint first writes what is in memory as a segment and
+//! stores the segment count; a resumed run drops the segments written
+//! after it. So peak memory holds one segment, and a SIGKILL never leaves
+//! a half-written segment that a resume would read.
+//!
+//! Checkpoints hold the FE parent (`p.` + the hex model's arrays and the
+//! weighted hourglass work), each child (`cK.` + the SPH model's arrays,
+//! its slaves' velocity, its contact surface's node positions and last
+//! reaction), the window counter, the running interface maxima and the
+//! recording position, all at a window boundary.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -57,6 +73,17 @@ pub struct CoupledState {
     /// Total momentum at t = 0, kg·m/s.
     pub p0: [f64; 3],
     pub case_name: String,
+    pub recorder: Recorder,
+}
+
+/// Where the recording goes: segment files in the run's output folder.
+#[derive(Debug, Clone, Default)]
+pub struct Recorder {
+    pub out: Option<std::path::PathBuf>,
+    /// Segment files written so far.
+    pub segments: u64,
+    /// Write a segment when this many bytes are buffered.
+    pub segment_bytes: usize,
 }
 
 /// Sub-domain metrics of one child.
@@ -199,6 +226,9 @@ impl Simulation for CoupledSim {
         if st.h.windows().is_multiple_of(10) {
             st.sample();
         }
+        if st.recorder.out.is_some() && st.h.buffered_bytes() >= st.recorder.segment_bytes {
+            st.write_segment()?;
+        }
         Ok(())
     }
     fn energy(&self) -> EnergyAccount {
@@ -212,13 +242,209 @@ impl Simulation for CoupledSim {
         Snapshot::Fe(micro::FeModel::fields(&self.lock().h.parent.model))
     }
     fn save_state(&self) -> Result<StateBlob, String> {
-        Err("coupled runs have no checkpoints yet".into())
+        self.lock().save_state()
     }
-    fn restore_state(&mut self, _s: &StateBlob) -> Result<(), String> {
-        Err("coupled runs have no checkpoints yet".into())
+    fn restore_state(&mut self, s: &StateBlob) -> Result<(), String> {
+        self.lock().restore_state(s)
     }
     fn unit(&self) -> &'static str {
         "element"
+    }
+    fn attach_output(&mut self, out: &Path, resumed: bool) -> Result<(), String> {
+        self.lock().attach(out, resumed)
+    }
+    fn finish_output(&mut self, out: &Path, status: &str) -> Result<BTreeMap<String, f64>, String> {
+        self.lock().finish(out, status)
+    }
+}
+
+fn segment_path(out: &Path, k: u64) -> std::path::PathBuf {
+    out.join(format!("handshake.seg-{k:06}.h5"))
+}
+
+/// Segment files in `out` (index, path), sorted; `.tmp` leftovers included
+/// with index `u64::MAX`.
+fn segment_files(out: &Path) -> Vec<(u64, std::path::PathBuf)> {
+    let mut v: Vec<(u64, std::path::PathBuf)> = std::fs::read_dir(out)
+        .map(|rd| {
+            rd.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter_map(|p| {
+                    let n = p.file_name()?.to_str()?.to_string();
+                    let rest = n.strip_prefix("handshake.seg-")?;
+                    if let Some(i) = rest.strip_suffix(".h5") {
+                        return Some((i.parse().ok()?, p));
+                    }
+                    rest.ends_with(".tmp").then_some((u64::MAX, p))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+impl CoupledState {
+    /// The whole coupled state at a window boundary; what is recorded so
+    /// far goes to a segment file first.
+    pub fn save_state(&mut self) -> Result<StateBlob, String> {
+        if self.h.buffered_bytes() > 0 {
+            if self.recorder.out.is_none() {
+                return Err("the recording has no output folder yet".into());
+            }
+            self.write_segment()?;
+        }
+        let mut b = StateBlob::default();
+        self.h.parent.save_state("p.", &mut b)?;
+        for (k, c) in self.h.children.iter().enumerate() {
+            c.save_state(&format!("c{k}."), &mut b);
+        }
+        let t = self.h.timing;
+        b.put_f64(
+            "coupled.scalars",
+            vec![t.parent, t.child, t.mapping, t.recording],
+        );
+        b.put_f64(
+            "coupled.max_interface_t",
+            self.subs.iter().map(|s| s.max_interface_t).collect(),
+        );
+        b.put_u64(
+            "coupled.counters",
+            vec![self.h.windows(), self.recorder.segments],
+        );
+        Ok(b)
+    }
+
+    /// Restore [`save_state`](Self::save_state)'s blob into a state built
+    /// from the same case.
+    pub fn restore_state(&mut self, b: &StateBlob) -> Result<(), String> {
+        let sc = b.f64("coupled.scalars", 4)?.to_vec();
+        let tmax = b.f64("coupled.max_interface_t", self.subs.len())?.to_vec();
+        let counters = b.u64("coupled.counters", 2)?.to_vec();
+        self.h.parent.restore_state("p.", b)?;
+        for (k, c) in self.h.children.iter_mut().enumerate() {
+            c.restore_state(&format!("c{k}."), b)
+                .map_err(|e| format!("sub-domain {k}: {e}"))?;
+        }
+        self.h.timing = coupling::Timing {
+            parent: sc[0],
+            child: sc[1],
+            mapping: sc[2],
+            recording: sc[3],
+        };
+        for (s, t) in self.subs.iter_mut().zip(tmax) {
+            s.max_interface_t = t;
+        }
+        self.h.set_windows(counters[0]);
+        self.h.take_windows();
+        self.recorder.segments = counters[1];
+        Ok(())
+    }
+
+    /// Start (or, resumed, continue) recording into `out`.
+    fn attach(&mut self, out: &Path, resumed: bool) -> Result<(), String> {
+        for f in ["handshake.h5", "handshake.h5.partial"] {
+            let _ = std::fs::remove_file(out.join(f));
+        }
+        for (k, p) in segment_files(out) {
+            if !resumed || k >= self.recorder.segments {
+                let _ = std::fs::remove_file(p);
+            }
+        }
+        if resumed {
+            for k in 0..self.recorder.segments {
+                let p = segment_path(out, k);
+                if !p.is_file() {
+                    return Err(format!(
+                        "{}: recording segment missing (the checkpoint expects {})",
+                        p.display(),
+                        self.recorder.segments
+                    ));
+                }
+            }
+        } else {
+            self.recorder.segments = 0;
+        }
+        self.recorder.out = Some(out.to_path_buf());
+        Ok(())
+    }
+
+    /// The buffered windows into the next segment file.
+    fn write_segment(&mut self) -> Result<(), String> {
+        let Some(out) = self.recorder.out.clone() else {
+            return Ok(());
+        };
+        let clock = std::time::Instant::now();
+        let windows = self.h.take_windows();
+        if windows.iter().all(|w| w.is_empty()) {
+            return Ok(());
+        }
+        let path = segment_path(&out, self.recorder.segments);
+        let tmp = path.with_extension("h5.tmp");
+        let write = || -> hdf5::Result<()> {
+            let file = hdf5::File::create(&tmp)?;
+            for (k, w) in windows.iter().enumerate() {
+                write_windows(&file.create_group(&format!("subdomain_{k}"))?, w)?;
+            }
+            file.flush()?;
+            file.close()
+        };
+        write().map_err(|e| format!("{}: {e}", tmp.display()))?;
+        std::fs::File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .and_then(|_| std::fs::rename(&tmp, &path))
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        self.recorder.segments += 1;
+        self.h.timing.recording += clock.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// After the run loop: merge the recording into `handshake.h5` and
+    /// return the sub-domain metrics.
+    fn finish(&mut self, out: &Path, status: &str) -> Result<BTreeMap<String, f64>, String> {
+        let mut extra = BTreeMap::new();
+        let now = self.sample();
+        for (s, m) in self.subs.iter().zip(&now) {
+            let k = |q: &str| format!("subdomain.{}.{q}", s.name);
+            extra.insert(k("area_ratio"), m.area_ratio);
+            extra.insert(
+                k("interface_layer_thickness_m"),
+                m.interface_layer_thickness_m,
+            );
+            extra.insert(k("max_interface_temperature_k"), s.max_interface_t);
+        }
+        let p = self.momentum();
+        let scale = self
+            .p0
+            .iter()
+            .map(|v| v.abs())
+            .fold(0.0, f64::max)
+            .max(1e-300);
+        let dp = (0..3)
+            .map(|a| (p[a] - self.p0[a]).abs())
+            .fold(0.0, f64::max)
+            / scale;
+        extra.insert("coupled_momentum_change_rel".into(), dp);
+        if self.h.records.is_some() {
+            self.write_segment()?;
+            let clock = std::time::Instant::now();
+            write_handshake(self, out, status)
+                .map_err(|e| format!("{}: {e}", out.join("handshake.h5").display()))?;
+            for (_, p) in segment_files(out) {
+                let _ = std::fs::remove_file(p);
+            }
+            self.h.timing.recording += clock.elapsed().as_secs_f64();
+        }
+        let t = self.h.timing;
+        extra.insert("coupling_overhead_fraction".into(), t.overhead_fraction());
+        extra.insert("coupling_parent_s".into(), t.parent);
+        extra.insert("coupling_child_s".into(), t.child);
+        extra.insert("coupling_mapping_s".into(), t.mapping);
+        extra.insert("coupling_recording_s".into(), t.recording);
+        extra.insert(
+            "coupling_record_segments".into(),
+            self.recorder.segments as f64,
+        );
+        Ok(extra)
     }
 }
 
@@ -248,6 +474,11 @@ pub fn state(
         initial: 0.0,
         p0: [0.0; 3],
         case_name: lc.case.name.clone(),
+        recorder: Recorder {
+            out: None,
+            segments: 0,
+            segment_bytes: (parts.input.record_segment_mib * 1048576.0) as usize,
+        },
     };
     st.initial = st.account().total();
     st.p0 = st.momentum();
@@ -321,83 +552,32 @@ pub fn build_scene(lc: &LoadedCase) -> Result<(BuiltScene, Handle), CaseError> {
     ))
 }
 
-/// After the run loop: write `handshake.h5` and the sub-domain metrics.
-pub fn finish(h: &Handle, result: Result<Ended, RunError>, out: &Path) -> Result<Ended, RunError> {
-    let mut st = h.lock().unwrap_or_else(|e| e.into_inner());
-    let status = match &result {
-        Ok(Ended::Complete(_)) => "complete",
-        _ => "failed",
-    };
-    let mut extra = BTreeMap::new();
-    let now = st.sample();
-    for (s, m) in st.subs.iter().zip(&now) {
-        let k = |q: &str| format!("subdomain.{}.{q}", s.name);
-        extra.insert(k("area_ratio"), m.area_ratio);
-        extra.insert(
-            k("interface_layer_thickness_m"),
-            m.interface_layer_thickness_m,
-        );
-        extra.insert(k("max_interface_temperature_k"), s.max_interface_t);
-    }
-    let p = st.momentum();
-    let scale = st
-        .p0
-        .iter()
-        .map(|v| v.abs())
-        .fold(0.0, f64::max)
-        .max(1e-300);
-    let dp = (0..3).map(|a| (p[a] - st.p0[a]).abs()).fold(0.0, f64::max) / scale;
-    extra.insert("coupled_momentum_change_rel".into(), dp);
-    let t = st.h.timing;
-    extra.insert("coupling_overhead_fraction".into(), t.overhead_fraction());
-    extra.insert("coupling_parent_s".into(), t.parent);
-    extra.insert("coupling_child_s".into(), t.child);
-    extra.insert("coupling_mapping_s".into(), t.mapping);
-    extra.insert("coupling_recording_s".into(), t.recording);
-    if let Err(e) = write_handshake(&st, out, status) {
-        return Err(RunError::Output(format!(
-            "{}: {e}",
-            out.join("handshake.h5").display()
-        )));
-    }
-    add_metrics(out, &extra).map_err(|e| RunError::Output(format!("summary.json: {e}")))?;
-    match result {
-        Ok(Ended::Complete(mut s)) => {
-            s.metrics.extend(extra);
-            Ok(Ended::Complete(s))
-        }
-        other => other,
-    }
-}
-
-fn add_metrics(out: &Path, extra: &BTreeMap<String, f64>) -> Result<(), String> {
-    let path = out.join("summary.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| e.to_string())?;
-    let mut v: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
-    if let Some(m) = v.get_mut("metrics").and_then(|m| m.as_object_mut()) {
-        for (k, x) in extra {
-            m.insert(k.clone(), serde_json::json!(x));
-        }
-    }
-    let json = serde_json::to_string_pretty(&v).map_err(|e| e.to_string())?;
-    crate::output::write_atomic(&path, json.as_bytes()).map_err(|e| e.to_string())
+/// After the run loop. The recording and the sub-domain metrics are
+/// finished by the model itself (`Simulation::finish_output`, so resumed
+/// runs get them too); this only hands the result on.
+pub fn finish(
+    _h: &Handle,
+    result: Result<Ended, RunError>,
+    _out: &Path,
+) -> Result<Ended, RunError> {
+    result
 }
 
 // ---- handshake.h5 -------------------------------------------------------
 
-/// Per-window fields of a [`coupling::WindowData`], in file order.
-pub const WINDOW_FIELDS: [&str; 14] = [
-    "node_v_start",
+/// Per-window fields written to file (windows × values each). The window
+/// start values are not written: a window starts where the previous one
+/// ended (node values after its correction, surface at its end; the
+/// first window at `initial_node_*`/`initial_surface`), so the reader
+/// rebuilds them. Nor are the handshake points' velocity and temperature:
+/// they are the map of `node_v_final`/`node_t_final`.
+pub const WINDOW_FIELDS: [&str; 9] = [
     "node_v_end",
     "node_v_final",
-    "node_t_start",
     "node_t_end",
     "node_t_final",
-    "surface_start",
     "surface_end",
     "positions",
-    "velocity",
-    "temperature",
     "force_mean",
     "heat",
     "surface_impulse",
@@ -405,17 +585,12 @@ pub const WINDOW_FIELDS: [&str; 14] = [
 
 fn field<'a>(w: &'a coupling::WindowData, name: &str) -> &'a [f64] {
     match name {
-        "node_v_start" => &w.node_v_start,
         "node_v_end" => &w.node_v_end,
         "node_v_final" => &w.node_v_final,
-        "node_t_start" => &w.node_t_start,
         "node_t_end" => &w.node_t_end,
         "node_t_final" => &w.node_t_final,
-        "surface_start" => &w.surface_start,
         "surface_end" => &w.surface_end,
         "positions" => &w.positions,
-        "velocity" => &w.velocity,
-        "temperature" => &w.temperature,
         "force_mean" => &w.force_mean,
         "heat" => &w.heat,
         _ => &w.surface_impulse,
@@ -424,17 +599,12 @@ fn field<'a>(w: &'a coupling::WindowData, name: &str) -> &'a [f64] {
 
 fn field_mut<'a>(w: &'a mut coupling::WindowData, name: &str) -> &'a mut Vec<f64> {
     match name {
-        "node_v_start" => &mut w.node_v_start,
         "node_v_end" => &mut w.node_v_end,
         "node_v_final" => &mut w.node_v_final,
-        "node_t_start" => &mut w.node_t_start,
         "node_t_end" => &mut w.node_t_end,
         "node_t_final" => &mut w.node_t_final,
-        "surface_start" => &mut w.surface_start,
         "surface_end" => &mut w.surface_end,
         "positions" => &mut w.positions,
-        "velocity" => &mut w.velocity,
-        "temperature" => &mut w.temperature,
         "force_mean" => &mut w.force_mean,
         "heat" => &mut w.heat,
         _ => &mut w.surface_impulse,
@@ -452,13 +622,46 @@ fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> hdf5::Result<()> {
         .write_scalar(&v)
 }
 
+fn f64s_2d(g: &hdf5::Group, name: &str, v: &[f64], cols: usize) -> hdf5::Result<()> {
+    let rows = v.len().checked_div(cols).unwrap_or(0);
+    g.new_dataset::<f64>()
+        .shape((rows, cols))
+        .create(name)?
+        .write_raw(v)
+}
+
+/// Windows into `g`: `index` (first window), `dt`, `substeps` and every
+/// [`WINDOW_FIELDS`] entry.
+fn write_windows(g: &hdf5::Group, w: &[coupling::WindowData]) -> hdf5::Result<()> {
+    let first = w.first().map_or(0, |w| w.index);
+    g.new_attr::<u64>().create("first")?.write_scalar(&first)?;
+    let dt: Vec<f64> = w.iter().map(|w| w.dt).collect();
+    f64s_2d(g, "dt", &dt, 1)?;
+    let sub: Vec<u32> = w.iter().map(|w| w.substeps).collect();
+    g.new_dataset::<u32>()
+        .shape(sub.len())
+        .create("substeps")?
+        .write_raw(&sub)?;
+    for name in WINDOW_FIELDS {
+        let cols = w.first().map_or(0, |w| field(w, name).len());
+        let flat: Vec<f64> = w
+            .iter()
+            .flat_map(|w| field(w, name).iter().copied())
+            .collect();
+        f64s_2d(g, name, &flat, cols)?;
+    }
+    Ok(())
+}
+
 /// Layout: `/` attributes `case`, `status`, `subdomains`; one group
 /// `/subdomain_K` per child with attributes `name`, `spacing`, `subcycles`,
 /// `windows`; datasets `map_nodes`, `surface_nodes` (u32), `points` (N×3),
-/// `initial_node_v`, `initial_node_t`, `dt`, `substeps`, then one row per
-/// window of every [`WINDOW_FIELDS`] entry (windows × values), and the
-/// child's final fields `final/{coords, velocity, temperature, eps_p,
-/// pressure, density}` in particle insertion order.
+/// `initial_node_v`, `initial_node_t`, `initial_surface`; the windows in
+/// groups `windows/NNNNNN` (one per recording segment, in order, attribute
+/// `first` = its first window) holding `dt`, `substeps` and every
+/// [`WINDOW_FIELDS`] entry; and the child's final fields `final/{coords,
+/// velocity, temperature, eps_p, pressure, density}` in particle insertion
+/// order. Written `.partial`, renamed when complete.
 fn write_handshake(st: &CoupledState, out: &Path, status: &str) -> hdf5::Result<()> {
     let Some(recs) = st.h.records.as_ref() else {
         return Ok(());
@@ -471,6 +674,7 @@ fn write_handshake(st: &CoupledState, out: &Path, status: &str) -> hdf5::Result<
     file.new_attr::<u64>()
         .create("subdomains")?
         .write_scalar(&(recs.len() as u64))?;
+    let mut groups = Vec::new();
     for (k, rec) in recs.iter().enumerate() {
         let g = file.create_group(&format!("subdomain_{k}"))?;
         str_attr(&g, "name", &st.subs[k].name)?;
@@ -482,43 +686,45 @@ fn write_handshake(st: &CoupledState, out: &Path, status: &str) -> hdf5::Result<
             .write_scalar(&rec.subcycles)?;
         g.new_attr::<u64>()
             .create("windows")?
-            .write_scalar(&(rec.windows.len() as u64))?;
+            .write_scalar(&st.h.windows())?;
         let u32s = |name: &str, v: &[u32]| -> hdf5::Result<()> {
             g.new_dataset::<u32>()
                 .shape(v.len())
                 .create(name)?
                 .write_raw(v)
         };
-        let f64s = |name: &str, v: &[f64], cols: usize| -> hdf5::Result<()> {
-            let rows = v.len().checked_div(cols).unwrap_or(0);
-            g.new_dataset::<f64>()
-                .shape((rows, cols))
-                .create(name)?
-                .write_raw(v)
-        };
         u32s("map_nodes", &rec.map_nodes)?;
         u32s("surface_nodes", &rec.surface_nodes)?;
         let pts: Vec<f64> = rec.points.iter().flatten().copied().collect();
-        f64s("points", &pts, 3)?;
-        f64s("initial_node_v", &rec.initial_node_v, 3)?;
-        f64s("initial_node_t", &rec.initial_node_t, 1)?;
-        let dt: Vec<f64> = rec.windows.iter().map(|w| w.dt).collect();
-        f64s("dt", &dt, 1)?;
-        let sub: Vec<u32> = rec.windows.iter().map(|w| w.substeps).collect();
-        u32s("substeps", &sub)?;
-        for name in WINDOW_FIELDS {
-            let cols = rec.windows.first().map_or(0, |w| field(w, name).len());
-            let flat: Vec<f64> = rec
-                .windows
-                .iter()
-                .flat_map(|w| field(w, name).iter().copied())
-                .collect();
-            g.new_dataset::<f64>()
-                .shape((rec.windows.len(), cols))
-                .create(name)?
-                .write_raw(&flat[..])?;
-        }
+        f64s_2d(&g, "points", &pts, 3)?;
+        f64s_2d(&g, "initial_node_v", &rec.initial_node_v, 3)?;
+        f64s_2d(&g, "initial_node_t", &rec.initial_node_t, 1)?;
+        f64s_2d(&g, "initial_surface", &rec.initial_surface, 3)?;
+        groups.push(g.create_group("windows")?);
         write_final(&g.create_group("final")?, &st.h.children[k].model.fields())?;
+    }
+    // The segments, one at a time (memory: one segment).
+    for s in 0..st.recorder.segments {
+        let seg = hdf5::File::open(segment_path(out, s))?;
+        for (k, g) in groups.iter().enumerate() {
+            let from = seg.group(&format!("subdomain_{k}"))?;
+            let to = g.create_group(&format!("{s:06}"))?;
+            let first: u64 = from.attr("first")?.read_scalar()?;
+            to.new_attr::<u64>().create("first")?.write_scalar(&first)?;
+            let sub = from.dataset("substeps")?.read_raw::<u32>()?;
+            to.new_dataset::<u32>()
+                .shape(sub.len())
+                .create("substeps")?
+                .write_raw(&sub)?;
+            for name in std::iter::once("dt").chain(WINDOW_FIELDS) {
+                let d = from.dataset(name)?;
+                let v = d.read_raw::<f64>()?;
+                to.new_dataset::<f64>()
+                    .shape(d.shape())
+                    .create(name)?
+                    .write_raw(&v)?;
+            }
+        }
     }
     file.flush()?;
     file.close()?;
@@ -553,66 +759,127 @@ pub fn write_final(g: &hdf5::Group, f: &nano::ParticleFields) -> hdf5::Result<()
     Ok(())
 }
 
-/// Read sub-domain `k` of a handshake file back.
-pub fn read_handshake(path: &Path, k: usize) -> Result<(SubdomainRecording, String), String> {
-    let f = |e: hdf5::Error| format!("{}: {e}", path.display());
-    let file = hdf5::File::open(path).map_err(f)?;
-    let g = file
-        .group(&format!("subdomain_{k}"))
-        .map_err(|e| format!("{}: no sub-domain {k}: {e}", path.display()))?;
-    let name: hdf5::types::VarLenUnicode =
-        g.attr("name").and_then(|a| a.read_scalar()).map_err(f)?;
-    let subcycles: u32 = g
-        .attr("subcycles")
-        .and_then(|a| a.read_scalar())
-        .map_err(f)?;
-    let u32s = |n: &str| g.dataset(n).and_then(|d| d.read_raw::<u32>()).map_err(f);
-    let f64s = |n: &str| g.dataset(n).and_then(|d| d.read_raw::<f64>()).map_err(f);
-    let pts = f64s("points")?;
-    let dt = f64s("dt")?;
-    let sub = u32s("substeps")?;
-    if sub.len() != dt.len() {
-        return Err(format!(
-            "{}: dt and substeps differ in length",
-            path.display()
-        ));
+/// Sub-domain `k` of a handshake file, read segment by segment.
+pub struct HandshakeReader {
+    path: std::path::PathBuf,
+    group: hdf5::Group,
+    segments: Vec<String>,
+    /// The static data (no windows).
+    pub recording: SubdomainRecording,
+    pub name: String,
+    /// Windows the file says it holds.
+    pub windows: u64,
+    next: usize,
+    prev: coupling::WindowData,
+}
+
+impl HandshakeReader {
+    pub fn open(path: &Path, k: usize) -> Result<Self, String> {
+        let f = |e: hdf5::Error| format!("{}: {e}", path.display());
+        let file = hdf5::File::open(path).map_err(f)?;
+        let g = file
+            .group(&format!("subdomain_{k}"))
+            .map_err(|e| format!("{}: no sub-domain {k}: {e}", path.display()))?;
+        let name: hdf5::types::VarLenUnicode =
+            g.attr("name").and_then(|a| a.read_scalar()).map_err(f)?;
+        let subcycles: u32 = g
+            .attr("subcycles")
+            .and_then(|a| a.read_scalar())
+            .map_err(f)?;
+        let windows: u64 = g.attr("windows").and_then(|a| a.read_scalar()).map_err(f)?;
+        let u32s = |n: &str| g.dataset(n).and_then(|d| d.read_raw::<u32>()).map_err(f);
+        let f64s = |n: &str| g.dataset(n).and_then(|d| d.read_raw::<f64>()).map_err(f);
+        let pts = f64s("points")?;
+        let recording = SubdomainRecording {
+            subcycles,
+            map_nodes: u32s("map_nodes")?,
+            surface_nodes: u32s("surface_nodes")?,
+            points: pts.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+            initial_node_v: f64s("initial_node_v")?,
+            initial_node_t: f64s("initial_node_t")?,
+            initial_surface: f64s("initial_surface")?,
+            windows: Vec::new(),
+        };
+        let wg = g.group("windows").map_err(f)?;
+        let mut segments = wg.member_names().map_err(f)?;
+        segments.sort();
+        let prev = coupling::WindowData {
+            node_v_final: recording.initial_node_v.clone(),
+            node_t_final: recording.initial_node_t.clone(),
+            surface_end: recording.initial_surface.clone(),
+            ..Default::default()
+        };
+        Ok(HandshakeReader {
+            path: path.to_path_buf(),
+            group: wg,
+            segments,
+            recording,
+            name: name.to_string(),
+            windows,
+            next: 0,
+            prev,
+        })
     }
-    let mut rec = SubdomainRecording {
-        subcycles,
-        map_nodes: u32s("map_nodes")?,
-        surface_nodes: u32s("surface_nodes")?,
-        points: pts.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
-        initial_node_v: f64s("initial_node_v")?,
-        initial_node_t: f64s("initial_node_t")?,
-        windows: dt
+
+    /// The next segment's windows (start values rebuilt), or `None` at the end.
+    pub fn next_segment(&mut self) -> Result<Option<Vec<coupling::WindowData>>, String> {
+        let Some(sname) = self.segments.get(self.next).cloned() else {
+            return Ok(None);
+        };
+        self.next += 1;
+        let path = self.path.display().to_string();
+        let f = |e: hdf5::Error| format!("{path}: windows/{sname}: {e}");
+        let g = self.group.group(&sname).map_err(f)?;
+        let first: u64 = g.attr("first").and_then(|a| a.read_scalar()).map_err(f)?;
+        let dt = g
+            .dataset("dt")
+            .and_then(|d| d.read_raw::<f64>())
+            .map_err(f)?;
+        let sub = g
+            .dataset("substeps")
+            .and_then(|d| d.read_raw::<u32>())
+            .map_err(f)?;
+        if sub.len() != dt.len() {
+            return Err(format!(
+                "{path}: windows/{sname}: dt and substeps differ in length"
+            ));
+        }
+        let n = dt.len();
+        let mut out: Vec<coupling::WindowData> = dt
             .iter()
             .zip(&sub)
             .enumerate()
             .map(|(i, (&dt, &substeps))| coupling::WindowData {
-                index: i as u64,
+                index: first + i as u64,
                 dt,
                 substeps,
                 ..Default::default()
             })
-            .collect(),
-    };
-    let n = rec.windows.len();
-    for name in WINDOW_FIELDS {
-        let d = g.dataset(name).map_err(f)?;
-        let flat = d.read_raw::<f64>().map_err(f)?;
-        let shape = d.shape();
-        if shape.len() != 2 || shape[0] != n || flat.len() != n * shape[1] {
-            return Err(format!(
-                "{}: dataset subdomain_{k}/{name} has shape {shape:?}, expected ({n}, …)",
-                path.display()
-            ));
+            .collect();
+        for name in WINDOW_FIELDS {
+            let d = g.dataset(name).map_err(f)?;
+            let flat = d.read_raw::<f64>().map_err(f)?;
+            let shape = d.shape();
+            if shape.len() != 2 || shape[0] != n || flat.len() != n * shape[1] {
+                return Err(format!(
+                    "{path}: dataset windows/{sname}/{name} has shape {shape:?}, expected ({n}, …)"
+                ));
+            }
+            let cols = shape[1];
+            for (w, row) in out.iter_mut().zip(flat.chunks(cols.max(1))) {
+                *field_mut(w, name) = if cols == 0 { Vec::new() } else { row.to_vec() };
+            }
         }
-        let cols = shape[1];
-        for (w, row) in rec.windows.iter_mut().zip(flat.chunks(cols.max(1))) {
-            *field_mut(w, name) = if cols == 0 { Vec::new() } else { row.to_vec() };
+        for w in &mut out {
+            w.node_v_start = std::mem::take(&mut self.prev.node_v_final);
+            w.node_t_start = std::mem::take(&mut self.prev.node_t_final);
+            w.surface_start = std::mem::take(&mut self.prev.surface_end);
+            self.prev.node_v_final = w.node_v_final.clone();
+            self.prev.node_t_final = w.node_t_final.clone();
+            self.prev.surface_end = w.surface_end.clone();
         }
+        Ok(Some(out))
     }
-    Ok((rec, name.to_string()))
 }
 
 /// Read a child's final fields (insertion order) from a handshake or replay file.

@@ -67,7 +67,9 @@ pub fn replay(
     let lc = crate::case::load_case(case.as_deref(), &sets)
         .map_err(|e| RunError::Input(e.to_string()))?;
     let hs = run_dir.join("handshake.h5");
-    let (rec, name) = crate::coupled::read_handshake(&hs, k).map_err(RunError::Input)?;
+    let mut reader = crate::coupled::HandshakeReader::open(&hs, k).map_err(RunError::Input)?;
+    let name = reader.name.clone();
+    let rec = reader.recording.clone();
     let mut parts =
         crate::scene_coupled::parts(&lc, refine).map_err(|e| RunError::Input(e.to_string()))?;
     if k >= parts.children.len() {
@@ -125,20 +127,32 @@ pub fn replay(
     let subcycles = rec.subcycles * refine as u32;
     let (mut mismatched, mut fd, mut fm) = (0usize, 0.0f64, 0.0f64);
     let mut failure = None;
-    for w in &rec.windows {
-        match coupling::replay_window(&mut child, &map, subcycles, w) {
-            Ok(r) => {
-                if !r.identical {
-                    mismatched += 1;
+    let mut windows = 0usize;
+    // One recording segment in memory at a time.
+    'segments: while let Some(seg) = reader.next_segment().map_err(RunError::Input)? {
+        for w in &seg {
+            match coupling::replay_window(&mut child, &map, subcycles, w) {
+                Ok(r) => {
+                    if !r.identical {
+                        mismatched += 1;
+                    }
+                    fd = fd.max(r.force_diff);
+                    fm = fm.max(r.force_max);
+                    windows += 1;
                 }
-                fd = fd.max(r.force_diff);
-                fm = fm.max(r.force_max);
-            }
-            Err(e) => {
-                failure = Some(e.to_string());
-                break;
+                Err(e) => {
+                    failure = Some(e.to_string());
+                    break 'segments;
+                }
             }
         }
+    }
+    if failure.is_none() && windows as u64 != reader.windows {
+        return Err(RunError::Input(format!(
+            "{}: holds {windows} windows of sub-domain {k}, its header says {}",
+            hs.display(),
+            reader.windows
+        )));
     }
     let last = Snapshot::Sph(child.model.fields());
     writer.write_frame(&last).map_err(out_err)?;
@@ -162,7 +176,7 @@ pub fn replay(
     let outcome = ReplayOutcome {
         subdomain: name,
         refine,
-        windows: rec.windows.len(),
+        windows,
         mismatched_windows: if refine == 1 { mismatched } else { 0 },
         max_force_rel: if fm > 0.0 { fd / fm } else { fd },
         area_ratio: m.area_ratio,

@@ -38,6 +38,8 @@ pub struct RunOptions {
     pub progress: bool,
     /// Simulated time between checkpoints.
     pub checkpoint_every: Option<f64>,
+    /// Stop when the energy balance error exceeds this (`solver.energy_error_limit`).
+    pub energy_error_limit: f64,
 }
 
 /// Why a run ended early.
@@ -152,7 +154,7 @@ pub enum Ended {
     },
 }
 
-pub fn run(scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> {
+pub fn run(mut scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> {
     if opts.checkpoint_every.is_some() {
         if let Err(e) = scene.model.save_state() {
             return Err(RunError::Input(format!(
@@ -162,6 +164,10 @@ pub fn run(scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> {
     }
     prepare_out_dir(&opts.out)?;
     crate::checkpoint::clear(&opts.out);
+    scene
+        .model
+        .attach_output(&opts.out, false)
+        .map_err(RunError::Output)?;
     let summary = Summary {
         case: scene.case_name.clone(),
         status: "running".into(),
@@ -205,6 +211,10 @@ pub fn resume(mut scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunErro
         .model
         .restore_state(&ck.model)
         .map_err(|e| RunError::Input(format!("{}: {e}", path.display())))?;
+    scene
+        .model
+        .attach_output(&opts.out, true)
+        .map_err(|e| RunError::Input(format!("{}: cannot resume: {e}", path.display())))?;
     // The fields file as it was at the checkpoint, checked before HDF5 sees it.
     let copy = crate::checkpoint::fields_copy(&path);
     crate::checkpoint::verify_sum(&copy)
@@ -267,6 +277,17 @@ fn drive(
             break;
         }
         let t = scene.model.time();
+        // An unstable solution creates energy long before it goes non-finite:
+        // stop while the state is still finite and say so.
+        let err = scene.model.energy().error_rel();
+        if err > opts.energy_error_limit {
+            failure = Some(format!(
+                "energy balance error {err:.3e} exceeds solver.energy_error_limit = {} at t = {t:.6e} s (step {}): the solution has gone unstable; try a smaller solver.dt_safety or a coarser mesh where elements are crushed",
+                opts.energy_error_limit,
+                scene.model.steps()
+            ));
+            break;
+        }
         let steps = scene.model.steps();
         let frame_due = t >= st.next_frame * (1.0 - 1e-12);
         if steps.is_multiple_of(st.sample_every) || frame_due || t >= end {
@@ -347,6 +368,11 @@ fn drive(
         },
         plan: scene.plan.clone(),
     };
+    let extra = scene
+        .model
+        .finish_output(&opts.out, status)
+        .map_err(RunError::Output)?;
+    summary.metrics.extend(extra);
     if scene.model.unit() == "particle" {
         let ns = summary.cost.ns_per_element_cycle;
         summary.metrics.insert("ns_per_particle_step".into(), ns);

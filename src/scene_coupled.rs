@@ -37,6 +37,9 @@ pub struct CouplingInput {
     /// Record every window's handshake data into the run's HDF5.
     #[serde(default = "yes")]
     pub record: bool,
+    /// The recording goes to disk whenever this much of it is in memory, MiB.
+    #[serde(default = "default_segment")]
+    pub record_segment_mib: f64,
     /// Memory budget of one sub-domain, MiB.
     #[serde(default = "default_budget")]
     pub subdomain_memory_mib: f64,
@@ -64,6 +67,9 @@ fn one() -> usize {
 fn yes() -> bool {
     true
 }
+fn default_segment() -> f64 {
+    64.0
+}
 fn default_budget() -> f64 {
     2048.0
 }
@@ -89,7 +95,7 @@ pub fn parse(lc: &LoadedCase) -> Result<CouplingInput, CaseError> {
         CaseError::new(
             &file,
             field,
-            format!("{msg}; allowed: window_fe_steps, record, subdomain_memory_mib, subdomains (name, angle_deg, size, spacing, handshake_width)"),
+            format!("{msg}; allowed: window_fe_steps, record, record_segment_mib, subdomain_memory_mib, subdomains (name, angle_deg, size, spacing, handshake_width)"),
         )
     })
 }
@@ -132,6 +138,12 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
         return bad(
             "coupling.subdomain_memory_mib".into(),
             format!("{}; allowed: > 0", c.subdomain_memory_mib),
+        );
+    }
+    if !(c.record_segment_mib.is_finite() && c.record_segment_mib > 0.0) {
+        return bad(
+            "coupling.record_segment_mib".into(),
+            format!("{}; allowed: > 0", c.record_segment_mib),
         );
     }
     if c.subdomains.is_empty() {
@@ -269,21 +281,6 @@ pub fn boxes(c: &CouplingInput, r: f64, zc: f64) -> Vec<BoxRegion> {
 /// elements over the diameter (as the hex impact scene).
 fn sphere_cube_edge(across: usize) -> usize {
     ((across as f64 * 0.42).round() as usize).max(2)
-}
-
-fn fe_params(case: &Case) -> micro::Params {
-    let s = &case.solver;
-    let d = micro::Params::default();
-    micro::Params {
-        dt_safety: s.dt_safety.unwrap_or(d.dt_safety),
-        bulk_q_linear: s.bulk_q_linear.unwrap_or(d.bulk_q_linear),
-        bulk_q_quadratic: s.bulk_q_quadratic.unwrap_or(d.bulk_q_quadratic),
-        hourglass: s.hourglass.unwrap_or(d.hourglass),
-        contact_penalty: s.contact_penalty.unwrap_or(d.contact_penalty),
-        erosion: s.erosion.unwrap_or(d.erosion),
-        erode_on_failure: s.erode_on_failure.unwrap_or(d.erode_on_failure),
-        ..d
-    }
 }
 
 /// The coupled impact before it is wrapped for the run loop.
@@ -461,7 +458,7 @@ pub fn parts(lc: &LoadedCase, refine: usize) -> Result<Parts, CaseError> {
         spec.fixed = fixed;
     }
     spec.contact = vec![(0, 1)];
-    spec.params = fe_params(case);
+    spec.params = crate::scene::params(case);
     // Substrate top faces under each box (and one box edge around it).
     let tops: Vec<Vec<[u32; 4]>> = bx
         .iter()

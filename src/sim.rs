@@ -53,6 +53,21 @@ pub trait Simulation: Send {
     fn neighbours_mean(&self) -> f64 {
         0.0
     }
+    /// The run's output folder, before the first step of a fresh run
+    /// (`resumed` false) or after a restore (true): models that write
+    /// output of their own as they go (the coupled handshake recording).
+    fn attach_output(&mut self, _out: &std::path::Path, _resumed: bool) -> Result<(), String> {
+        Ok(())
+    }
+    /// After the loop, with the run's status: finish that output; returns
+    /// metrics to add to summary.json.
+    fn finish_output(
+        &mut self,
+        _out: &std::path::Path,
+        _status: &str,
+    ) -> Result<std::collections::BTreeMap<String, f64>, String> {
+        Ok(Default::default())
+    }
 }
 
 /// Wrap an FE model as a [`Simulation`].

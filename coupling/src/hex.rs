@@ -339,3 +339,43 @@ impl Parent for HexParent {
         nodes.iter().flat_map(|&n| x[n as usize]).collect()
     }
 }
+
+impl HexParent {
+    /// The FE model's checkpoint arrays (named `prefix` + the model's
+    /// name) and the weighted hourglass work, into `b`. The masses (own
+    /// weights + slaves) and the scaled element forces are model state and
+    /// go with it; weights and slave masses come from the rebuilt scene.
+    pub fn save_state(&self, prefix: &str, b: &mut micro::StateBlob) -> Result<(), String> {
+        let m = self.model.save_state()?;
+        for (n, v) in m.f64s {
+            b.put_f64(&format!("{prefix}{n}"), v);
+        }
+        for (n, v) in m.u64s {
+            b.put_u64(&format!("{prefix}{n}"), v);
+        }
+        b.put_f64(&format!("{prefix}coupling.hourglass"), vec![self.hourglass]);
+        Ok(())
+    }
+
+    /// Restore what [`save_state`](Self::save_state) wrote into a parent
+    /// built from the same case.
+    pub fn restore_state(&mut self, prefix: &str, b: &micro::StateBlob) -> Result<(), String> {
+        let hg = b.f64(&format!("{prefix}coupling.hourglass"), 1)?[0];
+        let mut m = micro::StateBlob::default();
+        for (n, v) in &b.f64s {
+            if let Some(k) = n.strip_prefix(prefix) {
+                if !k.starts_with("coupling.") {
+                    m.put_f64(k, v.clone());
+                }
+            }
+        }
+        for (n, v) in &b.u64s {
+            if let Some(k) = n.strip_prefix(prefix) {
+                m.put_u64(k, v.clone());
+            }
+        }
+        self.model.restore_state(&m)?;
+        self.hourglass = hg;
+        Ok(())
+    }
+}

@@ -50,6 +50,24 @@ pub struct WindowData {
     pub surface_impulse: Vec<f64>,
 }
 
+impl WindowData {
+    /// Values held (f64 count, roughly).
+    pub fn len(&self) -> usize {
+        self.node_v_start.len() * 3
+            + self.node_t_start.len() * 3
+            + self.surface_start.len() * 2
+            + self.positions.len() * 2
+            + self.temperature.len()
+            + self.force_mean.len()
+            + self.heat.len()
+            + self.surface_impulse.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 /// The record of one child: enough to rerun it alone.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct SubdomainRecording {
@@ -61,6 +79,8 @@ pub struct SubdomainRecording {
     pub points: Vec<[f64; 3]>,
     pub initial_node_v: Vec<f64>,
     pub initial_node_t: Vec<f64>,
+    /// Contact-surface node positions at t = 0 (3 per node).
+    pub initial_surface: Vec<f64>,
     pub windows: Vec<WindowData>,
 }
 
@@ -271,6 +291,7 @@ impl<P: Parent, C: Child> Hierarchy<P, C> {
                 points: c.handshake_points(),
                 initial_node_v: s.nv0.clone(),
                 initial_node_t: s.nt0.clone(),
+                initial_surface: h.parent.positions(&h.surface_nodes[k]),
                 windows: Vec::new(),
             });
         }
@@ -283,6 +304,28 @@ impl<P: Parent, C: Child> Hierarchy<P, C> {
 
     pub fn windows(&self) -> u64 {
         self.windows
+    }
+
+    /// Set the window counter (a restored checkpoint).
+    pub fn set_windows(&mut self, n: u64) {
+        self.windows = n;
+    }
+
+    /// Bytes of window data recorded and not yet taken.
+    pub fn buffered_bytes(&self) -> usize {
+        self.records.as_ref().map_or(0, |r| {
+            r.iter().flat_map(|s| &s.windows).map(|w| 8 * w.len()).sum()
+        })
+    }
+
+    /// Take the recorded windows of every child (oldest first), leaving
+    /// the records' static data in place.
+    pub fn take_windows(&mut self) -> Vec<Vec<WindowData>> {
+        self.records.as_mut().map_or(Vec::new(), |r| {
+            r.iter_mut()
+                .map(|s| std::mem::take(&mut s.windows))
+                .collect()
+        })
     }
 
     /// The next window's length.

@@ -225,3 +225,67 @@ impl Child for SphChild {
         })
     }
 }
+
+impl SphChild {
+    /// The SPH model's checkpoint arrays (named `prefix` + the model's
+    /// name), the slaves' current velocity, and the contact surface's node
+    /// positions and last reaction, into `b`. Call at a window boundary
+    /// (the window sums are then zero).
+    pub fn save_state(&self, prefix: &str, b: &mut micro::StateBlob) {
+        let s = self.model.save_state();
+        for (n, v) in s.f64s {
+            b.put_f64(&format!("{prefix}{n}"), v);
+        }
+        for (n, v) in s.u64s {
+            b.put_u64(&format!("{prefix}{n}"), v);
+        }
+        b.put_f64(&format!("{prefix}coupling.cur_v"), self.cur_v.clone());
+        if let Some(s) = &self.surface {
+            let g = s.surface.geometry.read().expect("surface lock");
+            let x: Vec<f64> = g.positions().iter().flatten().copied().collect();
+            b.put_f64(&format!("{prefix}coupling.surface_x"), x);
+            b.put_f64(&format!("{prefix}coupling.surface_r"), s.r_prev.clone());
+        }
+    }
+
+    /// Restore what [`save_state`](Self::save_state) wrote into a child
+    /// built from the same case.
+    pub fn restore_state(&mut self, prefix: &str, b: &micro::StateBlob) -> Result<(), String> {
+        let cur_v = b
+            .f64(&format!("{prefix}coupling.cur_v"), self.cur_v.len())?
+            .to_vec();
+        let surf = match &self.surface {
+            Some(s) => {
+                let n = s.r_prev.len();
+                Some((
+                    b.f64(&format!("{prefix}coupling.surface_x"), n)?.to_vec(),
+                    b.f64(&format!("{prefix}coupling.surface_r"), n)?.to_vec(),
+                ))
+            }
+            None => None,
+        };
+        let mut st = nano::SphState::default();
+        for (n, v) in &b.f64s {
+            if let Some(k) = n.strip_prefix(prefix) {
+                if !k.starts_with("coupling.") {
+                    st.put_f64(k, v.clone());
+                }
+            }
+        }
+        for (n, v) in &b.u64s {
+            if let Some(k) = n.strip_prefix(prefix) {
+                st.put_u64(k, v.clone());
+            }
+        }
+        if let (Some(s), Some((x, r))) = (self.surface.as_mut(), surf) {
+            s.surface.set_positions(&x);
+            s.r_prev = r;
+            s.impulse.iter_mut().for_each(|j| *j = 0.0);
+        }
+        self.model.restore_state(&st)?;
+        self.cur_v = cur_v;
+        self.impulse.iter_mut().for_each(|j| *j = 0.0);
+        self.heat.iter_mut().for_each(|j| *j = 0.0);
+        Ok(())
+    }
+}
