@@ -68,12 +68,15 @@ impl PairBlock {
     }
 
     #[inline(always)]
-    fn push(&mut self, m: &mut usize, j: usize, d: [f64; 3], r2: f64, inv_h: f64) {
+    /// Write the pair at slot `m` and advance `m` only if `keep`: a
+    /// branch-free filter (about a third of a list with skin lies outside
+    /// the support, in no predictable pattern).
+    fn push(&mut self, m: &mut usize, keep: bool, j: usize, d: [f64; 3], r2: f64, inv_h: f64) {
         self.j[*m] = j as u32;
         self.d[*m] = d;
         self.r2[*m] = r2;
         self.inv_h[*m] = inv_h;
-        *m += 1;
+        *m += keep as usize;
     }
 }
 
@@ -267,15 +270,11 @@ impl SphModel {
                         }
                         let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
                         let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                        // No test of the support: beyond 2h the kernel is
-                        // exactly 0, and a mispredicted branch costs more
-                        // than the arithmetic. Equal h needs no division.
-                        let inv_h = if hj == hi {
-                            inv_hi
-                        } else {
-                            1.0 / (0.5 * (hi + hj))
-                        };
-                        pb.push(&mut m, j, d, r2, inv_h);
+                        // Pairs beyond the support (W = ∇W = 0) are dropped
+                        // without a branch. Equal h needs no division.
+                        let hij = 0.5 * (hi + hj);
+                        let inv_h = if hj == hi { inv_hi } else { 1.0 / hij };
+                        pb.push(&mut m, r2 < 4.0 * hij * hij, j, d, r2, inv_h);
                     }
                     kern.eval_block(m, &pb.r2, &pb.inv_h, &mut pb.w, &mut pb.gf);
                     for k in 0..m {
@@ -461,14 +460,15 @@ impl SphModel {
                             let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
                             let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                             if pj == pi {
-                                // Branch-free support: beyond 2h, W = ∇W = 0
-                                // exactly and every SPH term vanishes.
+                                // Pairs beyond the support (W = ∇W = 0: every
+                                // SPH term vanishes) are dropped without a branch.
                                 // SAFETY: j < n (see `at`).
                                 let hj = unsafe { at(h, j) };
                                 let hij = 0.5 * (hi + hj);
-                                pairs += (r2 < 4.0 * hij * hij) as u64;
+                                let inside = r2 < 4.0 * hij * hij;
+                                pairs += inside as u64;
                                 let inv_h = if hj == hi { inv_hi } else { 1.0 / hij };
-                                pb.push(&mut m, j, d, r2, inv_h);
+                                pb.push(&mut m, inside, j, d, r2, inv_h);
                                 continue;
                             }
                             let rs = radius[i] + radius[j];
