@@ -175,6 +175,8 @@ pub struct SolverInput {
     pub erosion: Option<bool>,
     pub erode_on_failure: Option<bool>,
     pub thermal_softening: Option<bool>,
+    /// Stop the run when the energy balance error exceeds this fraction.
+    pub energy_error_limit: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -376,6 +376,7 @@ fn cmd_run(
         threads,
         progress,
         checkpoint_every,
+        energy_error_limit: energy_limit(&loaded.case),
     };
     let result = run::run(scene, &opts);
     let result = match &coupled {
@@ -420,8 +421,15 @@ fn cmd_resume(dir: &std::path::Path, threads: usize, progress: bool) -> ExitCode
         threads,
         progress,
         checkpoint_every: meta.checkpoint_every,
+        energy_error_limit: energy_limit(&loaded.case),
     };
     report(run::resume(scene, &opts), dir, threads)
+}
+
+fn energy_limit(c: &case::Case) -> f64 {
+    c.solver
+        .energy_error_limit
+        .unwrap_or(splat::validate::DEFAULT_ENERGY_ERROR_LIMIT)
 }
 
 fn print_plan(plan: &std::collections::BTreeMap<String, String>) {

@@ -4,6 +4,10 @@ use crate::case::{CaseError, Geometry, Kind, LoadedCase};
 
 /// Rough memory per FE element (state, forces, mesh), bytes; used to refuse
 /// resolutions that cannot fit before any allocation happens.
+/// Default `solver.energy_error_limit`: a run whose energy balance error
+/// passes 5 % has gone unstable, whatever it looks like.
+pub const DEFAULT_ENERGY_ERROR_LIMIT: f64 = 0.05;
+
 pub const BYTES_PER_ELEMENT: f64 = 1024.0;
 
 /// Short, readable numbers in messages: 2e-5 rather than 0.000019999999999999998.
@@ -99,6 +103,9 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
     if let Some(v) = s.dt_safety {
         // Above 1 is allowed on purpose: it is how tests force a failure.
         c.range("solver.dt_safety", v, 0.01, 10.0, "")?;
+    }
+    if let Some(v) = s.energy_error_limit {
+        c.range("solver.energy_error_limit", v, 1e-6, 1.0, "")?;
     }
     if let Some(v) = s.bulk_q_linear {
         c.range("solver.bulk_q_linear", v, 0.0, 2.0, "")?;

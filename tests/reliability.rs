@@ -163,3 +163,29 @@ fn unwritable_output_folder_exits_2() {
         "{stderr}"
     );
 }
+
+#[test]
+fn energy_balance_guard_stops_an_unstable_run_with_its_cause() {
+    // The guard itself: a limit far below the scheme's own error must stop
+    // the run at once, exit 1, with the cause and the time, and the state
+    // written; the default (5 %) never fires on the verification cases.
+    let out = out_dir("energy_guard");
+    let (o, s) = run_case(
+        "cases/seed/fe_fe_single_500.toml",
+        &out,
+        2,
+        &[
+            "solver.energy_error_limit=1e-6",
+            "particle.elements_across=10",
+            "substrate.fine_size=\"2 um\"",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(s["status"], "failed");
+    let reason = s["reason"].as_str().unwrap();
+    println!("guard: {reason}");
+    assert!(reason.contains("energy balance error") && reason.contains("t = "), "{reason}");
+    let err = s["energy"]["error_rel"].as_f64().unwrap();
+    assert!(err > 1e-6 && err < 1e-2, "stopped at the first step past the limit: {err}");
+    assert!(out.join("fields.h5").is_file() && !out.join("fields.h5.partial").exists());
+}
