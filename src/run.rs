@@ -158,7 +158,7 @@ pub fn run(mut scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> 
     if opts.checkpoint_every.is_some() {
         if let Err(e) = scene.model.save_state() {
             return Err(RunError::Input(format!(
-                "--checkpoint-every: {e} (supported: axisymmetric FE models)"
+                "--checkpoint-every: {e} (supported: axisymmetric and hex FE, SPH and coupled models)"
             )));
         }
     }
