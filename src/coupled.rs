@@ -100,7 +100,21 @@ fn cell(x: &[f64; 3], s: f64) -> (i64, i64) {
 
 /// The metrics of child `c` (spacing `s`, box edge `l`) now.
 pub fn sub_metrics(c: &SphChild, s: f64, l: f64) -> SubMetrics {
-    let f = c.model.fields();
+    sub_metrics_of(c, s, l, None)
+}
+
+/// [`sub_metrics`] over the particles whose insertion id `i` has
+/// `keep[i]` (all when `None`): a part of a larger SPH body.
+pub fn sub_metrics_of(c: &SphChild, s: f64, l: f64, keep: Option<&[bool]>) -> SubMetrics {
+    let mut f = c.model.fields();
+    if let Some(keep) = keep {
+        let idx: Vec<usize> = (0..f.id.len())
+            .filter(|&i| keep[f.id[i] as usize])
+            .collect();
+        f.positions = idx.iter().map(|&i| f.positions[i]).collect();
+        f.temperature = idx.iter().map(|&i| f.temperature[i]).collect();
+        f.volume = idx.iter().map(|&i| f.volume[i]).collect();
+    }
     let Some(link) = c.surface.as_ref() else {
         return SubMetrics::default();
     };

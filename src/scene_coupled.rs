@@ -578,3 +578,129 @@ pub fn estimate_size(case: &Case) -> usize {
         .map_or(0.0, |c| c.subdomains.iter().map(particles).sum());
     n_fe + (n_sph * BYTES_PER_PARTICLE / crate::validate::BYTES_PER_ELEMENT) as usize
 }
+
+/// The reference for the coupled impact: the whole particle as SPH (the
+/// lattice of spacing `[[coupling.subdomains]][k].spacing` over the same
+/// sphere) on the same FE substrate, meeting it through the same contact
+/// surface, with no FE particle and no handshake. Returns the model
+/// (one child, no handshake points) and, per SPH insertion id, whether the
+/// particle starts inside sub-domain `k`'s box (the part the coupled
+/// run resolves).
+pub fn full_sph(
+    lc: &LoadedCase,
+    k: usize,
+) -> Result<(coupling::Hierarchy<HexParent, SphChild>, Vec<bool>), CaseError> {
+    validate(lc)?;
+    let file = lc.file();
+    let case = &lc.case;
+    let bad = |field: &str, msg: String| CaseError::new(&file, field, msg);
+    let (p, s) = (
+        case.particle.as_ref().unwrap(),
+        case.substrate.as_ref().unwrap(),
+    );
+    let pm = lc.material(&p.material, "particle.material")?;
+    let sm = lc.material(&s.material, "substrate.material")?;
+    let input = parse(lc)?;
+    let sd = input
+        .subdomains
+        .get(k)
+        .ok_or_else(|| bad("coupling.subdomains", format!("no sub-domain {k}")))?;
+    let r = 0.5 * p.diameter.0;
+    let zc = r + p.gap.0;
+    let bx = boxes(&input, r, zc)[k];
+    let sphere = hex_sphere(
+        [0.0, 0.0, zc],
+        r,
+        sphere_cube_edge(p.elements_across),
+        Part::Full,
+    );
+    let all = BoxRegion {
+        lo: [-2.0 * r, -2.0 * r, -1.0],
+        hi: [2.0 * r, 2.0 * r, 4.0 * r],
+        width: 0.0,
+    };
+    let dx = sd.spacing.0;
+    let points = fill(&sphere.nodes, &sphere.elems, &all, dx);
+    let inside: Vec<bool> = points
+        .iter()
+        .map(|(x, _)| bx.region(*x) != Region::Outside)
+        .collect();
+    let w = s.half_width.0;
+    let block = graded_block(
+        [-w, w],
+        [-w, w],
+        [-s.depth.0, 0.0],
+        s.fine_size.0,
+        s.fine_extent.0,
+        s.growth,
+        Part::Full,
+    );
+    let (mesh, elem_body) = HexMesh::merge(&[&block]);
+    let mut spec = HexModelSpec::new(
+        mesh,
+        elem_body,
+        vec![HexBody {
+            name: "substrate".into(),
+            material: sm.clone(),
+            velocity: [0.0; 3],
+            temperature: s.temperature.0,
+        }],
+    );
+    let tol = 1e-9 * w;
+    let depth = s.depth.0;
+    let side = |x: [f64; 3]| {
+        (x[0] - w).abs() < tol
+            || (x[1] - w).abs() < tol
+            || (x[1] + w).abs() < tol
+            || (x[0] + w).abs() < tol
+            || (x[2] + depth).abs() < tol
+    };
+    let faces = spec.mesh.faces_where(side);
+    if s.non_reflecting {
+        spec.non_reflecting = faces;
+    } else {
+        let mut fixed: Vec<u32> = faces.iter().flatten().copied().collect();
+        fixed.sort_unstable();
+        fixed.dedup();
+        spec.fixed = fixed;
+    }
+    spec.params = crate::scene::params(case);
+    // Substrate top faces under the particle (and one radius around it).
+    let tops: Vec<[u32; 4]> = {
+        let nodes = &spec.mesh.nodes;
+        spec.mesh
+            .faces_where(|x| x[2].abs() < tol)
+            .into_iter()
+            .filter(|f| {
+                let c = f.iter().fold([0.0; 2], |a, &n| {
+                    let x = nodes[n as usize];
+                    [a[0] + 0.25 * x[0], a[1] + 0.25 * x[1]]
+                });
+                (0..2).all(|q| c[q].abs() <= 2.0 * r)
+            })
+            .collect()
+    };
+    let model = HexModel::new(spec).map_err(|e| bad("mesh", e))?;
+    let x0 = model.initial_positions().to_vec();
+    let parent = HexParent::new(model);
+    let el = &sm.elastic;
+    let geo = FaceGeometry::from_quads(
+        &tops,
+        |n| x0[n as usize],
+        [0.0, 0.0, 1.0],
+        nano::contact::compliance(el.youngs(), el.poisson()),
+        0.5 * s.fine_size.0,
+    );
+    let spec = ChildSpec {
+        material: pm.clone(),
+        velocity: [0.0, 0.0, -p.velocity.0],
+        temperature: p.temperature.0,
+        spacing: dx,
+        params: nano::Params::default(),
+    };
+    let child = build_child(&points, &spec, geo)
+        .map_err(|e| bad(&format!("coupling.subdomains[{k}]"), e))?;
+    let h = coupling::Hierarchy::new(parent, vec![child], 0, false)
+        .map_err(|e| bad("coupling", e.to_string()))?;
+    Ok((h, inside))
+}

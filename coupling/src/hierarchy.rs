@@ -219,9 +219,10 @@ impl<P: Parent, C: Child> Hierarchy<P, C> {
         let mut surface_nodes = Vec::new();
         for (k, c) in children.iter().enumerate() {
             let points = c.handshake_points();
-            if points.is_empty() {
+            // A child may meet the parent through a contact surface only.
+            if points.is_empty() && c.surface_nodes().is_empty() {
                 return Err(CouplingError::Setup(format!(
-                    "sub-domain {k}: no handshake points"
+                    "sub-domain {k}: no handshake points and no contact surface"
                 )));
             }
             let map = HandshakeMap::new(&parent.stencils(&points), &points)?;
