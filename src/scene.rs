@@ -184,11 +184,13 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     let steps = (case.end_time.0 / dt).ceil();
     let elements = model.live();
     let unit = model.unit();
-    // Planning figures measured by `splat bench` on the 2-core reference machine.
+    // Planning figures per element- or particle-step with 2 threads on the
+    // 2-core reference machine (CPU time of `splat bench` scenes, issue notes
+    // 2026-12-14); the targets are lower (60 / 150 / 700 ns).
     let ns = match (unit, f0.kind) {
-        ("particle", _) => 700.0,
-        (_, Some(CellKind::AxiQuad4)) => 60.0,
-        _ => 150.0,
+        ("particle", _) => 1000.0,
+        (_, Some(CellKind::AxiQuad4)) => 85.0,
+        _ => 185.0,
     };
     if unit == "element" {
         plan.insert("elements".into(), elements.to_string());
