@@ -583,13 +583,13 @@ pub fn estimate_size(case: &Case) -> usize {
 /// lattice of spacing `[[coupling.subdomains]][k].spacing` over the same
 /// sphere) on the same FE substrate, meeting it through the same contact
 /// surface, with no FE particle and no handshake. Returns the model
-/// (one child, no handshake points) and, per SPH insertion id, whether the
-/// particle starts inside sub-domain `k`'s box (the part the coupled
-/// run resolves).
+/// (one child, no handshake points) and, per SPH insertion id, where the
+/// particle starts relative to sub-domain `k`'s box (its shell and core
+/// are the part the coupled run resolves).
 pub fn full_sph(
     lc: &LoadedCase,
     k: usize,
-) -> Result<(coupling::Hierarchy<HexParent, SphChild>, Vec<bool>), CaseError> {
+) -> Result<(coupling::Hierarchy<HexParent, SphChild>, Vec<Region>), CaseError> {
     validate(lc)?;
     let file = lc.file();
     let case = &lc.case;
@@ -621,10 +621,7 @@ pub fn full_sph(
     };
     let dx = sd.spacing.0;
     let points = fill(&sphere.nodes, &sphere.elems, &all, dx);
-    let inside: Vec<bool> = points
-        .iter()
-        .map(|(x, _)| bx.region(*x) != Region::Outside)
-        .collect();
+    let inside: Vec<Region> = points.iter().map(|(x, _)| bx.region(*x)).collect();
     let w = s.half_width.0;
     let block = graded_block(
         [-w, w],

@@ -300,35 +300,57 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
     let end = lc.case.end_time.0 * (1.0 - 1e-12);
     let clock = std::time::Instant::now();
     let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
+    // The coupled child's free (not slaved) particles, by insertion id.
+    let core_c = {
+        let c = &st.h.children[0];
+        let id = c.model.fields().id;
+        let mut keep = vec![true; id.len()];
+        for &i in c.slaves() {
+            keep[id[i as usize] as usize] = false;
+        }
+        keep
+    };
+    let (s, l) = (st.subs[0].spacing, st.subs[0].edge);
+    let mut tc_core: f64 = 0.0;
     while st.h.parent.time() < end {
         st.h.step().unwrap();
         if st.h.windows().is_multiple_of(10) {
             st.sample();
+            let m = splat::coupled::sub_metrics_of(&st.h.children[0], s, l, Some(&core_c));
+            tc_core = tc_core.max(m.interface_temperature_k);
         }
     }
     let mc = st.sample()[0];
     let tc = st.subs[0].max_interface_t;
+    let mc_core = splat::coupled::sub_metrics_of(&st.h.children[0], s, l, Some(&core_c));
+    let tc_core = tc_core.max(mc_core.interface_temperature_k);
     let cost_c = clock.elapsed().as_secs_f64();
-    let (s, l) = (st.subs[0].spacing, st.subs[0].edge);
     let n_c = st.h.children[0].model.len();
     let w_c = st.h.windows();
     drop(st);
     let clock = std::time::Instant::now();
-    let (mut h, keep) = splat::scene_coupled::full_sph(&lc, 0).unwrap();
+    let (mut h, region) = splat::scene_coupled::full_sph(&lc, 0).unwrap();
+    use coupling::subdomain::Region;
+    let keep: Vec<bool> = region.iter().map(|r| *r != Region::Outside).collect();
+    let core_f: Vec<bool> = region.iter().map(|r| *r == Region::Core).collect();
     // Without the FE particle the substrate's stable step is ~4x the
     // coupled window; cap it at two SPH steps so that the substrate and
     // its contact surface are updated as often as in the coupled run.
     h.window_limit = 2;
-    let mut tf: f64 = 0.0;
+    let (mut tf, mut tf_core): (f64, f64) = (0.0, 0.0);
     while h.parent.time() < end {
         h.step().unwrap();
         if h.windows().is_multiple_of(10) {
             let m = splat::coupled::sub_metrics_of(&h.children[0], s, l, Some(&keep));
             tf = tf.max(m.interface_temperature_k);
+            let m = splat::coupled::sub_metrics_of(&h.children[0], s, l, Some(&core_f));
+            tf_core = tf_core.max(m.interface_temperature_k);
         }
     }
     let mf = splat::coupled::sub_metrics_of(&h.children[0], s, l, Some(&keep));
     tf = tf.max(mf.interface_temperature_k);
+    let mf_core = splat::coupled::sub_metrics_of(&h.children[0], s, l, Some(&core_f));
+    tf_core = tf_core.max(mf_core.interface_temperature_k);
     let cost_f = clock.elapsed().as_secs_f64();
     let n_f = h.children[0].model.len();
     let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
@@ -350,6 +372,21 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
     for (name, c, f) in rows {
         println!(
             "{name:<32} coupled {c:.4e}  full SPH {f:.4e}  relative difference {:.3e} (tol 5e-2)",
+            rel(c, f)
+        );
+    }
+    println!("the same over the free core of the box only (the coupled run's unslaved particles; the full model's particles starting there):");
+    for (name, c, f) in [
+        ("area ratio (core)", mc_core.area_ratio, mf_core.area_ratio),
+        (
+            "interface layer thickness (core)",
+            mc_core.interface_layer_thickness_m,
+            mf_core.interface_layer_thickness_m,
+        ),
+        ("peak interface temperature (core)", tc_core, tf_core),
+    ] {
+        println!(
+            "{name:<34} coupled {c:.4e}  full SPH {f:.4e}  relative difference {:.3e} (tol 5e-2)",
             rel(c, f)
         );
     }
