@@ -477,9 +477,13 @@ def _dem_diag(diag, tol):
                   "restitution damping, so primaries bounce off the wall and off each other and the "
                   "agglomerate sprays. Resolved primaries are Johnson–Cook continua that deform "
                   "plastically: the plastic work dissipates energy the DEM limit returns, so fewer "
-                  "primaries leave, and flattened primaries and the closed gaps between them cover more "
-                  "of the surface. Part of the area difference is also sampling: the resolved run is "
-                  "measured on SPH points at its particle spacing, the DEM spheres on filled lattices."]
+                  "primaries leave. Against the wall the flattened primaries and the closed gaps between them "
+                  "cover more of the surface (larger area ratio). Into the bed the rigid DEM primaries are "
+                  "scattered sideways between the bed spheres, which spreads the footprint (it counts all "
+                  "particle material below the bed surface), while the plastically deforming primaries stay "
+                  "together and mix with the bed over a thicker layer (smaller area ratio, thicker interface). "
+                  "Part of the difference is also sampling: the resolved run is measured on SPH points at its "
+                  "particle spacing, the DEM spheres on filled lattices."]
     L.append("")
     return L
 
