@@ -29,25 +29,6 @@ fn args(out: &std::path::Path) -> Vec<String> {
     a
 }
 
-fn checkpoints(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
-    let mut v: Vec<_> = std::fs::read_dir(dir)
-        .map(|r| {
-            r.filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| {
-                    p.extension().is_some_and(|x| x == "h5")
-                        && p.file_name()
-                            .unwrap()
-                            .to_string_lossy()
-                            .starts_with("checkpoint-")
-                        && !p.to_string_lossy().ends_with(".fields.h5")
-                })
-                .collect()
-        })
-        .unwrap_or_default();
-    v.sort();
-    v
-}
-
 /// Start a run, wait for its `n`-th checkpoint, then send `signal`.
 fn interrupt_after_checkpoints(
     out: &std::path::Path,
@@ -72,36 +53,8 @@ fn interrupt_after_checkpoints(
         }
         std::thread::sleep(Duration::from_millis(20));
     }
-    unsafe { libc_kill(child.id() as i32, signal) };
+    send_signal(child.id(), signal);
     child.wait().unwrap()
-}
-
-extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
-}
-
-fn frame_bits(path: &std::path::Path) -> Vec<(String, Vec<u64>)> {
-    let f = hdf5::File::open(path).unwrap();
-    let frames = f.group("frames").unwrap();
-    let mut names = frames.member_names().unwrap();
-    names.sort();
-    let mut out = Vec::new();
-    for fr in names {
-        let g = frames.group(&fr).unwrap();
-        for d in [
-            "coords",
-            "velocity",
-            "eps_p",
-            "temperature",
-            "pressure",
-            "damage",
-        ] {
-            let v = g.dataset(d).unwrap().read_raw::<f64>().unwrap();
-            out.push((format!("{fr}/{d}"), v.iter().map(|x| x.to_bits()).collect()));
-        }
-    }
-    out
 }
 
 #[test]
@@ -137,8 +90,8 @@ fn sigkill_then_resume_is_bitwise_identical() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
-    let a = frame_bits(&whole.join("fields.h5"));
-    let b = frame_bits(&cut.join("fields.h5"));
+    let a = fe_frame_bits(&whole.join("fields.h5"));
+    let b = fe_frame_bits(&cut.join("fields.h5"));
     assert_eq!(a.len(), b.len(), "frame count differs");
     let differing: Vec<_> = a
         .iter()

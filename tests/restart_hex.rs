@@ -33,49 +33,6 @@ fn args(out: &std::path::Path) -> Vec<String> {
     a
 }
 
-fn checkpoints(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
-    let mut v: Vec<_> = std::fs::read_dir(dir)
-        .map(|r| {
-            r.filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| {
-                    let n = p.file_name().unwrap().to_string_lossy().to_string();
-                    n.starts_with("checkpoint-") && n.ends_with(".h5") && !n.ends_with(".fields.h5")
-                })
-                .collect()
-        })
-        .unwrap_or_default();
-    v.sort();
-    v
-}
-
-extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
-}
-
-fn frame_bits(path: &std::path::Path) -> Vec<(String, Vec<u64>)> {
-    let f = hdf5::File::open(path).unwrap();
-    let frames = f.group("frames").unwrap();
-    let mut names = frames.member_names().unwrap();
-    names.sort();
-    let mut out = Vec::new();
-    for fr in names {
-        let g = frames.group(&fr).unwrap();
-        for d in [
-            "coords",
-            "velocity",
-            "eps_p",
-            "temperature",
-            "pressure",
-            "damage",
-        ] {
-            let v = g.dataset(d).unwrap().read_raw::<f64>().unwrap();
-            out.push((format!("{fr}/{d}"), v.iter().map(|x| x.to_bits()).collect()));
-        }
-    }
-    out
-}
-
 fn summary(dir: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
@@ -104,7 +61,7 @@ fn hex_sigkill_then_resume_is_bitwise_identical() {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    unsafe { libc_kill(child.id() as i32, 9) };
+    send_signal(child.id(), 9);
     let st = child.wait().unwrap();
     println!("killed after checkpoints {seen:?}: {st}");
     assert!(!st.success());
@@ -121,8 +78,8 @@ fn hex_sigkill_then_resume_is_bitwise_identical() {
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
-    let a = frame_bits(&whole.join("fields.h5"));
-    let b = frame_bits(&cut.join("fields.h5"));
+    let a = fe_frame_bits(&whole.join("fields.h5"));
+    let b = fe_frame_bits(&cut.join("fields.h5"));
     assert_eq!(a.len(), b.len(), "frame count differs");
     let differing: Vec<_> = a
         .iter()

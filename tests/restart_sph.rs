@@ -6,7 +6,7 @@
 
 mod common;
 use common::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -39,28 +39,6 @@ fn args(out: &Path, threads: usize, checkpoint: bool) -> Vec<String> {
         a.push(s.into());
     }
     a
-}
-
-fn checkpoints(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<_> = std::fs::read_dir(dir)
-        .map(|r| {
-            r.filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| {
-                    let name = p.file_name().unwrap().to_string_lossy().to_string();
-                    name.starts_with("checkpoint-")
-                        && name.ends_with(".h5")
-                        && !name.ends_with(".fields.h5")
-                })
-                .collect()
-        })
-        .unwrap_or_default();
-    v.sort();
-    v
-}
-
-extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
 }
 
 /// Every dataset of every frame, as raw bits.
@@ -148,7 +126,7 @@ fn sph_sigkill_then_resume_is_bitwise_identical() {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    unsafe { libc_kill(child.id() as i32, 9) };
+    send_signal(child.id(), 9);
     let st = child.wait().unwrap();
     println!("killed after {} checkpoints: {st}", seen.len());
     assert!(!st.success());

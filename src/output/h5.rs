@@ -259,7 +259,9 @@ fn write_sph_frame(g: &hdf5::Group, p: &ParticleFields) -> H5Result<()> {
     write_f64(g, "temperature", &p.temperature)?;
     write_f64(g, "damage", &p.damage)?;
     write_f64(g, "pressure", &p.pressure)?;
-    write_f64(g, "von_mises", &p.von_mises)
+    write_f64(g, "von_mises", &p.von_mises)?;
+    // Particles taken out by erode_on_failure, as `eroded` is for elements.
+    write_u8(g, "eroded", p.active.iter().map(|&a| !a))
 }
 
 /// Read the named frame datasets back (for tests, replay and comparisons).

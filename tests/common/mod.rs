@@ -122,3 +122,54 @@ pub fn check_energy(case_rel: &str, summary: &serde_json::Value, tol: f64) {
     assert!(err <= tol, "{case_rel}: energy error {err}");
     assert!(hg <= 0.05, "{case_rel}: hourglass/internal {hg}");
 }
+
+/// The checkpoint files of a run folder (not their fields copies), oldest first.
+pub fn checkpoints(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .map(|r| {
+            r.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| {
+                    let name = p.file_name().unwrap().to_string_lossy().to_string();
+                    name.starts_with("checkpoint-")
+                        && name.ends_with(".h5")
+                        && !name.ends_with(".fields.h5")
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+/// Send `signal` to process `pid` (SIGKILL 9, SIGTERM 15).
+pub fn send_signal(pid: u32, signal: i32) {
+    extern "C" {
+        fn kill(pid: i32, sig: i32) -> i32;
+    }
+    // SAFETY: kill(2) on a child this test started.
+    unsafe { kill(pid as i32, signal) };
+}
+
+/// The FE fields of every frame of a fields.h5, as raw bits.
+pub fn fe_frame_bits(path: &Path) -> Vec<(String, Vec<u64>)> {
+    let f = hdf5::File::open(path).unwrap();
+    let frames = f.group("frames").unwrap();
+    let mut names = frames.member_names().unwrap();
+    names.sort();
+    let mut out = Vec::new();
+    for fr in names {
+        let g = frames.group(&fr).unwrap();
+        for d in [
+            "coords",
+            "velocity",
+            "eps_p",
+            "temperature",
+            "pressure",
+            "damage",
+        ] {
+            let v = g.dataset(d).unwrap().read_raw::<f64>().unwrap();
+            out.push((format!("{fr}/{d}"), v.iter().map(|x| x.to_bits()).collect()));
+        }
+    }
+    out
+}
