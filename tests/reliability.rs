@@ -184,8 +184,14 @@ fn energy_balance_guard_stops_an_unstable_run_with_its_cause() {
     assert_eq!(s["status"], "failed");
     let reason = s["reason"].as_str().unwrap();
     println!("guard: {reason}");
-    assert!(reason.contains("energy balance error") && reason.contains("t = "), "{reason}");
+    assert!(
+        reason.contains("energy balance error") && reason.contains("t = "),
+        "{reason}"
+    );
     let err = s["energy"]["error_rel"].as_f64().unwrap();
-    assert!(err > 1e-6 && err < 1e-2, "stopped at the first step past the limit: {err}");
+    assert!(
+        err > 1e-6 && err < 1e-2,
+        "stopped at the first step past the limit: {err}"
+    );
     assert!(out.join("fields.h5").is_file() && !out.join("fields.h5.partial").exists());
 }
