@@ -42,6 +42,9 @@ pub struct RunOptions {
     pub energy_error_limit: f64,
 }
 
+/// First step at which the energy-balance guard applies.
+pub const ENERGY_GUARD_FROM_STEP: u64 = 100;
+
 /// Why a run ended early.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
@@ -279,8 +282,11 @@ fn drive(
         let t = scene.model.time();
         // An unstable solution creates energy long before it goes non-finite:
         // stop while the state is still finite and say so.
+        // From step 100 on: in the first steps of a driven run (prescribed
+        // velocity) the balance is a ratio of tiny numbers, and the half-step
+        // offset of the kinetic energy alone makes it O(1).
         let err = scene.model.energy().error_rel();
-        if err > opts.energy_error_limit {
+        if scene.model.steps() >= ENERGY_GUARD_FROM_STEP && err > opts.energy_error_limit {
             failure = Some(format!(
                 "energy balance error {err:.3e} exceeds solver.energy_error_limit = {} at t = {t:.6e} s (step {}): the solution has gone unstable; try a smaller solver.dt_safety or a coarser mesh where elements are crushed",
                 opts.energy_error_limit,
