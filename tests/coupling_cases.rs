@@ -293,6 +293,14 @@ fn subcycle_ratios_give_the_same_interface_metrics() {
 /// sub-domain, same FE substrate and contact surface). The full model's
 /// metrics are taken over the particles that start in the sub-domain's box
 /// (the material the coupled run resolves), both sampled every 10 windows.
+/// Seconds of work at the plan's measured costs: 185 ns per hex
+/// element-step and 1000 ns per SPH particle-step (2 threads).
+fn work(fe: &micro::hex::HexModel, sph_steps: u64, particles: usize) -> f64 {
+    use micro::FeModel;
+    fe.steps() as f64 * fe.live_elements() as f64 * 185e-9
+        + sph_steps as f64 * particles as f64 * 1000e-9
+}
+
 #[test]
 fn coupled_scene_against_a_fully_resolved_sph_particle() {
     let p = root().join("cases/coupled/fe_sph_vs_full_sph.toml");
@@ -327,6 +335,11 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
     let cost_c = clock.elapsed().as_secs_f64();
     let n_c = st.h.children[0].model.len();
     let w_c = st.h.windows();
+    let work_c = work(
+        &st.h.parent.model,
+        st.h.children[0].model.steps(),
+        st.h.children[0].model.live(),
+    );
     drop(st);
     let clock = std::time::Instant::now();
     let (mut h, region) = splat::scene_coupled::full_sph(&lc, 0).unwrap();
@@ -353,6 +366,11 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
     tf_core = tf_core.max(mf_core.interface_temperature_k);
     let cost_f = clock.elapsed().as_secs_f64();
     let n_f = h.children[0].model.len();
+    let work_f = work(
+        &h.parent.model,
+        h.children[0].model.steps(),
+        h.children[0].model.live(),
+    );
     let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
     let rows = [
         ("area ratio", mc.area_ratio, mf.area_ratio),
@@ -390,8 +408,14 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
             rel(c, f)
         );
     }
-    let ratio = cost_c / cost_f;
-    println!("cost coupled / full SPH = {ratio:.3} (tol 0.2)");
+    // The asserted cost is the work (element- and particle-steps at the
+    // plan's measured costs): deterministic, where the wall clock of a
+    // shared machine is not. The wall-clock ratio is printed beside it.
+    let ratio = work_c / work_f;
+    println!(
+        "cost coupled / full SPH = {ratio:.3} by work (tol 0.2); {:.3} by wall clock",
+        cost_c / cost_f
+    );
     for (name, c, f) in rows {
         assert!(c.is_finite() && f.is_finite() && f > 0.0, "{name}");
     }

@@ -27,7 +27,46 @@ pub struct PointState {
     pub yield_stress: f64,
 }
 
+/// Number of values in [`PointState::to_values`].
+pub const POINT_VALUES: usize = 13;
+
 impl PointState {
+    /// The state as plain numbers in a fixed order, for checkpoints: every
+    /// solver writes and reads its points through this pair.
+    pub fn to_values(&self) -> [f64; POINT_VALUES] {
+        let s = &self.s;
+        [
+            s[0],
+            s[1],
+            s[2],
+            s[3],
+            s[4],
+            s[5],
+            self.p,
+            self.eps_p,
+            self.eps_dot_p,
+            self.temp,
+            self.damage,
+            self.e_int,
+            self.yield_stress,
+        ]
+    }
+
+    /// The inverse of [`to_values`](Self::to_values); `v` holds at least
+    /// [`POINT_VALUES`] numbers.
+    pub fn from_values(v: &[f64]) -> PointState {
+        PointState {
+            s: [v[0], v[1], v[2], v[3], v[4], v[5]],
+            p: v[6],
+            eps_p: v[7],
+            eps_dot_p: v[8],
+            temp: v[9],
+            damage: v[10],
+            e_int: v[11],
+            yield_stress: v[12],
+        }
+    }
+
     pub fn new(temp0: f64) -> Self {
         PointState {
             temp: temp0,

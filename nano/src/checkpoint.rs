@@ -24,7 +24,7 @@ pub struct SphState {
 }
 
 /// Values stored per particle for the constitutive state.
-const POINT_LEN: usize = 13;
+const POINT_LEN: usize = materials::point::POINT_VALUES;
 /// Scalars: time, dt_next, dt0, e_contact, e_boundary, e_artificial,
 /// e_viscous, e_initial, e_eroded.
 const SCALARS: usize = 9;
@@ -73,32 +73,6 @@ fn unflat3(v: &[f64], out: &mut [[f64; 3]]) {
     }
 }
 
-fn point_to(p: &PointState, out: &mut Vec<f64>) {
-    out.extend_from_slice(&p.s);
-    out.extend_from_slice(&[
-        p.p,
-        p.eps_p,
-        p.eps_dot_p,
-        p.temp,
-        p.damage,
-        p.e_int,
-        p.yield_stress,
-    ]);
-}
-
-fn point_from(c: &[f64]) -> PointState {
-    PointState {
-        s: [c[0], c[1], c[2], c[3], c[4], c[5]],
-        p: c[6],
-        eps_p: c[7],
-        eps_dot_p: c[8],
-        temp: c[9],
-        damage: c[10],
-        e_int: c[11],
-        yield_stress: c[12],
-    }
-}
-
 impl SphModel {
     /// Every piece of committed state, bitwise (see the module doc).
     pub fn save_state(&self) -> SphState {
@@ -112,7 +86,7 @@ impl SphModel {
         b.put_f64("sph.mass", self.mass.clone());
         let mut pts = Vec::with_capacity(POINT_LEN * self.len());
         for p in &self.state {
-            point_to(p, &mut pts);
+            pts.extend_from_slice(&p.to_values());
         }
         b.put_f64("sph.point", pts);
         b.put_f64(
@@ -188,7 +162,7 @@ impl SphModel {
         self.rho.copy_from_slice(rho);
         self.h.copy_from_slice(h);
         for (s, c) in self.state.iter_mut().zip(pts.chunks_exact(POINT_LEN)) {
-            *s = point_from(c);
+            *s = PointState::from_values(c);
         }
         for (s, &f) in self.active.iter_mut().zip(active) {
             *s = f != 0;

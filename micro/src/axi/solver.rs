@@ -1125,21 +1125,8 @@ impl FeModel for AxiModel {
         b.put_f64("axi.mass", self.mass.clone());
         let mut el = Vec::with_capacity(ELEM_STATE_LEN * self.st.len());
         for s in &self.st {
-            let p = &s.pt;
-            el.extend_from_slice(&p.s);
-            el.extend_from_slice(&[
-                p.p,
-                p.eps_p,
-                p.eps_dot_p,
-                p.temp,
-                p.damage,
-                p.e_int,
-                p.yield_stress,
-                s.vol,
-                s.c,
-                s.rho_c,
-                s.e_c,
-            ]);
+            el.extend_from_slice(&s.pt.to_values());
+            el.extend_from_slice(&[s.vol, s.c, s.rho_c, s.e_c]);
         }
         b.put_f64("axi.elements", el);
         let a = &self.account;
@@ -1181,14 +1168,7 @@ impl FeModel for AxiModel {
         let steps = b.u64("axi.steps", 1)?[0];
         let eroded: Vec<bool> = b.u64("axi.eroded", ne)?.iter().map(|&e| e != 0).collect();
         for (s, c) in self.st.iter_mut().zip(el.chunks_exact(ELEM_STATE_LEN)) {
-            s.pt.s.copy_from_slice(&c[0..6]);
-            s.pt.p = c[6];
-            s.pt.eps_p = c[7];
-            s.pt.eps_dot_p = c[8];
-            s.pt.temp = c[9];
-            s.pt.damage = c[10];
-            s.pt.e_int = c[11];
-            s.pt.yield_stress = c[12];
+            s.pt = PointState::from_values(c);
             s.vol = c[13];
             s.c = c[14];
             s.rho_c = c[15];

@@ -8,6 +8,7 @@ use super::HexModel;
 use crate::hex::contact::ContactState;
 use crate::hex::element::Status;
 use crate::model::{EnergyAccount, StateBlob};
+use materials::PointState;
 
 /// Floats per element: deviator (6), p, εp, ε̇p, T, D, E, σy, V, c, q, dt,
 /// hourglass work.
@@ -72,22 +73,8 @@ impl HexModel {
         );
         let mut el = Vec::with_capacity(ELEM_LEN * self.elems.len());
         for s in &self.elems {
-            let p = &s.pt;
-            el.extend_from_slice(&p.s);
-            el.extend_from_slice(&[
-                p.p,
-                p.eps_p,
-                p.eps_dot_p,
-                p.temp,
-                p.damage,
-                p.e_int,
-                p.yield_stress,
-                s.vol,
-                s.c,
-                s.q,
-                s.dt,
-                s.hg_work,
-            ]);
+            el.extend_from_slice(&s.pt.to_values());
+            el.extend_from_slice(&[s.vol, s.c, s.q, s.dt, s.hg_work]);
         }
         b.put_f64("hex.elements", el);
         b.put_u64(
@@ -156,14 +143,7 @@ impl HexModel {
         }
         let mut elems = self.elems.clone();
         for ((s, c), &code) in elems.iter_mut().zip(el.chunks_exact(ELEM_LEN)).zip(status) {
-            s.pt.s.copy_from_slice(&c[0..6]);
-            s.pt.p = c[6];
-            s.pt.eps_p = c[7];
-            s.pt.eps_dot_p = c[8];
-            s.pt.temp = c[9];
-            s.pt.damage = c[10];
-            s.pt.e_int = c[11];
-            s.pt.yield_stress = c[12];
+            s.pt = PointState::from_values(c);
             s.vol = c[13];
             s.c = c[14];
             s.q = c[15];
