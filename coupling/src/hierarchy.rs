@@ -132,23 +132,7 @@ pub fn drive_window<C: Child>(
             let last = n + 1 >= fixed;
             (if last { rem } else { w / fixed as f64 }, last)
         } else {
-            let dt_s = child.stable_dt();
-            if !(dt_s.is_finite() && dt_s > 0.0) {
-                return Err(CouplingError::Step {
-                    who: "SPH child".into(),
-                    time: child.time(),
-                    cause: format!("stable dt {dt_s:e}"),
-                });
-            }
-            let last = dt_s >= rem;
-            let dt = if last {
-                rem
-            } else if rem < 2.0 * dt_s {
-                0.5 * rem
-            } else {
-                dt_s
-            };
-            (dt, last)
+            crate::window::clipped_substep(child.stable_dt(), rem, "SPH child", child.time())?
         };
         let end = if last { w } else { elapsed + dt };
         let s = end / w;

@@ -50,6 +50,34 @@ impl Timing {
     }
 }
 
+/// The next sub-step of a window with `rem` left, from the participant's
+/// stable step `dt_s` (checked here; `who` and `time` name a bad one). The
+/// last sub-step is clipped to the window end, and the last two are split
+/// evenly rather than leave a sliver. Returns (dt, last).
+pub fn clipped_substep(
+    dt_s: f64,
+    rem: f64,
+    who: &str,
+    time: f64,
+) -> Result<(f64, bool), CouplingError> {
+    if !(dt_s.is_finite() && dt_s > 0.0) {
+        return Err(CouplingError::Step {
+            who: who.into(),
+            time,
+            cause: format!("stable dt {dt_s:e}"),
+        });
+    }
+    let last = dt_s >= rem;
+    let dt = if last {
+        rem
+    } else if rem < 2.0 * dt_s {
+        0.5 * rem
+    } else {
+        dt_s
+    };
+    Ok((dt, last))
+}
+
 /// Advance `p` by exactly `w` in steps of its stable dt, the last clipped.
 /// Returns the number of steps.
 pub fn advance_clipped(
@@ -64,24 +92,7 @@ pub fn advance_clipped(
         if rem <= 0.0 {
             break;
         }
-        let dt_s = p.stable_dt();
-        if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(CouplingError::Step {
-                who: "sub-cycle".into(),
-                time: p.time(),
-                cause: format!("stable dt {dt_s:e}"),
-            });
-        }
-        // Clip the last sub-step to the window end; split the last two
-        // evenly rather than leave a sliver.
-        let last = dt_s >= rem;
-        let dt = if last {
-            rem
-        } else if rem < 2.0 * dt_s {
-            0.5 * rem
-        } else {
-            dt_s
-        };
+        let (dt, last) = clipped_substep(p.stable_dt(), rem, "sub-cycle", p.time())?;
         let end = if last { w } else { elapsed + dt };
         before_step(p, dt, end / w);
         p.advance(dt)?;
@@ -114,24 +125,7 @@ pub fn drive_child_window<C: Child>(
         if rem <= 0.0 {
             break;
         }
-        let dt_s = child.stable_dt();
-        if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(CouplingError::Step {
-                who: "child".into(),
-                time: child.time(),
-                cause: format!("stable dt {dt_s:e}"),
-            });
-        }
-        // Clip the last sub-step to the window end; split the last two
-        // evenly rather than leave a sliver.
-        let last = dt_s >= rem;
-        let dt = if last {
-            rem
-        } else if rem < 2.0 * dt_s {
-            0.5 * rem
-        } else {
-            dt_s
-        };
+        let (dt, last) = clipped_substep(child.stable_dt(), rem, "child", child.time())?;
         let end = if last { w } else { elapsed + dt };
         let s = end / w;
         vt.clear();
