@@ -1,5 +1,6 @@
 //! `splat bench`: ns per element-cycle of the FE kernels on a ~100k-element
-//! impact, for each thread count, with peak memory and the machine.
+//! impact and ns per particle-step of the SPH solver on a ~100k-particle
+//! block, for each thread count, with peak memory and the machine.
 
 use micro::FeModel;
 use std::process::ExitCode;
@@ -30,18 +31,50 @@ fn rss_bytes() -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
-fn time_steps(model: &mut dyn FeModel, steps: u64) -> Result<f64, String> {
+/// One benchmarked solver: FE (per element) or SPH (per particle).
+enum Bench {
+    Fe(Box<dyn FeModel>),
+    Sph(Box<nano::model::SphModel>),
+}
+
+impl Bench {
+    fn build(kind: &str, size: usize) -> Bench {
+        match kind {
+            "hex" => Bench::Fe(Box::new(micro::hex::bench_model(size))),
+            "axi" => Bench::Fe(Box::new(micro::axi::bench_model(size))),
+            _ => Bench::Sph(Box::new(nano::bench::bench_model(size))),
+        }
+    }
+
+    /// Elements or particles the cost is divided by.
+    fn zones(&self) -> usize {
+        match self {
+            Bench::Fe(m) => m.live_elements(),
+            Bench::Sph(m) => m.live(),
+        }
+    }
+
+    fn step(&mut self) -> Result<(), String> {
+        match self {
+            Bench::Fe(m) => m.step().map_err(|e| e.to_string()),
+            Bench::Sph(m) => m.step().map_err(|e| e.to_string()),
+        }
+    }
+}
+
+fn time_steps(model: &mut Bench, steps: u64) -> Result<f64, String> {
     for _ in 0..2 {
-        model.step().map_err(|e| e.to_string())?;
+        model.step()?;
     }
     let t = Instant::now();
     for _ in 0..steps {
-        model.step().map_err(|e| e.to_string())?;
+        model.step()?;
     }
     Ok(t.elapsed().as_secs_f64())
 }
 
-pub fn bench(elements: usize, steps: u64, threads: &[usize]) -> ExitCode {
+/// Runs the benchmark; `size` is the target element (or particle) count.
+pub fn bench(size: usize, steps: u64, threads: &[usize]) -> ExitCode {
     println!(
         "machine: {} ({} logical CPUs)",
         cpu_model(),
@@ -49,17 +82,15 @@ pub fn bench(elements: usize, steps: u64, threads: &[usize]) -> ExitCode {
     );
     println!(
         "{:<6} {:>9} {:>8} {:>7} {:>12} {:>12} {:>12}",
-        "kernel", "elements", "threads", "steps", "ns/el-cycle", "MiB (model)", "B/element"
+        "kernel", "zones", "threads", "steps", "ns/zone-step", "MiB (model)", "B/zone"
     );
-    for kind in ["hex", "axi"] {
+    println!("zones are elements (hex, axi: ns per element-cycle) or particles (sph: ns per particle-step)");
+    for kind in ["hex", "axi", "sph"] {
         // Build once (on the global pool), so the memory delta is this model's alone.
         let before = rss_bytes();
-        let mut model: Box<dyn FeModel> = match kind {
-            "hex" => Box::new(micro::hex::bench_model(elements)),
-            _ => Box::new(micro::axi::bench_model(elements)),
-        };
+        let mut model = Bench::build(kind, size);
         let mem = rss_bytes().saturating_sub(before);
-        let n = model.live_elements();
+        let n = model.zones();
         for &t in threads {
             let pool = match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
                 Ok(p) => p,
@@ -68,7 +99,7 @@ pub fn bench(elements: usize, steps: u64, threads: &[usize]) -> ExitCode {
                     return ExitCode::from(2);
                 }
             };
-            match pool.install(|| time_steps(model.as_mut(), steps)) {
+            match pool.install(|| time_steps(&mut model, steps)) {
                 Ok(wall) => {
                     let ns = wall * 1e9 / (steps as f64 * n as f64);
                     println!(

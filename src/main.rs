@@ -97,9 +97,9 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
     },
-    /// Benchmark the FE kernels: ns per element-cycle and peak memory.
+    /// Benchmark the kernels: FE ns per element-cycle, SPH ns per particle-step, and peak memory.
     Bench {
-        /// Target element count of the benchmark impact scene.
+        /// Target element count of the FE impact scenes and particle count of the SPH block.
         #[arg(long, default_value_t = 100_000)]
         elements: usize,
         /// Steps to time per measurement.
