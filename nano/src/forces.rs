@@ -11,74 +11,11 @@
 //! surfaces. Every pair term is a symmetric expression times an antisymmetric
 //! vector, so the two sides of a pair cancel to round-off.
 
-use crate::contact::Probe;
-use crate::kernel::CubicSpline;
 use crate::model::{DensityMode, SphModel};
+use crate::pairs::{ForceBlock, ForceInputs, RateBlock, RateInputs};
 use materials::tensor::{ddot, deviator};
 use materials::{update_point, Material, PointInput, PointState, Sym6};
 use rayon::prelude::*;
-
-#[inline]
-fn sym_dot(t: &Sym6, g: &[f64; 3]) -> [f64; 3] {
-    [
-        t[0] * g[0] + t[3] * g[1] + t[5] * g[2],
-        t[3] * g[0] + t[1] * g[1] + t[4] * g[2],
-        t[5] * g[0] + t[4] * g[1] + t[2] * g[2],
-    ]
-}
-
-/// `a[j]` for a neighbour index `j`, without the bounds check (the pair loops
-/// load ~10 arrays per neighbour, and the checks were a fifth of their work).
-///
-/// # Safety
-/// `j < a.len()`. Neighbour indices come from `NeighbourList::build_active`
-/// over `0..n` (the model's list is crate-private, so nothing else writes
-/// it), and each pass asserts that its arrays hold `n` entries.
-#[inline(always)]
-unsafe fn at<T: Copy>(a: &[T], j: usize) -> T {
-    debug_assert!(j < a.len());
-    *a.get_unchecked(j)
-}
-
-/// Neighbours per block of the pair loops.
-const BLOCK: usize = 32;
-
-/// One block of same-primary pairs of particle i, on the stack: gathered
-/// first, then the kernel of the whole block at once (vectorised, see
-/// `CubicSpline::eval_block`), then the sums in list order.
-struct PairBlock {
-    j: [u32; BLOCK],
-    d: [[f64; 3]; BLOCK],
-    r2: [f64; BLOCK],
-    inv_h: [f64; BLOCK],
-    w: [f64; BLOCK],
-    gf: [f64; BLOCK],
-}
-
-impl PairBlock {
-    fn new() -> Self {
-        PairBlock {
-            j: [0; BLOCK],
-            d: [[0.0; 3]; BLOCK],
-            r2: [1.0; BLOCK],
-            inv_h: [1.0; BLOCK],
-            w: [0.0; BLOCK],
-            gf: [0.0; BLOCK],
-        }
-    }
-
-    #[inline(always)]
-    /// Write the pair at slot `m` and advance `m` only if `keep`: a
-    /// branch-free filter (about a third of a list with skin lies outside
-    /// the support, in no predictable pattern).
-    fn push(&mut self, m: &mut usize, keep: bool, j: usize, d: [f64; 3], r2: f64, inv_h: f64) {
-        self.j[*m] = j as u32;
-        self.d[*m] = d;
-        self.r2[*m] = r2;
-        self.inv_h[*m] = inv_h;
-        *m += keep as usize;
-    }
-}
 
 /// Sound speed used for dt and viscosity.
 #[inline]
@@ -161,17 +98,6 @@ pub(crate) fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
     ]
 }
 
-/// Out-of-plane extent that turns a 1D/2D particle mass into a 3D one for
-/// contacts (1 in 3D).
-#[inline]
-fn thickness(spacing: f64, dim: usize) -> f64 {
-    match dim {
-        1 => spacing * spacing,
-        2 => spacing,
-        _ => 1.0,
-    }
-}
-
 /// Failure of one particle found in a pass.
 pub(crate) struct Bad {
     pub particle: usize,
@@ -233,6 +159,15 @@ impl SphModel {
         let active = &self.active;
         let n = x.len();
         assert!(v.len() == n && h.len() == n && mass.len() == n && primary.len() == n);
+        let pairs = RateInputs {
+            kern,
+            x,
+            v,
+            mass,
+            h,
+            primary,
+            nl,
+        };
         // The failure with the lowest index, if any (a min over unique
         // indices is independent of scheduling; no per-step array).
         (
@@ -243,7 +178,7 @@ impl SphModel {
         )
             .into_par_iter()
             .enumerate()
-            .map_init(PairBlock::new, |pb, (i, (rho_n, h_n, st_n, bal))| {
+            .map_init(RateBlock::new, |pb, (i, (rho_n, h_n, st_n, bal))| {
                 if !active[i] {
                     // Eroded: frozen, in no list.
                     *rho_n = rho_old[i];
@@ -252,48 +187,9 @@ impl SphModel {
                     *bal = 1.0;
                     return None;
                 }
-                let xi = x[i];
-                let vi = v[i];
                 let hi = h[i];
-                let inv_hi = 1.0 / hi;
-                let pi = primary[i];
-                let mut l = [[0.0f64; 3]; 3];
-                let mut rho_sum = mass[i] * kern.w(0.0, hi);
-                for chunk in nl.of(i).chunks(BLOCK) {
-                    let mut m = 0;
-                    for &j in chunk {
-                        let j = j as usize;
-                        // SAFETY: j < n (see `at`).
-                        let (pj, xj, hj) = unsafe { (at(primary, j), at(x, j), at(h, j)) };
-                        if pj != pi {
-                            continue;
-                        }
-                        let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-                        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                        // Pairs beyond the support (W = ∇W = 0) are dropped
-                        // without a branch. Equal h needs no division.
-                        let hij = 0.5 * (hi + hj);
-                        let inv_h = if hj == hi { inv_hi } else { 1.0 / hij };
-                        pb.push(&mut m, r2 < 4.0 * hij * hij, j, d, r2, inv_h);
-                    }
-                    kern.eval_block(m, &pb.r2, &pb.inv_h, &mut pb.w, &mut pb.gf);
-                    for k in 0..m {
-                        let j = pb.j[k] as usize;
-                        // SAFETY: j < n (see `at`).
-                        let (vj, mj) = unsafe { (at(v, j), at(mass, j)) };
-                        let (w, gf, d) = (pb.w[k], pb.gf[k], pb.d[k]);
-                        rho_sum += mj * w;
-                        // m_j (v_j − v_i) ⊗ ∇W with ∇W = gf·d.
-                        let mg = mj * gf;
-                        let dv = [vj[0] - vi[0], vj[1] - vi[1], vj[2] - vi[2]];
-                        for a in 0..3 {
-                            let mdv = mg * dv[a];
-                            for b in 0..3 {
-                                l[a][b] += mdv * d[b];
-                            }
-                        }
-                    }
-                }
+                let sums = pairs.gather(i, pb);
+                let (mut l, rho_sum) = (sums.l, sums.rho);
                 let r_old = rho_old[i];
                 let inv_r = 1.0 / r_old;
                 for row in l.iter_mut() {
@@ -372,43 +268,53 @@ impl SphModel {
     /// xsph; returns (min stable dt, its particle index, interacting pairs). Uses x_new, v_new, rho_new, h_new and the derived
     /// arrays (which must describe the trial state).
     pub(crate) fn accelerations(&mut self) -> (f64, usize, u64) {
-        let kern = self.kernel;
         let p = self.params;
-        let law = self.law;
-        let x = &self.x_new;
-        let v = &self.v_new;
-        let rho = &self.rho_new;
-        let h = &self.h_new;
-        let mass = &self.mass;
-        let primary = &self.primary;
-        let radius = &self.radius;
-        let compl = &self.compl;
-        let dx0 = &self.dx0;
-        let c = &self.c;
-        let bal = &self.balsara;
-        let sr = &self.sr;
-        let rart = &self.rart;
-        let art_on = &self.art_on;
-        let nl = &self.nl;
-        let surfaces = &self.surfaces;
-        let use_art = p.art_stress_eps != 0.0;
-        let n_art = p.art_stress_n;
-        let (alpha, beta) = (p.av_alpha, p.av_beta);
-        let xsph_eps = p.xsph_eps;
-        let dim = p.dim;
+        let pairs = ForceInputs {
+            kern: self.kernel,
+            law: self.law,
+            x: &self.x_new,
+            v: &self.v_new,
+            rho: &self.rho_new,
+            h: &self.h_new,
+            mass: &self.mass,
+            primary: &self.primary,
+            radius: &self.radius,
+            compl: &self.compl,
+            dx0: &self.dx0,
+            c: &self.c,
+            bal: &self.balsara,
+            sr: &self.sr,
+            rart: &self.rart,
+            art_on: &self.art_on,
+            nl: &self.nl,
+            surfaces: &self.surfaces,
+            use_art: p.art_stress_eps != 0.0,
+            n_art: p.art_stress_n,
+            alpha: p.av_alpha,
+            beta: p.av_beta,
+            xsph_eps: p.xsph_eps,
+            dim: p.dim,
+            cfl: p.cfl,
+        };
         let active = &self.active;
-        let n = x.len();
-        assert!([v.len(), rho.len(), h.len(), mass.len(), primary.len()]
-            .iter()
-            .chain(&[
-                c.len(),
-                bal.len(),
-                sr.len(),
-                rart.len(),
-                art_on.len(),
-                dx0.len()
-            ])
-            .all(|&l| l == n));
+        let n = pairs.x.len();
+        assert!([
+            pairs.v.len(),
+            pairs.rho.len(),
+            pairs.h.len(),
+            pairs.mass.len(),
+            pairs.primary.len(),
+            pairs.radius.len(),
+            pairs.compl.len(),
+            pairs.dx0.len(),
+            pairs.c.len(),
+            pairs.bal.len(),
+            pairs.sr.len(),
+            pairs.rart.len(),
+            pairs.art_on.len(),
+        ]
+        .iter()
+        .all(|&l| l == n));
         (
             &mut self.a_new,
             &mut self.a_art,
@@ -420,7 +326,7 @@ impl SphModel {
             .into_par_iter()
             .enumerate()
             .map_init(
-                PairBlock::new,
+                ForceBlock::new,
                 |pb, (i, (ai, aart, acon, awall, heat, xs))| {
                     if !active[i] {
                         *ai = [0.0; 3];
@@ -431,197 +337,14 @@ impl SphModel {
                         *xs = [0.0; 3];
                         return (f64::INFINITY, i, 0);
                     }
-                    let xi = x[i];
-                    let vi = v[i];
-                    let hi = h[i];
-                    let inv_hi = 1.0 / hi;
-                    let pi = primary[i];
-                    let ri = rho[i];
-                    let ci = c[i];
-                    let mi = mass[i];
-                    let sri = sr[i];
-                    let rai = rart[i];
-                    let art_i = art_on[i];
-                    let inv_w_dp_i = 1.0 / kern.w(dx0[i], hi);
-                    let (bal_i, dx0_i) = (bal[i], dx0[i]);
-                    let mut acc = [0.0f64; 3];
-                    let mut acc_art = [0.0f64; 3];
-                    let mut acc_con = [0.0f64; 3];
-                    let mut q_heat = 0.0;
-                    let mut xsph = [0.0f64; 3];
-                    let mut k_sum = 0.0;
-                    let mut pairs = 0u64;
-                    for chunk in nl.of(i).chunks(BLOCK) {
-                        let mut m = 0;
-                        for &j in chunk {
-                            let j = j as usize;
-                            // SAFETY: j < n (see `at`).
-                            let (xj, pj) = unsafe { (at(x, j), at(primary, j)) };
-                            let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-                            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                            if pj == pi {
-                                // Pairs beyond the support (W = ∇W = 0: every
-                                // SPH term vanishes) are dropped without a branch.
-                                // SAFETY: j < n (see `at`).
-                                let hj = unsafe { at(h, j) };
-                                let hij = 0.5 * (hi + hj);
-                                let inside = r2 < 4.0 * hij * hij;
-                                pairs += inside as u64;
-                                let inv_h = if hj == hi { inv_hi } else { 1.0 / hij };
-                                pb.push(&mut m, inside, j, d, r2, inv_h);
-                                continue;
-                            }
-                            let rs = radius[i] + radius[j];
-                            if r2 >= rs * rs {
-                                continue;
-                            }
-                            // SAFETY: j < n (see `at`).
-                            let (vj, mj) = unsafe { (at(v, j), at(mass, j)) };
-                            let vij = [vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]];
-                            pairs += 1;
-                            let r = r2.sqrt();
-                            let delta = rs - r;
-                            let inv_r = 1.0 / r;
-                            let n = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
-                            let r_eff = radius[i] * radius[j] / rs;
-                            let e_eff = 1.0 / (compl[i] + compl[j]);
-                            // In 1D/2D the masses are per unit area/length: give each
-                            // particle the thickness of the pair's mean spacing.
-                            let t = thickness(0.5 * (dx0[i] + dx0[j]), dim);
-                            let m_eff = mi * mj / (mi + mj) * t;
-                            let vn = vij[0] * n[0] + vij[1] * n[1] + vij[2] * n[2];
-                            let nf = law.normal(delta, r_eff, e_eff, m_eff, vn);
-                            let fm = nf.force / (mi * t);
-                            acc_con[0] += fm * n[0];
-                            acc_con[1] += fm * n[1];
-                            acc_con[2] += fm * n[2];
-                            k_sum += nf.stiffness / t;
-                        }
-                        kern.eval_block(m, &pb.r2, &pb.inv_h, &mut pb.w, &mut pb.gf);
-                        for k in 0..m {
-                            let j = pb.j[k] as usize;
-                            // SAFETY: j < n (see `at`).
-                            let (vj, mj, hj, rhoj, cj, balj, srj) = unsafe {
-                                (
-                                    at(v, j),
-                                    at(mass, j),
-                                    at(h, j),
-                                    at(rho, j),
-                                    at(c, j),
-                                    at(bal, j),
-                                    at(sr, j),
-                                )
-                            };
-                            let (d, r2, inv_h, w, gf) =
-                                (pb.d[k], pb.r2[k], pb.inv_h[k], pb.w[k], pb.gf[k]);
-                            let vij = [vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]];
-                            let hij = 0.5 * (hi + hj);
-                            let vr = vij[0] * d[0] + vij[1] * d[1] + vij[2] * d[2];
-                            let rho_bar = 0.5 * (ri + rhoj);
-                            // Π = b̄ (−α c̄ μ + β μ²)/ρ̄, μ = h v·r/(r² + 0.01 h²) for
-                            // approaching pairs (0 otherwise), with one division.
-                            let mu_num = hij * vr.min(0.0);
-                            let den = r2 + 0.01 * hij * hij;
-                            let pi_ij = 0.5
-                                * (bal_i + balj)
-                                * mu_num
-                                * (-alpha * 0.5 * (ci + cj) * den + beta * mu_num)
-                                / (den * den * rho_bar);
-                            let t = [
-                                sri[0] + srj[0] - pi_ij,
-                                sri[1] + srj[1] - pi_ij,
-                                sri[2] + srj[2] - pi_ij,
-                                sri[3] + srj[3],
-                                sri[4] + srj[4],
-                                sri[5] + srj[5],
-                            ];
-                            // ∇W = gf·d: scale once by m_j gf instead of forming ∇W.
-                            let mg = mj * gf;
-                            let f = sym_dot(&t, &d);
-                            acc[0] += mg * f[0];
-                            acc[1] += mg * f[1];
-                            acc[2] += mg * f[2];
-                            // Skip the (48-byte) load of R_j when both are zero.
-                            // SAFETY: j < n (see `at`).
-                            if use_art && (art_i || unsafe { at(art_on, j) }) {
-                                // SAFETY: j < n (see `at`).
-                                let (raj, dx0j) = unsafe { (at(rart, j), at(dx0, j)) };
-                                let rs = [
-                                    rai[0] + raj[0],
-                                    rai[1] + raj[1],
-                                    rai[2] + raj[2],
-                                    rai[3] + raj[3],
-                                    rai[4] + raj[4],
-                                    rai[5] + raj[5],
-                                ];
-                                if rs.iter().any(|&e| e != 0.0) {
-                                    // f = W(r)/W(Δp): with i's spacing and h (the
-                                    // usual case) 1/W(Δp) is i's own constant.
-                                    let fr = if dx0j == dx0_i && hj == hi {
-                                        w * inv_w_dp_i
-                                    } else {
-                                        let dp = 0.5 * (dx0_i + dx0j);
-                                        CubicSpline::shape(r2.sqrt() * inv_h)
-                                            / CubicSpline::shape(dp * inv_h)
-                                    };
-                                    let fnn = if n_art == 4.0 {
-                                        let f2 = fr * fr;
-                                        f2 * f2
-                                    } else {
-                                        fr.powf(n_art)
-                                    };
-                                    let fa = sym_dot(&rs, &d);
-                                    let s = mg * fnn;
-                                    acc_art[0] += s * fa[0];
-                                    acc_art[1] += s * fa[1];
-                                    acc_art[2] += s * fa[2];
-                                }
-                            }
-                            // v_ij·∇W = gf (v_ij·x_ij) = gf v_r.
-                            q_heat += 0.5 * pi_ij * mg * vr;
-                            if xsph_eps != 0.0 {
-                                let s = mj / rho_bar * w;
-                                xsph[0] -= s * vij[0];
-                                xsph[1] -= s * vij[1];
-                                xsph[2] -= s * vij[2];
-                            }
-                        }
-                    }
-                    let mut acc_wall = [0.0f64; 3];
-                    if !surfaces.is_empty() {
-                        let t = thickness(dx0[i], dim);
-                        let probe = Probe {
-                            x: xi,
-                            v: vi,
-                            radius: radius[i],
-                            mass: mi * t,
-                            compliance: compl[i],
-                        };
-                        for s in surfaces {
-                            if let Some((f, k)) = s.contact(&law, &probe) {
-                                acc_wall[0] += f[0] / (mi * t);
-                                acc_wall[1] += f[1] / (mi * t);
-                                acc_wall[2] += f[2] / (mi * t);
-                                k_sum += k / t;
-                            }
-                        }
-                    }
-                    *ai = [
-                        acc[0] + acc_art[0] + acc_con[0] + acc_wall[0],
-                        acc[1] + acc_art[1] + acc_con[1] + acc_wall[1],
-                        acc[2] + acc_art[2] + acc_con[2] + acc_wall[2],
-                    ];
-                    *aart = acc_art;
-                    *acon = acc_con;
-                    *awall = acc_wall;
-                    *heat = q_heat;
-                    *xs = [xsph_eps * xsph[0], xsph_eps * xsph[1], xsph_eps * xsph[2]];
-                    let speed = (vi[0] * vi[0] + vi[1] * vi[1] + vi[2] * vi[2]).sqrt();
-                    let mut dt_i = p.cfl * hi / (ci + speed);
-                    if k_sum > 0.0 {
-                        dt_i = dt_i.min(p.cfl / (k_sum / mi).sqrt());
-                    }
-                    (dt_i, i, pairs)
+                    let f = pairs.particle(i, pb);
+                    *ai = f.a;
+                    *aart = f.art;
+                    *acon = f.con;
+                    *awall = f.wall;
+                    *heat = f.heat;
+                    *xs = f.xsph;
+                    (f.dt, i, f.pairs)
                 },
             )
             // Exact min with ties to the lower index: independent of scheduling.

@@ -166,6 +166,20 @@ impl CubicSpline {
         }
         block_any(m, self.dim, self.sigma, r2, inv_h, w, gf)
     }
+
+    /// As [`eval_block`](Self::eval_block), compiled for the instruction set
+    /// of the caller (for pair loops that are themselves built for AVX2).
+    #[inline(always)]
+    pub fn eval_block_inline<const B: usize>(
+        &self,
+        m: usize,
+        r2: &[f64; B],
+        inv_h: &[f64; B],
+        w: &mut [f64; B],
+        gf: &mut [f64; B],
+    ) {
+        block_any(m, self.dim, self.sigma, r2, inv_h, w, gf)
+    }
 }
 
 #[inline(always)]

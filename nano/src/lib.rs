@@ -19,6 +19,7 @@ pub mod kernel;
 pub mod metrics;
 pub mod model;
 pub mod neighbours;
+mod pairs;
 pub mod scene;
 pub mod solver;
 
