@@ -34,6 +34,20 @@ pub fn fields_bytes(data: &[u8], dir: &Path) {
     }
 }
 
+/// Read arbitrary bytes as a recorded `handshake.h5` (the reader replay uses):
+/// open each sub-domain and stream every recorded segment.
+pub fn handshake_bytes(data: &[u8], scratch: &Path) {
+    if std::fs::write(scratch, data).is_err() {
+        return;
+    }
+    for k in 0..2 {
+        let Ok(mut reader) = crate::coupled::HandshakeReader::open(scratch, k) else {
+            continue;
+        };
+        while let Ok(Some(_)) = reader.next_segment() {}
+    }
+}
+
 /// Silence HDF5's error-stack printing for the fuzz loops.
 pub fn quiet_hdf5() {
     hdf5::silence_errors(true);

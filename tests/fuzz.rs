@@ -216,3 +216,36 @@ fn fuzz_hdf5_readers() {
         fuzzing::fields_bytes(d, &fdir)
     });
 }
+
+/// A real (short) coupled recording as the seed of the handshake reader.
+fn handshake_seed(dir: &Path) -> Vec<u8> {
+    let out = dir.join("coupled-seed");
+    let _ = std::fs::remove_dir_all(&out);
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/coupled/fe_sph_small.toml");
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_splat"))
+        .args(["run"])
+        .arg(&case)
+        .args(["--set", "end_time=0.03 ns", "--out"])
+        .arg(&out)
+        .output()
+        .expect("run splat");
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    std::fs::read(out.join("handshake.h5")).expect("handshake.h5")
+}
+
+#[test]
+fn fuzz_handshake_reader() {
+    fuzzing::quiet_hdf5();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fuzz-handshake");
+    let _ = std::fs::create_dir_all(&dir);
+    let seed = handshake_seed(&dir);
+    let n = iters("SPLAT_FUZZ_HANDSHAKE", 1_000);
+    let scratch = dir.join("scratch-handshake.h5");
+    fuzz("handshake_reader", &[seed], n, |d| {
+        fuzzing::handshake_bytes(d, &scratch)
+    });
+}
