@@ -166,6 +166,7 @@ impl HexModel {
         self.x = x;
         self.v = v;
         self.mass = mass;
+        self.refresh_inv_mass();
         self.node_contact = node_contact;
         self.elems = elems;
         for (f, c) in self.forces.iter_mut().zip(forces.chunks_exact(24)) {

@@ -37,6 +37,7 @@ impl HexModel {
             }
         }
         self.mass = m;
+        self.refresh_inv_mass();
         self.mass.iter().position(|&x| x.is_nan() || x <= 0.0)
     }
 

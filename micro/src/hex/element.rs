@@ -37,178 +37,186 @@ fn fb_term(y: &[f64; 8], z: &[f64; 8], p: &[usize; 8]) -> f64 {
         / 12.0
 }
 
+/// The 24 FB volume derivatives written out per node (generated from the FB
+/// node permutations in `PERM`) so that the hot loop has no indexed gathers;
+/// `$x, $y, $z` are 8-arrays of any number type with `f64 * T`.
+macro_rules! fb_b_matrix {
+    ($x:ident, $y:ident, $z:ident) => {{
+        const K: f64 = 1.0 / 12.0;
+        let (x, y, z) = (&$x, &$y, &$z);
+        [
+            [
+                K * (y[1] * ((z[5] - z[2]) - (z[3] - z[4]))
+                    + y[2] * (z[1] - z[3])
+                    + y[3] * ((z[2] - z[7]) - (z[4] - z[1]))
+                    + y[4] * ((z[7] - z[5]) - (z[1] - z[3]))
+                    + y[5] * (z[4] - z[1])
+                    + y[7] * (z[3] - z[4])),
+                K * (z[1] * ((x[5] - x[2]) - (x[3] - x[4]))
+                    + z[2] * (x[1] - x[3])
+                    + z[3] * ((x[2] - x[7]) - (x[4] - x[1]))
+                    + z[4] * ((x[7] - x[5]) - (x[1] - x[3]))
+                    + z[5] * (x[4] - x[1])
+                    + z[7] * (x[3] - x[4])),
+                K * (x[1] * ((y[5] - y[2]) - (y[3] - y[4]))
+                    + x[2] * (y[1] - y[3])
+                    + x[3] * ((y[2] - y[7]) - (y[4] - y[1]))
+                    + x[4] * ((y[7] - y[5]) - (y[1] - y[3]))
+                    + x[5] * (y[4] - y[1])
+                    + x[7] * (y[3] - y[4])),
+            ],
+            [
+                K * (y[2] * ((z[6] - z[3]) - (z[0] - z[5]))
+                    + y[3] * (z[2] - z[0])
+                    + y[0] * ((z[3] - z[4]) - (z[5] - z[2]))
+                    + y[5] * ((z[4] - z[6]) - (z[2] - z[0]))
+                    + y[6] * (z[5] - z[2])
+                    + y[4] * (z[0] - z[5])),
+                K * (z[2] * ((x[6] - x[3]) - (x[0] - x[5]))
+                    + z[3] * (x[2] - x[0])
+                    + z[0] * ((x[3] - x[4]) - (x[5] - x[2]))
+                    + z[5] * ((x[4] - x[6]) - (x[2] - x[0]))
+                    + z[6] * (x[5] - x[2])
+                    + z[4] * (x[0] - x[5])),
+                K * (x[2] * ((y[6] - y[3]) - (y[0] - y[5]))
+                    + x[3] * (y[2] - y[0])
+                    + x[0] * ((y[3] - y[4]) - (y[5] - y[2]))
+                    + x[5] * ((y[4] - y[6]) - (y[2] - y[0]))
+                    + x[6] * (y[5] - y[2])
+                    + x[4] * (y[0] - y[5])),
+            ],
+            [
+                K * (y[3] * ((z[7] - z[0]) - (z[1] - z[6]))
+                    + y[0] * (z[3] - z[1])
+                    + y[1] * ((z[0] - z[5]) - (z[6] - z[3]))
+                    + y[6] * ((z[5] - z[7]) - (z[3] - z[1]))
+                    + y[7] * (z[6] - z[3])
+                    + y[5] * (z[1] - z[6])),
+                K * (z[3] * ((x[7] - x[0]) - (x[1] - x[6]))
+                    + z[0] * (x[3] - x[1])
+                    + z[1] * ((x[0] - x[5]) - (x[6] - x[3]))
+                    + z[6] * ((x[5] - x[7]) - (x[3] - x[1]))
+                    + z[7] * (x[6] - x[3])
+                    + z[5] * (x[1] - x[6])),
+                K * (x[3] * ((y[7] - y[0]) - (y[1] - y[6]))
+                    + x[0] * (y[3] - y[1])
+                    + x[1] * ((y[0] - y[5]) - (y[6] - y[3]))
+                    + x[6] * ((y[5] - y[7]) - (y[3] - y[1]))
+                    + x[7] * (y[6] - y[3])
+                    + x[5] * (y[1] - y[6])),
+            ],
+            [
+                K * (y[0] * ((z[4] - z[1]) - (z[2] - z[7]))
+                    + y[1] * (z[0] - z[2])
+                    + y[2] * ((z[1] - z[6]) - (z[7] - z[0]))
+                    + y[7] * ((z[6] - z[4]) - (z[0] - z[2]))
+                    + y[4] * (z[7] - z[0])
+                    + y[6] * (z[2] - z[7])),
+                K * (z[0] * ((x[4] - x[1]) - (x[2] - x[7]))
+                    + z[1] * (x[0] - x[2])
+                    + z[2] * ((x[1] - x[6]) - (x[7] - x[0]))
+                    + z[7] * ((x[6] - x[4]) - (x[0] - x[2]))
+                    + z[4] * (x[7] - x[0])
+                    + z[6] * (x[2] - x[7])),
+                K * (x[0] * ((y[4] - y[1]) - (y[2] - y[7]))
+                    + x[1] * (y[0] - y[2])
+                    + x[2] * ((y[1] - y[6]) - (y[7] - y[0]))
+                    + x[7] * ((y[6] - y[4]) - (y[0] - y[2]))
+                    + x[4] * (y[7] - y[0])
+                    + x[6] * (y[2] - y[7])),
+            ],
+            [
+                K * (y[7] * ((z[3] - z[6]) - (z[5] - z[0]))
+                    + y[6] * (z[7] - z[5])
+                    + y[5] * ((z[6] - z[1]) - (z[0] - z[7]))
+                    + y[0] * ((z[1] - z[3]) - (z[7] - z[5]))
+                    + y[3] * (z[0] - z[7])
+                    + y[1] * (z[5] - z[0])),
+                K * (z[7] * ((x[3] - x[6]) - (x[5] - x[0]))
+                    + z[6] * (x[7] - x[5])
+                    + z[5] * ((x[6] - x[1]) - (x[0] - x[7]))
+                    + z[0] * ((x[1] - x[3]) - (x[7] - x[5]))
+                    + z[3] * (x[0] - x[7])
+                    + z[1] * (x[5] - x[0])),
+                K * (x[7] * ((y[3] - y[6]) - (y[5] - y[0]))
+                    + x[6] * (y[7] - y[5])
+                    + x[5] * ((y[6] - y[1]) - (y[0] - y[7]))
+                    + x[0] * ((y[1] - y[3]) - (y[7] - y[5]))
+                    + x[3] * (y[0] - y[7])
+                    + x[1] * (y[5] - y[0])),
+            ],
+            [
+                K * (y[4] * ((z[0] - z[7]) - (z[6] - z[1]))
+                    + y[7] * (z[4] - z[6])
+                    + y[6] * ((z[7] - z[2]) - (z[1] - z[4]))
+                    + y[1] * ((z[2] - z[0]) - (z[4] - z[6]))
+                    + y[0] * (z[1] - z[4])
+                    + y[2] * (z[6] - z[1])),
+                K * (z[4] * ((x[0] - x[7]) - (x[6] - x[1]))
+                    + z[7] * (x[4] - x[6])
+                    + z[6] * ((x[7] - x[2]) - (x[1] - x[4]))
+                    + z[1] * ((x[2] - x[0]) - (x[4] - x[6]))
+                    + z[0] * (x[1] - x[4])
+                    + z[2] * (x[6] - x[1])),
+                K * (x[4] * ((y[0] - y[7]) - (y[6] - y[1]))
+                    + x[7] * (y[4] - y[6])
+                    + x[6] * ((y[7] - y[2]) - (y[1] - y[4]))
+                    + x[1] * ((y[2] - y[0]) - (y[4] - y[6]))
+                    + x[0] * (y[1] - y[4])
+                    + x[2] * (y[6] - y[1])),
+            ],
+            [
+                K * (y[5] * ((z[1] - z[4]) - (z[7] - z[2]))
+                    + y[4] * (z[5] - z[7])
+                    + y[7] * ((z[4] - z[3]) - (z[2] - z[5]))
+                    + y[2] * ((z[3] - z[1]) - (z[5] - z[7]))
+                    + y[1] * (z[2] - z[5])
+                    + y[3] * (z[7] - z[2])),
+                K * (z[5] * ((x[1] - x[4]) - (x[7] - x[2]))
+                    + z[4] * (x[5] - x[7])
+                    + z[7] * ((x[4] - x[3]) - (x[2] - x[5]))
+                    + z[2] * ((x[3] - x[1]) - (x[5] - x[7]))
+                    + z[1] * (x[2] - x[5])
+                    + z[3] * (x[7] - x[2])),
+                K * (x[5] * ((y[1] - y[4]) - (y[7] - y[2]))
+                    + x[4] * (y[5] - y[7])
+                    + x[7] * ((y[4] - y[3]) - (y[2] - y[5]))
+                    + x[2] * ((y[3] - y[1]) - (y[5] - y[7]))
+                    + x[1] * (y[2] - y[5])
+                    + x[3] * (y[7] - y[2])),
+            ],
+            [
+                K * (y[6] * ((z[2] - z[5]) - (z[4] - z[3]))
+                    + y[5] * (z[6] - z[4])
+                    + y[4] * ((z[5] - z[0]) - (z[3] - z[6]))
+                    + y[3] * ((z[0] - z[2]) - (z[6] - z[4]))
+                    + y[2] * (z[3] - z[6])
+                    + y[0] * (z[4] - z[3])),
+                K * (z[6] * ((x[2] - x[5]) - (x[4] - x[3]))
+                    + z[5] * (x[6] - x[4])
+                    + z[4] * ((x[5] - x[0]) - (x[3] - x[6]))
+                    + z[3] * ((x[0] - x[2]) - (x[6] - x[4]))
+                    + z[2] * (x[3] - x[6])
+                    + z[0] * (x[4] - x[3])),
+                K * (x[6] * ((y[2] - y[5]) - (y[4] - y[3]))
+                    + x[5] * (y[6] - y[4])
+                    + x[4] * ((y[5] - y[0]) - (y[3] - y[6]))
+                    + x[3] * ((y[0] - y[2]) - (y[6] - y[4]))
+                    + x[2] * (y[3] - y[6])
+                    + x[0] * (y[4] - y[3])),
+            ],
+        ]
+    }};
+}
+
 /// FB uniform-gradient matrix `B[I][a] = ∂V/∂x_aI` and the exact volume of
-/// the trilinear hexahedron, `V = Σ_I x_I B[I][0]`. Written out per node
-/// (generated from the FB node permutations in `PERM`) so that the hot
-/// loop has no indexed gathers.
+/// the trilinear hexahedron, `V = Σ_I x_I B[I][0]`.
 #[inline]
 pub fn b_matrix(p: &[[f64; 3]; 8]) -> ([[f64; 3]; 8], f64) {
-    const K: f64 = 1.0 / 12.0;
     let x: [f64; 8] = std::array::from_fn(|i| p[i][0]);
     let y: [f64; 8] = std::array::from_fn(|i| p[i][1]);
     let z: [f64; 8] = std::array::from_fn(|i| p[i][2]);
-    let b = [
-        [
-            K * (y[1] * ((z[5] - z[2]) - (z[3] - z[4]))
-                + y[2] * (z[1] - z[3])
-                + y[3] * ((z[2] - z[7]) - (z[4] - z[1]))
-                + y[4] * ((z[7] - z[5]) - (z[1] - z[3]))
-                + y[5] * (z[4] - z[1])
-                + y[7] * (z[3] - z[4])),
-            K * (z[1] * ((x[5] - x[2]) - (x[3] - x[4]))
-                + z[2] * (x[1] - x[3])
-                + z[3] * ((x[2] - x[7]) - (x[4] - x[1]))
-                + z[4] * ((x[7] - x[5]) - (x[1] - x[3]))
-                + z[5] * (x[4] - x[1])
-                + z[7] * (x[3] - x[4])),
-            K * (x[1] * ((y[5] - y[2]) - (y[3] - y[4]))
-                + x[2] * (y[1] - y[3])
-                + x[3] * ((y[2] - y[7]) - (y[4] - y[1]))
-                + x[4] * ((y[7] - y[5]) - (y[1] - y[3]))
-                + x[5] * (y[4] - y[1])
-                + x[7] * (y[3] - y[4])),
-        ],
-        [
-            K * (y[2] * ((z[6] - z[3]) - (z[0] - z[5]))
-                + y[3] * (z[2] - z[0])
-                + y[0] * ((z[3] - z[4]) - (z[5] - z[2]))
-                + y[5] * ((z[4] - z[6]) - (z[2] - z[0]))
-                + y[6] * (z[5] - z[2])
-                + y[4] * (z[0] - z[5])),
-            K * (z[2] * ((x[6] - x[3]) - (x[0] - x[5]))
-                + z[3] * (x[2] - x[0])
-                + z[0] * ((x[3] - x[4]) - (x[5] - x[2]))
-                + z[5] * ((x[4] - x[6]) - (x[2] - x[0]))
-                + z[6] * (x[5] - x[2])
-                + z[4] * (x[0] - x[5])),
-            K * (x[2] * ((y[6] - y[3]) - (y[0] - y[5]))
-                + x[3] * (y[2] - y[0])
-                + x[0] * ((y[3] - y[4]) - (y[5] - y[2]))
-                + x[5] * ((y[4] - y[6]) - (y[2] - y[0]))
-                + x[6] * (y[5] - y[2])
-                + x[4] * (y[0] - y[5])),
-        ],
-        [
-            K * (y[3] * ((z[7] - z[0]) - (z[1] - z[6]))
-                + y[0] * (z[3] - z[1])
-                + y[1] * ((z[0] - z[5]) - (z[6] - z[3]))
-                + y[6] * ((z[5] - z[7]) - (z[3] - z[1]))
-                + y[7] * (z[6] - z[3])
-                + y[5] * (z[1] - z[6])),
-            K * (z[3] * ((x[7] - x[0]) - (x[1] - x[6]))
-                + z[0] * (x[3] - x[1])
-                + z[1] * ((x[0] - x[5]) - (x[6] - x[3]))
-                + z[6] * ((x[5] - x[7]) - (x[3] - x[1]))
-                + z[7] * (x[6] - x[3])
-                + z[5] * (x[1] - x[6])),
-            K * (x[3] * ((y[7] - y[0]) - (y[1] - y[6]))
-                + x[0] * (y[3] - y[1])
-                + x[1] * ((y[0] - y[5]) - (y[6] - y[3]))
-                + x[6] * ((y[5] - y[7]) - (y[3] - y[1]))
-                + x[7] * (y[6] - y[3])
-                + x[5] * (y[1] - y[6])),
-        ],
-        [
-            K * (y[0] * ((z[4] - z[1]) - (z[2] - z[7]))
-                + y[1] * (z[0] - z[2])
-                + y[2] * ((z[1] - z[6]) - (z[7] - z[0]))
-                + y[7] * ((z[6] - z[4]) - (z[0] - z[2]))
-                + y[4] * (z[7] - z[0])
-                + y[6] * (z[2] - z[7])),
-            K * (z[0] * ((x[4] - x[1]) - (x[2] - x[7]))
-                + z[1] * (x[0] - x[2])
-                + z[2] * ((x[1] - x[6]) - (x[7] - x[0]))
-                + z[7] * ((x[6] - x[4]) - (x[0] - x[2]))
-                + z[4] * (x[7] - x[0])
-                + z[6] * (x[2] - x[7])),
-            K * (x[0] * ((y[4] - y[1]) - (y[2] - y[7]))
-                + x[1] * (y[0] - y[2])
-                + x[2] * ((y[1] - y[6]) - (y[7] - y[0]))
-                + x[7] * ((y[6] - y[4]) - (y[0] - y[2]))
-                + x[4] * (y[7] - y[0])
-                + x[6] * (y[2] - y[7])),
-        ],
-        [
-            K * (y[7] * ((z[3] - z[6]) - (z[5] - z[0]))
-                + y[6] * (z[7] - z[5])
-                + y[5] * ((z[6] - z[1]) - (z[0] - z[7]))
-                + y[0] * ((z[1] - z[3]) - (z[7] - z[5]))
-                + y[3] * (z[0] - z[7])
-                + y[1] * (z[5] - z[0])),
-            K * (z[7] * ((x[3] - x[6]) - (x[5] - x[0]))
-                + z[6] * (x[7] - x[5])
-                + z[5] * ((x[6] - x[1]) - (x[0] - x[7]))
-                + z[0] * ((x[1] - x[3]) - (x[7] - x[5]))
-                + z[3] * (x[0] - x[7])
-                + z[1] * (x[5] - x[0])),
-            K * (x[7] * ((y[3] - y[6]) - (y[5] - y[0]))
-                + x[6] * (y[7] - y[5])
-                + x[5] * ((y[6] - y[1]) - (y[0] - y[7]))
-                + x[0] * ((y[1] - y[3]) - (y[7] - y[5]))
-                + x[3] * (y[0] - y[7])
-                + x[1] * (y[5] - y[0])),
-        ],
-        [
-            K * (y[4] * ((z[0] - z[7]) - (z[6] - z[1]))
-                + y[7] * (z[4] - z[6])
-                + y[6] * ((z[7] - z[2]) - (z[1] - z[4]))
-                + y[1] * ((z[2] - z[0]) - (z[4] - z[6]))
-                + y[0] * (z[1] - z[4])
-                + y[2] * (z[6] - z[1])),
-            K * (z[4] * ((x[0] - x[7]) - (x[6] - x[1]))
-                + z[7] * (x[4] - x[6])
-                + z[6] * ((x[7] - x[2]) - (x[1] - x[4]))
-                + z[1] * ((x[2] - x[0]) - (x[4] - x[6]))
-                + z[0] * (x[1] - x[4])
-                + z[2] * (x[6] - x[1])),
-            K * (x[4] * ((y[0] - y[7]) - (y[6] - y[1]))
-                + x[7] * (y[4] - y[6])
-                + x[6] * ((y[7] - y[2]) - (y[1] - y[4]))
-                + x[1] * ((y[2] - y[0]) - (y[4] - y[6]))
-                + x[0] * (y[1] - y[4])
-                + x[2] * (y[6] - y[1])),
-        ],
-        [
-            K * (y[5] * ((z[1] - z[4]) - (z[7] - z[2]))
-                + y[4] * (z[5] - z[7])
-                + y[7] * ((z[4] - z[3]) - (z[2] - z[5]))
-                + y[2] * ((z[3] - z[1]) - (z[5] - z[7]))
-                + y[1] * (z[2] - z[5])
-                + y[3] * (z[7] - z[2])),
-            K * (z[5] * ((x[1] - x[4]) - (x[7] - x[2]))
-                + z[4] * (x[5] - x[7])
-                + z[7] * ((x[4] - x[3]) - (x[2] - x[5]))
-                + z[2] * ((x[3] - x[1]) - (x[5] - x[7]))
-                + z[1] * (x[2] - x[5])
-                + z[3] * (x[7] - x[2])),
-            K * (x[5] * ((y[1] - y[4]) - (y[7] - y[2]))
-                + x[4] * (y[5] - y[7])
-                + x[7] * ((y[4] - y[3]) - (y[2] - y[5]))
-                + x[2] * ((y[3] - y[1]) - (y[5] - y[7]))
-                + x[1] * (y[2] - y[5])
-                + x[3] * (y[7] - y[2])),
-        ],
-        [
-            K * (y[6] * ((z[2] - z[5]) - (z[4] - z[3]))
-                + y[5] * (z[6] - z[4])
-                + y[4] * ((z[5] - z[0]) - (z[3] - z[6]))
-                + y[3] * ((z[0] - z[2]) - (z[6] - z[4]))
-                + y[2] * (z[3] - z[6])
-                + y[0] * (z[4] - z[3])),
-            K * (z[6] * ((x[2] - x[5]) - (x[4] - x[3]))
-                + z[5] * (x[6] - x[4])
-                + z[4] * ((x[5] - x[0]) - (x[3] - x[6]))
-                + z[3] * ((x[0] - x[2]) - (x[6] - x[4]))
-                + z[2] * (x[3] - x[6])
-                + z[0] * (x[4] - x[3])),
-            K * (x[6] * ((y[2] - y[5]) - (y[4] - y[3]))
-                + x[5] * (y[6] - y[4])
-                + x[4] * ((y[5] - y[0]) - (y[3] - y[6]))
-                + x[3] * ((y[0] - y[2]) - (y[6] - y[4]))
-                + x[2] * (y[3] - y[6])
-                + x[0] * (y[4] - y[3])),
-        ],
-    ];
+    let b = fb_b_matrix!(x, y, z);
     let vol = (0..8).map(|i| x[i] * b[i][0]).sum();
     (b, vol)
 }
@@ -391,66 +399,215 @@ pub fn update_element(
     dt: f64,
     force: &mut [[f64; 3]; 8],
 ) {
-    let mut cache = PointCache::default();
-    update_element_cached(mat, prm, vol0, old, new, x, v, dt, force, &mut cache);
+    let conn: [u32; 8] = std::array::from_fn(|i| i as u32);
+    let inp = BlockInput::<1> {
+        mats: [mat],
+        vol0: [vol0],
+        inv_mass: [0.0],
+        old: [old],
+        x: &gather_lanes(x, &[&conn], 1),
+        v: &gather_lanes(v, &[&conn], 1),
+        n: 1,
+    };
+    struct One<'a>(&'a mut ElemState, &'a mut [[f64; 3]; 8], PointCache);
+    impl BlockOut for One<'_> {
+        fn state(&mut self, _: usize) -> &mut ElemState {
+            self.0
+        }
+        fn force(&mut self, _: usize) -> &mut [[f64; 3]; 8] {
+            self.1
+        }
+        fn cache(&mut self, _: usize) -> &mut PointCache {
+            &mut self.2
+        }
+    }
+    update_block(prm, &inp, dt, &mut One(new, force, PointCache::default()));
 }
 
-/// [`update_element`] with the element's [`PointCache`] (derived state the
-/// solver keeps per element; results do not depend on it).
-#[allow(clippy::too_many_arguments)]
-#[inline]
-pub fn update_element_cached(
-    mat: &Material,
+/// Largest `a_h Σ_I 1/m_I · Δt` the viscous hourglass damping may reach: the
+/// explicit limit of a dashpot is 2, the margin covers distorted elements
+/// (|γ_αI| > 1) and uneven node masses. The same cap as the axisymmetric
+/// quad's `a_h Σ γ²/m Δt ≤ 0.5` (|γ_αI| = 1 on a parallelepiped, and the FB
+/// modes are orthogonal, so each mode's rate is a_h Σ_I 1/m_I).
+pub const HG_RATE_LIMIT: f64 = 0.5;
+
+/// One value per element of a block of `W` elements. The element kernel runs
+/// its geometry and force arithmetic on the lanes in lock-step so that the
+/// compiler emits packed SIMD instructions; each lane performs exactly the
+/// operations of a lone element, so results do not depend on the blocking.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lanes<const W: usize>(pub [f64; W]);
+
+impl<const W: usize> Lanes<W> {
+    #[inline(always)]
+    pub fn splat(v: f64) -> Self {
+        Lanes([v; W])
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        Lanes(std::array::from_fn(|l| {
+            if o.0[l] > self.0[l] {
+                o.0[l]
+            } else {
+                self.0[l]
+            }
+        }))
+    }
+}
+
+macro_rules! lane_op {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl<const W: usize> std::ops::$tr for Lanes<W> {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                Lanes(std::array::from_fn(|l| self.0[l] $op o.0[l]))
+            }
+        }
+        impl<const W: usize> std::ops::$tr<Lanes<W>> for f64 {
+            type Output = Lanes<W>;
+            #[inline(always)]
+            fn $f(self, o: Lanes<W>) -> Lanes<W> {
+                Lanes(std::array::from_fn(|l| self $op o.0[l]))
+            }
+        }
+    };
+}
+lane_op!(Add, add, +);
+lane_op!(Sub, sub, -);
+lane_op!(Mul, mul, *);
+lane_op!(Div, div, /);
+
+impl<const W: usize> std::ops::Neg for Lanes<W> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        Lanes(self.0.map(|v| -v))
+    }
+}
+
+/// Signed sums `h_α · a` of 8 nodal values with the hourglass base vectors
+/// (entries ±1, see `HG_BASE`), as add/subtract butterflies.
+#[inline(always)]
+fn hg_project<const W: usize>(a: &[Lanes<W>; 8]) -> [Lanes<W>; 4] {
+    let (s01, s23, s45, s67) = (a[0] - a[1], a[2] - a[3], a[4] - a[5], a[6] - a[7]);
+    let (a01, a23, a45, a67) = (a[0] + a[1], a[2] + a[3], a[4] + a[5], a[6] + a[7]);
+    let (lo, hi) = (s01 + s23, s45 + s67);
+    [
+        lo + hi,
+        (a01 + a67) - (a23 + a45),
+        (s01 + s67) - (s23 + s45),
+        hi - lo,
+    ]
+}
+
+/// Nodal values `Σ_α h_αI q_α` (the transpose of [`hg_project`]).
+#[inline(always)]
+fn hg_expand<const W: usize>(q: &[Lanes<W>; 4]) -> [Lanes<W>; 8] {
+    let (a, b) = (q[0] + q[2], q[0] - q[2]);
+    let (c, d) = (q[1] + q[3], q[1] - q[3]);
+    [a + d, c - a, b - c, -(b + d), b - d, -(b + c), a + c, d - a]
+}
+
+/// Largest face area of each lane's hexahedron (see [`max_face_area`]).
+#[inline(always)]
+fn max_face_area_lanes<const W: usize>(x: &[[Lanes<W>; 8]; 3]) -> Lanes<W> {
+    #[inline(always)]
+    fn a2<const W: usize>(
+        x: &[[Lanes<W>; 8]; 3],
+        a: usize,
+        b: usize,
+        c: usize,
+        d: usize,
+    ) -> Lanes<W> {
+        let d1 = [x[0][c] - x[0][a], x[1][c] - x[1][a], x[2][c] - x[2][a]];
+        let d2 = [x[0][d] - x[0][b], x[1][d] - x[1][b], x[2][d] - x[2][b]];
+        let n0 = d1[1] * d2[2] - d1[2] * d2[1];
+        let n1 = d1[2] * d2[0] - d1[0] * d2[2];
+        let n2 = d1[0] * d2[1] - d1[1] * d2[0];
+        n0 * n0 + n1 * n1 + n2 * n2
+    }
+    let m = a2(x, 0, 3, 2, 1)
+        .max(a2(x, 4, 5, 6, 7))
+        .max(a2(x, 0, 1, 5, 4))
+        .max(a2(x, 1, 2, 6, 5))
+        .max(a2(x, 2, 3, 7, 6))
+        .max(a2(x, 3, 0, 4, 7));
+    Lanes(std::array::from_fn(|l| 0.5 * m.0[l].sqrt()))
+}
+
+/// Inputs of [`update_block`] for `W` elements.
+#[derive(Debug, Clone, Copy)]
+pub struct BlockInput<'a, const W: usize> {
+    pub mats: [&'a Material; W],
+    /// Initial volumes, m³.
+    pub vol0: [f64; W],
+    /// Σ_I 1/m_I over each element's nodes, 1/kg, for the hourglass cap
+    /// ([`HG_RATE_LIMIT`]); 0 leaves the damping uncapped.
+    pub inv_mass: [f64; W],
+    pub old: [&'a ElemState; W],
+    /// Node coordinates at n+1, `x[component][node]`.
+    pub x: &'a [[Lanes<W>; 8]; 3],
+    /// Node velocities at n+½, `v[component][node]`.
+    pub v: &'a [[Lanes<W>; 8]; 3],
+    /// Lanes in use; the others are padding (copies) and their outputs are
+    /// left untouched.
+    pub n: usize,
+}
+
+/// Where [`update_block`] writes lane `k`'s new state and forces, and keeps
+/// its [`PointCache`] (derived state the solver keeps per element; results
+/// do not depend on it).
+pub trait BlockOut {
+    fn state(&mut self, k: usize) -> &mut ElemState;
+    fn force(&mut self, k: usize) -> &mut [[f64; 3]; 8];
+    fn cache(&mut self, k: usize) -> &mut PointCache;
+}
+
+/// [`update_element`] on a block of `W` elements (the first `inp.n` lanes).
+#[inline(always)]
+pub fn update_block<const W: usize>(
     prm: &ElemParams,
-    vol0: f64,
-    old: &ElemState,
-    new: &mut ElemState,
-    x: &[[f64; 3]; 8],
-    v: &[[f64; 3]; 8],
+    inp: &BlockInput<W>,
     dt: f64,
-    force: &mut [[f64; 3]; 8],
-    cache: &mut PointCache,
+    out: &mut impl BlockOut,
 ) {
-    // Field by field: a whole-struct copy compiles to a memmove call.
-    new.pt = old.pt;
-    new.c = old.c;
-    new.q = old.q;
-    new.dt = old.dt;
-    new.hg_work = 0.0;
-    let (b, vol) = b_matrix(x);
-    if vol.is_nan() || vol <= 0.0 {
-        new.status = if vol.is_finite() {
-            Status::Inverted
-        } else {
-            Status::NonFinite
-        };
-        new.vol = vol;
-        *force = [[0.0; 3]; 8];
-        return;
+    let [x, y, z] = inp.x;
+    let vel = inp.v;
+    let b = fb_b_matrix!(x, y, z);
+    let mut vol = Lanes::splat(0.0);
+    for i in 0..8 {
+        vol = vol + x[i] * b[i][0];
+    }
+    let inv_vol = 1.0 / vol;
+    // Velocity gradient at n+1: L_rc = (1/V) Σ_I v_rI B_cI.
+    let mut l_end = [[Lanes::splat(0.0); 3]; 3];
+    for i in 0..8 {
+        for r in 0..3 {
+            for c in 0..3 {
+                l_end[r][c] = l_end[r][c] + vel[r][i] * b[i][c];
+            }
+        }
+    }
+    for row in &mut l_end {
+        for v in row {
+            *v = *v * inv_vol;
+        }
     }
     // Mid-step gradient from the end-of-step one: x^{n+1} = x^{n+½} + ½Δt v
     // gives L_mid = L_end (I − ½Δt L_end)⁻¹, exact for linear fields (so a
     // rigid rotation gives D = 0 exactly) and one B-matrix cheaper than
     // evaluating the mid-step geometry.
-    let l_end = velocity_gradient(v, &b, vol);
     let h = 0.5 * dt;
-    let m: [[f64; 3]; 3] = std::array::from_fn(|r| {
-        std::array::from_fn(|c| if r == c { 1.0 } else { 0.0 } - h * l_end[r][c])
-    });
+    let mut m = [[Lanes::splat(0.0); 3]; 3];
+    for r in 0..3 {
+        for c in 0..3 {
+            m[r][c] = Lanes::splat(if r == c { 1.0 } else { 0.0 }) - h * l_end[r][c];
+        }
+    }
     let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
         - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
         + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
-    if det.is_nan() || det <= 0.0 {
-        // The mid-step configuration would be inverted.
-        new.status = if det.is_finite() {
-            Status::Inverted
-        } else {
-            Status::NonFinite
-        };
-        new.vol = vol * det;
-        *force = [[0.0; 3]; 8];
-        return;
-    }
     let inv_det = 1.0 / det;
     let minv = [
         [
@@ -469,43 +626,106 @@ pub fn update_element_cached(
             (m[0][0] * m[1][1] - m[0][1] * m[1][0]) * inv_det,
         ],
     ];
-    let l: [[f64; 3]; 3] = std::array::from_fn(|r| {
-        std::array::from_fn(|c| (0..3).map(|k| l_end[r][k] * minv[k][c]).sum())
-    });
-    let (d, spin) = materials::tensor::split_velocity_gradient(&l);
-    let rho0 = mat.density;
-    let rho_old = rho0 * vol0 / old.vol;
-    let rho_new = rho0 * vol0 / vol;
-    // Bulk viscosity, compression only (LS-DYNA form, l = V^(1/3)).
-    let ev = d[0] + d[1] + d[2];
-    let (len, vol23) = cbrt_and_square(vol);
-    let q = if ev < 0.0 {
-        rho_new * len * (prm.q_quad * len * ev * ev - prm.q_lin * old.c * ev)
-    } else {
-        0.0
-    };
-    // The nodes moved over this step under the forces of t^n (with the
-    // previous q) and t^{n+1} (with this q): book the mean, as the EOS
-    // update does for the pressure, so q's work matches the nodal work.
-    let (out, c) = update_point_cached(
-        mat,
-        &mut new.pt,
-        &PointInput {
-            d,
-            spin,
-            dt,
-            rho_old,
-            rho_new,
-            q: 0.5 * (old.q + q),
-        },
-        cache,
-    );
-    new.vol = vol;
-    new.q = q;
-    new.c = c;
+    let mut l = [[Lanes::splat(0.0); 3]; 3];
+    for r in 0..3 {
+        for c in 0..3 {
+            l[r][c] =
+                l_end[r][0] * minv[0][c] + l_end[r][1] * minv[1][c] + l_end[r][2] * minv[2][c];
+        }
+    }
+    // Material update, one lane at a time; the stress and the hourglass
+    // coefficient go back into lanes for the forces.
+    let mut live = [false; W];
+    let mut sig6 = [Lanes::splat(0.0); 6];
+    let mut pq = Lanes::splat(0.0);
+    let mut a_h = Lanes::splat(0.0);
+    let mut c_l = [0.0; W];
+    let mut ev_l = [0.0; W];
+    let mut failed = [false; W];
+    for k in 0..inp.n {
+        let old = inp.old[k];
+        let st = out.state(k);
+        // Field by field: a whole-struct copy compiles to a memmove call.
+        st.pt = old.pt;
+        st.c = old.c;
+        st.q = old.q;
+        st.dt = old.dt;
+        st.hg_work = 0.0;
+        let (vk, dk) = (vol.0[k], det.0[k]);
+        if vk.is_nan() || vk <= 0.0 || dk.is_nan() || dk <= 0.0 {
+            // Inverted at the end of the step, or the mid-step configuration
+            // would be.
+            let bad = if vk.is_nan() || vk <= 0.0 { vk } else { dk };
+            st.status = if bad.is_finite() {
+                Status::Inverted
+            } else {
+                Status::NonFinite
+            };
+            st.vol = if vk.is_nan() || vk <= 0.0 {
+                vk
+            } else {
+                vk * dk
+            };
+            *out.force(k) = [[0.0; 3]; 8];
+            continue;
+        }
+        let lk = [
+            [l[0][0].0[k], l[0][1].0[k], l[0][2].0[k]],
+            [l[1][0].0[k], l[1][1].0[k], l[1][2].0[k]],
+            [l[2][0].0[k], l[2][1].0[k], l[2][2].0[k]],
+        ];
+        let (d, spin) = materials::tensor::split_velocity_gradient(&lk);
+        let mat = inp.mats[k];
+        let rho0 = mat.density;
+        let rho_old = rho0 * inp.vol0[k] / old.vol;
+        let rho_new = rho0 * inp.vol0[k] / vk;
+        // Bulk viscosity, compression only (LS-DYNA form, l = V^(1/3)).
+        let ev = d[0] + d[1] + d[2];
+        let (len, vol23) = cbrt_and_square(vk);
+        let q = if ev < 0.0 {
+            rho_new * len * (prm.q_quad * len * ev * ev - prm.q_lin * old.c * ev)
+        } else {
+            0.0
+        };
+        // The nodes moved over this step under the forces of t^n (with the
+        // previous q) and t^{n+1} (with this q): book the mean, as the EOS
+        // update does for the pressure, so q's work matches the nodal work.
+        let mut cache = *out.cache(k);
+        let st = out.state(k);
+        let (res, c) = update_point_cached(
+            mat,
+            &mut st.pt,
+            &PointInput {
+                d,
+                spin,
+                dt,
+                rho_old,
+                rho_new,
+                q: 0.5 * (old.q + q),
+            },
+            &mut cache,
+        );
+        st.vol = vk;
+        st.q = q;
+        st.c = c;
+        for j in 0..6 {
+            sig6[j].0[k] = st.pt.s[j];
+        }
+        pq.0[k] = st.pt.p + q;
+        let mut ah = prm.hourglass * rho_new * c * vol23 / 4.0;
+        let rate = inp.inv_mass[k] * dt;
+        if ah * rate > HG_RATE_LIMIT {
+            ah = HG_RATE_LIMIT / rate;
+        }
+        a_h.0[k] = ah;
+        c_l[k] = c;
+        ev_l[k] = ev;
+        failed[k] = res.failed;
+        live[k] = true;
+        *out.cache(k) = cache;
+    }
     // Internal forces f_I = −σ B_I with σ = s − (p + q) I.
-    let s = &new.pt.s;
-    let pq = new.pt.p + q;
+    let s = &sig6;
     let mut sig = [
         [s[0] - pq, s[3], s[5]],
         [s[3], s[1] - pq, s[4]],
@@ -515,73 +735,111 @@ pub fn update_element_cached(
     // and f_I −= a_h Σ_α q_α γ_αI = −a_h Σ_α q_α h_αI + (a_h/V) M B_I with
     // M = Σ_α q_α ⊗ (h_α·x): the second term joins the stress, so the γ
     // vectors are never formed.
-    let mut hg_q = [[0.0; 3]; 4];
-    let mut a_h = 0.0;
-    new.hg_work = 0.0;
+    let mut hg = [[Lanes::splat(0.0); 3]; 8];
+    let mut hg_work = Lanes::splat(0.0);
     if prm.hourglass > 0.0 {
-        a_h = prm.hourglass * rho_new * c * vol23 / 4.0;
-        let mut power = 0.0;
-        let mut mm = [[0.0; 3]; 3];
-        for (al, hb) in HG_BASE.iter().enumerate() {
-            let mut hx = [0.0; 3];
-            let mut hv = [0.0; 3];
-            for i in 0..8 {
-                for k in 0..3 {
-                    hx[k] += hb[i] * x[i][k];
-                    hv[k] += hb[i] * v[i][k];
-                }
+        let hx = [hg_project(x), hg_project(y), hg_project(z)];
+        let hv = [
+            hg_project(&vel[0]),
+            hg_project(&vel[1]),
+            hg_project(&vel[2]),
+        ];
+        // qa[r][α]
+        let mut qa = [[Lanes::splat(0.0); 4]; 3];
+        for r in 0..3 {
+            for al in 0..4 {
+                qa[r][al] = hv[r][al]
+                    - (l_end[r][0] * hx[0][al] + l_end[r][1] * hx[1][al] + l_end[r][2] * hx[2][al]);
             }
-            let qa: [f64; 3] = std::array::from_fn(|r| {
-                hv[r] - (l_end[r][0] * hx[0] + l_end[r][1] * hx[1] + l_end[r][2] * hx[2])
-            });
-            power += qa[0] * qa[0] + qa[1] * qa[1] + qa[2] * qa[2];
-            for r in 0..3 {
-                for k in 0..3 {
-                    mm[r][k] += qa[r] * hx[k];
-                }
-            }
-            hg_q[al] = qa;
         }
-        new.hg_work = dt * a_h * power;
-        let k = a_h / vol;
+        let mut power = Lanes::splat(0.0);
+        for r in 0..3 {
+            for al in 0..4 {
+                power = power + qa[r][al] * qa[r][al];
+            }
+        }
+        hg_work = dt * a_h * power;
+        let kv = a_h * inv_vol;
         for r in 0..3 {
             for j in 0..3 {
-                sig[r][j] -= k * mm[r][j];
+                let mm = qa[r][0] * hx[j][0]
+                    + qa[r][1] * hx[j][1]
+                    + qa[r][2] * hx[j][2]
+                    + qa[r][3] * hx[j][3];
+                sig[r][j] = sig[r][j] - kv * mm;
+            }
+        }
+        for r in 0..3 {
+            let node = hg_expand(&[
+                a_h * qa[r][0],
+                a_h * qa[r][1],
+                a_h * qa[r][2],
+                a_h * qa[r][3],
+            ]);
+            for i in 0..8 {
+                hg[i][r] = node[i];
             }
         }
     }
+    let mut f = [[Lanes::splat(0.0); 3]; 8];
     for i in 0..8 {
         for r in 0..3 {
-            let hg = HG_BASE[0][i] * hg_q[0][r]
-                + HG_BASE[1][i] * hg_q[1][r]
-                + HG_BASE[2][i] * hg_q[2][r]
-                + HG_BASE[3][i] * hg_q[3][r];
-            force[i][r] =
-                -(sig[r][0] * b[i][0] + sig[r][1] * b[i][1] + sig[r][2] * b[i][2]) - a_h * hg;
+            f[i][r] = -(sig[r][0] * b[i][0] + sig[r][1] * b[i][1] + sig[r][2] * b[i][2]) - hg[i][r];
         }
     }
     // Stable dt: l_e / (Q + sqrt(Q² + c²)), l_e = V / A_max.
-    let le = vol / max_face_area(x);
-    let qd = if ev < 0.0 {
-        prm.q_lin * c + prm.q_quad * le * ev.abs()
-    } else {
-        0.0
-    };
-    new.dt = le / (qd + (qd * qd + c * c).sqrt());
-    // One sum catches any NaN or infinity among the checked values.
-    let probe = new.pt.p
-        + new.pt.e_int
-        + new.pt.s.iter().sum::<f64>()
-        + new.dt
-        + force.iter().flatten().sum::<f64>();
-    let finite = probe.is_finite();
-    new.status = if !finite {
-        Status::NonFinite
-    } else if out.failed {
-        Status::Failed
-    } else {
-        Status::Ok
-    };
+    let le = vol / max_face_area_lanes(inp.x);
+    for k in 0..inp.n {
+        if !live[k] {
+            continue;
+        }
+        let fk = out.force(k);
+        for i in 0..8 {
+            for r in 0..3 {
+                fk[i][r] = f[i][r].0[k];
+            }
+        }
+        let fsum = fk.iter().flatten().sum::<f64>();
+        let st = out.state(k);
+        st.hg_work = hg_work.0[k];
+        let (c, ev, le) = (c_l[k], ev_l[k], le.0[k]);
+        let qd = if ev < 0.0 {
+            prm.q_lin * c + prm.q_quad * le * ev.abs()
+        } else {
+            0.0
+        };
+        st.dt = le / (qd + (qd * qd + c * c).sqrt());
+        // One sum catches any NaN or infinity among the checked values.
+        let probe = st.pt.p + st.pt.e_int + st.pt.s.iter().sum::<f64>() + st.dt + fsum;
+        st.status = if !probe.is_finite() {
+            Status::NonFinite
+        } else if failed[k] {
+            Status::Failed
+        } else {
+            Status::Ok
+        };
+    }
+}
+
+/// Transposes the nodal values of up to `W` elements into lanes; lanes
+/// beyond `n` repeat the first element.
+#[inline(always)]
+pub fn gather_lanes<const W: usize>(
+    nodes: &[[f64; 3]],
+    conn: &[&[u32; 8]; W],
+    n: usize,
+) -> [[Lanes<W>; 8]; 3] {
+    let mut out = [[Lanes::splat(0.0); 8]; 3];
+    for l in 0..W {
+        let el = conn[if l < n { l } else { 0 }];
+        for i in 0..8 {
+            let p = nodes[el[i] as usize];
+            out[0][i].0[l] = p[0];
+            out[1][i].0[l] = p[1];
+            out[2][i].0[l] = p[2];
+        }
+    }
+    out
 }
 
 /// Stable dt of an element at rest in its initial state.
@@ -741,6 +999,22 @@ mod tests {
         println!("folded vs gamma-vector hourglass: max force diff {err:.1e} of max force (tol 1e-12), power {power:.3e}");
         assert!(power > 0.0);
         assert!(err < 1e-12);
+    }
+
+    #[test]
+    fn hourglass_butterflies_match_base_vectors() {
+        let a: [Lanes<1>; 8] = std::array::from_fn(|i| Lanes([(i * i) as f64 + 0.5 * i as f64]));
+        let p = hg_project(&a);
+        let q: [Lanes<1>; 4] = std::array::from_fn(|al| Lanes([1.0 + al as f64 * 3.0]));
+        let e = hg_expand(&q);
+        for al in 0..4 {
+            let want: f64 = (0..8).map(|i| HG_BASE[al][i] * a[i].0[0]).sum();
+            assert_eq!(p[al].0[0], want, "project {al}");
+        }
+        for i in 0..8 {
+            let want: f64 = (0..4).map(|al| HG_BASE[al][i] * q[al].0[0]).sum();
+            assert_eq!(e[i].0[0], want, "expand {i}");
+        }
     }
 
     #[test]

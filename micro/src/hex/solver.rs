@@ -21,7 +21,9 @@ use materials::{Material, PointState, Strength};
 use rayon::prelude::*;
 
 use crate::hex::contact::{Contact, ContactInput, ContactState};
-use crate::hex::element::{initial_dt, update_element_cached, ElemParams, ElemState, Status};
+use crate::hex::element::{
+    gather_lanes, initial_dt, update_block, BlockInput, BlockOut, ElemParams, ElemState, Status,
+};
 use crate::hex::mesh::{face_neighbours, HexMesh};
 use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
 
@@ -165,6 +167,8 @@ pub struct HexModel {
     elems_next: Vec<ElemState>,
     /// Derived per-element strength terms (see `materials::point::PointCache`).
     caches: Vec<PointCache>,
+    /// Σ_I 1/m_I over each element's nodes (the hourglass cap).
+    inv_mass: Vec<f64>,
     forces: Vec<[[f64; 3]; 8]>,
     forces_next: Vec<[[f64; 3]; 8]>,
     neighbours: Vec<[u32; 6]>,
@@ -398,6 +402,7 @@ impl HexModel {
             vol0,
             elems_next: elems.clone(),
             caches: vec![PointCache::default(); ne],
+            inv_mass: Vec::new(),
             elems,
             forces: vec![[[0.0; 3]; 8]; ne],
             forces_next: vec![[[0.0; 3]; 8]; ne],
@@ -462,8 +467,19 @@ impl HexModel {
                 })
                 .collect();
         }
+        model.refresh_inv_mass();
         model.rebuild_contact_surfaces();
         Ok(model)
+    }
+
+    /// Σ_I 1/m_I per element from the node masses (after any mass change).
+    fn refresh_inv_mass(&mut self) {
+        let mass = &self.mass;
+        self.inv_mass = self
+            .conn
+            .iter()
+            .map(|el| el.iter().map(|&n| 1.0 / mass[n as usize]).sum())
+            .collect();
     }
 
     fn rebuild_contact_surfaces(&mut self) {
@@ -582,6 +598,7 @@ impl HexModel {
             + 2 * std::mem::size_of::<[[f64; 3]; 8]>()
             + std::mem::size_of::<[u32; 6]>()
             + std::mem::size_of::<PointCache>()
+            + 8
             + 8 * 4)
             + nn * (6 * 24 + 8 + 4 + 4 + 1 + 4 + 1 + 4)
     }
@@ -738,47 +755,32 @@ impl HexModel {
     /// with per-chunk energy sums, the next dt and a flag for elements that
     /// need attention (so that no second pass over the elements is needed).
     fn element_phase(&mut self, dt: f64) {
-        let x = &self.x_next;
-        let v = &self.v_next;
-        let conn = &self.conn;
-        let mats = &self.mats;
-        let body = &self.elem_body;
-        let vol0 = &self.vol0;
-        let old = &self.elems;
-        let prm = &self.eparams;
+        let ctx = ElemCtx {
+            x: &self.x_next,
+            v: &self.v_next,
+            conn: &self.conn,
+            mats: &self.mats,
+            body: &self.elem_body,
+            vol0: &self.vol0,
+            inv_mass: &self.inv_mass,
+            old: &self.elems,
+            prm: &self.eparams,
+            dt,
+        };
+        let avx2 = lanes_avx2();
         self.elems_next
             .par_chunks_mut(CHUNK)
             .zip(self.forces_next.par_chunks_mut(CHUNK))
             .zip(self.caches.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(ci, ((sts, fs), cs))| {
-                let mut sums = ElemSums::EMPTY;
-                for (k, ((st, f), cache)) in sts.iter_mut().zip(fs).zip(cs).enumerate() {
-                    let e = ci * CHUNK + k;
-                    if old[e].status == Status::Eroded {
-                        *st = old[e];
-                        *f = [[0.0; 3]; 8];
-                        continue;
-                    }
-                    let el = &conn[e];
-                    let xe: [[f64; 3]; 8] = std::array::from_fn(|i| x[el[i] as usize]);
-                    let ve: [[f64; 3]; 8] = std::array::from_fn(|i| v[el[i] as usize]);
-                    update_element_cached(
-                        &mats[body[e] as usize],
-                        prm,
-                        vol0[e],
-                        &old[e],
-                        st,
-                        &xe,
-                        &ve,
-                        dt,
-                        f,
-                        cache,
-                    );
-                    sums.flagged |= st.status != Status::Ok;
-                    sums.add(e, st, vol0[e]);
+                #[cfg(target_arch = "x86_64")]
+                if avx2 {
+                    // SAFETY: the CPU supports AVX2 (checked at run time).
+                    return unsafe { element_chunk_avx2(&ctx, ci * CHUNK, sts, fs, cs) };
                 }
-                sums
+                let _ = avx2;
+                element_chunk::<LANES>(&ctx, ci * CHUNK, sts, fs, cs)
             })
             .collect_into_vec(&mut self.elem_sums);
     }
@@ -1085,6 +1087,133 @@ impl FeModel for HexModel {
             von_mises: st.iter().map(|s| s.pt.von_mises()).collect(),
             volume: st.iter().map(|s| s.vol).collect(),
         }
+    }
+}
+
+/// What the element phase reads.
+struct ElemCtx<'a> {
+    x: &'a [[f64; 3]],
+    v: &'a [[f64; 3]],
+    conn: &'a [[u32; 8]],
+    mats: &'a [Material],
+    body: &'a [u32],
+    vol0: &'a [f64],
+    inv_mass: &'a [f64],
+    old: &'a [ElemState],
+    prm: &'a ElemParams,
+    dt: f64,
+}
+
+/// Elements per SIMD block of the element kernel.
+const LANES: usize = 4;
+
+/// Whether the element kernel may use AVX2 (the same operations in wider
+/// registers: no FMA contraction, so results are bitwise those of SSE2).
+fn lanes_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn element_chunk_avx2(
+    ctx: &ElemCtx,
+    base: usize,
+    sts: &mut [ElemState],
+    fs: &mut [[[f64; 3]; 8]],
+    cs: &mut [PointCache],
+) -> ElemSums {
+    element_chunk::<LANES>(ctx, base, sts, fs, cs)
+}
+
+/// Element phase of one chunk (elements `base..`): live elements in blocks
+/// of `W`, in index order, so the sums are those of a plain loop.
+#[inline(always)]
+fn element_chunk<const W: usize>(
+    ctx: &ElemCtx,
+    base: usize,
+    sts: &mut [ElemState],
+    fs: &mut [[[f64; 3]; 8]],
+    cs: &mut [PointCache],
+) -> ElemSums {
+    let mut sums = ElemSums::EMPTY;
+    let mut idx = [0usize; W];
+    let mut n = 0;
+    for k in 0..sts.len() {
+        let e = base + k;
+        if ctx.old[e].status == Status::Eroded {
+            sts[k] = ctx.old[e];
+            fs[k] = [[0.0; 3]; 8];
+            continue;
+        }
+        idx[n] = k;
+        n += 1;
+        if n == W {
+            element_block(ctx, base, &idx, n, sts, fs, cs, &mut sums);
+            n = 0;
+        }
+    }
+    if n > 0 {
+        element_block(ctx, base, &idx, n, sts, fs, cs, &mut sums);
+    }
+    sums
+}
+
+/// The first `n` elements `base + idx[..n]` through the block kernel.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn element_block<const W: usize>(
+    ctx: &ElemCtx,
+    base: usize,
+    idx: &[usize; W],
+    n: usize,
+    sts: &mut [ElemState],
+    fs: &mut [[[f64; 3]; 8]],
+    cs: &mut [PointCache],
+    sums: &mut ElemSums,
+) {
+    let lane = |l: usize| base + idx[if l < n { l } else { 0 }];
+    let conn: [&[u32; 8]; W] = std::array::from_fn(|l| &ctx.conn[lane(l)]);
+    let inp = BlockInput {
+        mats: std::array::from_fn(|l| &ctx.mats[ctx.body[lane(l)] as usize]),
+        vol0: std::array::from_fn(|l| ctx.vol0[lane(l)]),
+        inv_mass: std::array::from_fn(|l| ctx.inv_mass[lane(l)]),
+        old: std::array::from_fn(|l| &ctx.old[lane(l)]),
+        x: &gather_lanes(ctx.x, &conn, n),
+        v: &gather_lanes(ctx.v, &conn, n),
+        n,
+    };
+    struct Out<'a, const W: usize> {
+        idx: &'a [usize; W],
+        sts: &'a mut [ElemState],
+        fs: &'a mut [[[f64; 3]; 8]],
+        cs: &'a mut [PointCache],
+    }
+    impl<const W: usize> BlockOut for Out<'_, W> {
+        #[inline(always)]
+        fn state(&mut self, k: usize) -> &mut ElemState {
+            &mut self.sts[self.idx[k]]
+        }
+        #[inline(always)]
+        fn force(&mut self, k: usize) -> &mut [[f64; 3]; 8] {
+            &mut self.fs[self.idx[k]]
+        }
+        #[inline(always)]
+        fn cache(&mut self, k: usize) -> &mut PointCache {
+            &mut self.cs[self.idx[k]]
+        }
+    }
+    update_block(ctx.prm, &inp, ctx.dt, &mut Out { idx, sts, fs, cs });
+    for &k in &idx[..n] {
+        let st = &sts[k];
+        sums.flagged |= st.status != Status::Ok;
+        sums.add(base + k, st, ctx.vol0[base + k]);
     }
 }
 
