@@ -167,6 +167,7 @@ impl SphModel {
             h,
             primary,
             nl,
+            uniform: &self.uniform,
         };
         // The failure with the lowest index, if any (a min over unique
         // indices is independent of scheduling; no per-step array).
@@ -287,6 +288,7 @@ impl SphModel {
             rart: &self.rart,
             art_on: &self.art_on,
             nl: &self.nl,
+            uniform: &self.uniform,
             surfaces: &self.surfaces,
             use_art: p.art_stress_eps != 0.0,
             n_art: p.art_stress_n,
@@ -312,6 +314,7 @@ impl SphModel {
             pairs.sr.len(),
             pairs.rart.len(),
             pairs.art_on.len(),
+            pairs.uniform.len(),
         ]
         .iter()
         .all(|&l| l == n));

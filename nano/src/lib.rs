@@ -16,6 +16,7 @@ pub mod checkpoint;
 pub mod contact;
 pub mod forces;
 pub mod kernel;
+mod lanes;
 pub mod metrics;
 pub mod model;
 pub mod neighbours;

@@ -223,6 +223,9 @@ pub struct SphModel {
     /// Per-particle neighbour reach max(2h, 2a).
     pub(crate) reach: Vec<f64>,
     pub(crate) nl: NeighbourList,
+    /// Per particle: its whole list shares its primary and h (set at each
+    /// list build; picks the short filter of the pair loops).
+    pub(crate) uniform: Vec<bool>,
     // Clock and account.
     pub(crate) time: f64,
     pub(crate) steps: u64,
@@ -304,7 +307,7 @@ impl SphModel {
             + 2 * size_of::<Sym6>()
             + 13 * size_of::<f64>() // rho, h, mass, h_coef, dx0, radius, compl, c, rho_new, h_new, heat, reach, balsara
             + 4 * size_of::<u32>()
-            + size_of::<bool>();
+            + 2 * size_of::<bool>(); // active, uniform
         n * per + self.nl.heap_bytes()
     }
 

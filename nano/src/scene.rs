@@ -394,6 +394,7 @@ impl SceneBuilder {
             state,
             materials: std::mem::take(&mut self.materials),
             nl: NeighbourList::default(),
+            uniform: vec![false; n],
             time: 0.0,
             steps: 0,
             dt_next: 0.0,

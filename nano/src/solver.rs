@@ -86,6 +86,13 @@ impl SphModel {
                 skin,
                 self.params.dim,
             );
+            crate::pairs::mark_uniform(
+                &mut self.uniform,
+                &self.nl,
+                &self.primary,
+                &self.h,
+                self.params.variable_h,
+            );
         }
     }
 

@@ -1,0 +1,147 @@
+//! Four f64 lanes with elementwise arithmetic, for the pair loops: small
+//! fixed loops the compiler turns into one AVX2 (or two SSE2) instruction
+//! each. Every lane rounds exactly as the scalar operation would.
+
+use std::ops::{Add, AddAssign, Div, Mul, Sub};
+
+/// Lane count.
+pub(crate) const LANES: usize = 4;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct F4(pub [f64; LANES]);
+
+impl F4 {
+    #[inline(always)]
+    pub fn splat(x: f64) -> Self {
+        F4([x; LANES])
+    }
+
+    /// Lanes k..k+4 of `a`.
+    #[inline(always)]
+    pub fn load<const N: usize>(a: &[f64; N], k: usize) -> Self {
+        let s: &[f64; LANES] = a[k..k + LANES].try_into().expect("four lanes");
+        F4(*s)
+    }
+
+    /// (l0 + l1) + (l2 + l3): the fixed order in which lanes are combined.
+    #[inline(always)]
+    pub fn total(self) -> f64 {
+        let l = self.0;
+        (l[0] + l[1]) + (l[2] + l[3])
+    }
+}
+
+// Written out lane by lane: straight-line code the SLP vectoriser packs.
+macro_rules! lanewise {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl $tr for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $f(self, r: F4) -> F4 {
+                let (a, b) = (self.0, r.0);
+                F4([a[0] $op b[0], a[1] $op b[1], a[2] $op b[2], a[3] $op b[3]])
+            }
+        }
+    };
+}
+
+lanewise!(Add, add, +);
+lanewise!(Sub, sub, -);
+lanewise!(Mul, mul, *);
+lanewise!(Div, div, /);
+
+impl AddAssign for F4 {
+    #[inline(always)]
+    fn add_assign(&mut self, r: F4) {
+        *self = *self + r;
+    }
+}
+
+/// `acc[c] += f[c][k..k + 4]` for every lane group k < n (n a multiple of
+/// 4, at most N): partial sums of pair terms, lane by lane. With `AVX` the
+/// loop is written with AVX intrinsics (the compiler's own vectorisation of
+/// it shuffles lanes about); the caller must then run with AVX enabled.
+#[inline(always)]
+pub(crate) fn lane_sums<const AVX: bool, const C: usize, const N: usize>(
+    f: &[[f64; N]; C],
+    n: usize,
+    acc: &mut [F4; C],
+) {
+    let n = n.min(N) / LANES * LANES;
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        // SAFETY: AVX is enabled in the caller (see above); k + 4 <= n <= N.
+        unsafe { lane_sums_avx(f, n, acc) };
+        return;
+    }
+    for k in (0..n).step_by(LANES) {
+        for (a, fc) in acc.iter_mut().zip(f) {
+            *a += F4::load(fc, k);
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+unsafe fn lane_sums_avx<const C: usize, const N: usize>(
+    f: &[[f64; N]; C],
+    n: usize,
+    acc: &mut [F4; C],
+) {
+    use std::arch::x86_64::{__m256d, _mm256_add_pd, _mm256_loadu_pd, _mm256_storeu_pd};
+    let mut r: [__m256d; C] = [_mm256_loadu_pd(acc[0].0.as_ptr()); C];
+    for c in 0..C {
+        r[c] = _mm256_loadu_pd(acc[c].0.as_ptr());
+    }
+    let mut k = 0;
+    while k + LANES <= n {
+        for c in 0..C {
+            r[c] = _mm256_add_pd(r[c], _mm256_loadu_pd(f[c].as_ptr().add(k)));
+        }
+        k += LANES;
+    }
+    for c in 0..C {
+        _mm256_storeu_pd(acc[c].0.as_mut_ptr(), r[c]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lanes_round_as_scalars() {
+        let a = F4([1.0 / 3.0, -2.5, 1e300, 0.1]);
+        let b = F4([3.0, 0.7, 1e10, -0.2]);
+        let s = (a * b + a) / b - a;
+        for k in 0..LANES {
+            let (x, y) = (a.0[k], b.0[k]);
+            assert_eq!(s.0[k].to_bits(), ((x * y + x) / y - x).to_bits());
+        }
+        assert_eq!(F4([1.0, 2.0, 3.0, 4.0]).total(), 10.0);
+        // Lane sums: the portable loop and the AVX one agree bit for bit.
+        let mut f = [[0.0; 16]; 2];
+        for (k, e) in f[0].iter_mut().enumerate() {
+            *e = 1.0 / (k as f64 + 0.7);
+        }
+        for (k, e) in f[1].iter_mut().enumerate() {
+            *e = (k as f64).sin() * 1e-3;
+        }
+        let mut a = [F4::splat(0.1); 2];
+        lane_sums::<false, 2, 16>(&f, 12, &mut a);
+        let want = |c: usize, l: usize| 0.1 + f[c][l] + f[c][4 + l] + f[c][8 + l];
+        for (c, ac) in a.iter().enumerate() {
+            for (l, &e) in ac.0.iter().enumerate() {
+                assert_eq!(e.to_bits(), want(c, l).to_bits());
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx") {
+            let mut b = [F4::splat(0.1); 2];
+            // SAFETY: AVX is present (checked above).
+            unsafe { lane_sums_avx(&f, 12, &mut b) };
+            assert_eq!(a, b);
+        }
+    }
+}
