@@ -51,6 +51,30 @@ fn bucket(c: [i64; 3], nb: usize) -> usize {
     (h.rem_euclid(nb as i64)) as usize
 }
 
+/// Write the candidates `js` (positions `xb`) of particle i closer than
+/// √lim2(k) into `out`, kept without a branch; returns how many.
+#[inline(always)]
+fn scan(
+    out: &mut [u32],
+    js: &[u32],
+    xb: &[[f64; 3]],
+    xi: [f64; 3],
+    i: usize,
+    lim2: impl Fn(usize) -> f64,
+) -> usize {
+    let mut t = 0;
+    for (k, (&j, xj)) in js.iter().zip(xb).enumerate() {
+        let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+        let keep = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < lim2(k)) & (j as usize != i);
+        // t <= k < out.len(): always a slot.
+        if let Some(slot) = out.get_mut(t) {
+            *slot = j;
+        }
+        t += keep as usize;
+    }
+    t
+}
+
 impl NeighbourList {
     #[inline]
     pub fn of(&self, i: usize) -> &[u32] {
@@ -188,6 +212,28 @@ impl NeighbourList {
                 }
             }
         }
+        // Positions and reaches in bucket order: the scans read them in
+        // sequence. With one reach for every live particle (the usual case)
+        // the pair limit is one number.
+        let n_live = bstart[nb] as usize;
+        let xs: Vec<[f64; 3]> = sorted[..n_live]
+            .par_iter()
+            .map(|&j| x[j as usize])
+            .collect();
+        let rs: Vec<f64> = match reach {
+            Some(r) => sorted[..n_live].iter().map(|&j| r[j as usize]).collect(),
+            None => Vec::new(),
+        };
+        let same_reach = rs.first().filter(|&&r0| rs.iter().all(|&r| r == r0));
+        let pair_lim2 = |ri: f64, rj: f64| {
+            let l = 0.5 * (ri + rj) + skin;
+            l * l
+        };
+        let uniform_lim2 = match (reach, same_reach) {
+            (None, _) => Some(r2),
+            (Some(_), Some(&r0)) => Some(pair_lim2(r0, r0)),
+            (Some(_), None) => None,
+        };
         let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
             .map(|ch| {
@@ -196,15 +242,18 @@ impl NeighbourList {
                 let mut counts = Vec::with_capacity(hi - lo);
                 let mut list = Vec::with_capacity((hi - lo) * 64);
                 let mut seen = [usize::MAX; 27];
+                // Candidates of one particle, kept without a branch.
+                let mut cand: Vec<u32> = Vec::new();
                 for i in lo..hi {
-                    let before = list.len();
                     if !live(i) {
                         counts.push(0);
                         continue;
                     }
                     let xi = x[i];
+                    let ri = reach.map_or(0.0, |r| r[i]);
                     let ci = cells[i];
                     let mut nseen = 0;
+                    let mut m = 0;
                     for off in &offsets {
                         let b = bucket([ci[0] + off[0], ci[1] + off[1], ci[2] + off[2]], nb);
                         if seen[..nseen].contains(&b) {
@@ -212,29 +261,23 @@ impl NeighbourList {
                         }
                         seen[nseen] = b;
                         nseen += 1;
-                        for &j in &sorted[bstart[b] as usize..bstart[b + 1] as usize] {
-                            let j = j as usize;
-                            if j == i {
-                                continue;
-                            }
-                            let xj = x[j];
-                            let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-                            let lim2 = match reach {
-                                None => r2,
-                                Some(r) => {
-                                    let l = 0.5 * (r[i] + r[j]) + skin;
-                                    l * l
-                                }
-                            };
-                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < lim2 {
-                                list.push(j as u32);
-                            }
+                        let (p0, p1) = (bstart[b] as usize, bstart[b + 1] as usize);
+                        if cand.len() < m + (p1 - p0) {
+                            cand.resize(m + (p1 - p0), 0);
                         }
+                        let out = &mut cand[m..m + (p1 - p0)];
+                        let (js, xb) = (&sorted[p0..p1], &xs[p0..p1]);
+                        let t = match uniform_lim2 {
+                            Some(l2) => scan(out, js, xb, xi, i, |_| l2),
+                            None => scan(out, js, xb, xi, i, |k| pair_lim2(ri, rs[p0 + k])),
+                        };
+                        m += t;
                     }
                     // Ascending j: the pair sums then depend only on which pairs
                     // interact, not on the build history (skin, restart).
-                    list[before..].sort_unstable();
-                    counts.push((list.len() - before) as u32);
+                    cand[..m].sort_unstable();
+                    list.extend_from_slice(&cand[..m]);
+                    counts.push(m as u32);
                 }
                 (counts, list)
             })
