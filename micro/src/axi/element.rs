@@ -14,6 +14,8 @@
 // The kernels index several per-node arrays with one node counter.
 #![allow(clippy::needless_range_loop)]
 
+use crate::hex::element::Lanes;
+
 /// Centroid geometry of one quad.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Geom {
@@ -201,4 +203,135 @@ pub fn mass_weights(x: &[[f64; 2]; 4]) -> [f64; 4] {
         }
     }
     w
+}
+
+// ---- the same kernels on blocks of elements ------------------------------
+
+/// [`Geom`] of `W` quads at once (lane `l` is element `l` of a block).
+#[derive(Debug, Clone, Copy)]
+pub struct GeomLanes<const W: usize> {
+    pub area: Lanes<W>,
+    pub rbar: Lanes<W>,
+    pub vol: Lanes<W>,
+    pub dvol: [[Lanes<W>; 2]; 4],
+    pub br: [Lanes<W>; 4],
+    pub bz: [Lanes<W>; 4],
+}
+
+/// [`geometry`] on lanes: the same operations in the same order, so each
+/// lane is bitwise the scalar result. `r[a]`, `z[a]`: node a's coordinates.
+#[inline(always)]
+pub fn geometry_lanes<const W: usize>(r: &[Lanes<W>; 4], z: &[Lanes<W>; 4]) -> GeomLanes<W> {
+    let a2 = (r[2] - r[0]) * (z[3] - z[1]) - (r[3] - r[1]) * (z[2] - z[0]);
+    let area = 0.5 * a2;
+    let inv = 1.0 / a2;
+    let br = [
+        (z[1] - z[3]) * inv,
+        (z[2] - z[0]) * inv,
+        (z[3] - z[1]) * inv,
+        (z[0] - z[2]) * inv,
+    ];
+    let bz = [
+        (r[3] - r[1]) * inv,
+        (r[0] - r[2]) * inv,
+        (r[1] - r[3]) * inv,
+        (r[2] - r[0]) * inv,
+    ];
+    let mut cr = [Lanes::splat(0.0); 4];
+    let mut sr = [Lanes::splat(0.0); 4];
+    for i in 0..4 {
+        let j = (i + 1) & 3;
+        cr[i] = r[i] * z[j] - r[j] * z[i];
+        sr[i] = r[i] + r[j];
+    }
+    let vol = (sr[0] * cr[0] + sr[1] * cr[1] + sr[2] * cr[2] + sr[3] * cr[3]) / Lanes::splat(6.0);
+    let mut dvol = [[Lanes::splat(0.0); 2]; 4];
+    for a in 0..4 {
+        let (p, nx) = ((a + 3) & 3, (a + 1) & 3);
+        dvol[a][0] = (cr[a] + sr[a] * z[nx] + cr[p] - sr[p] * z[p]) / Lanes::splat(6.0);
+        dvol[a][1] = (sr[p] * r[p] - sr[a] * r[nx]) / Lanes::splat(6.0);
+    }
+    GeomLanes {
+        area,
+        rbar: 2.0 * vol * inv,
+        vol,
+        dvol,
+        br,
+        bz,
+    }
+}
+
+/// [`rates`] on lanes: `[D_rr, D_zz, D_θθ, D_rz]` and `W_rz`.
+#[inline(always)]
+pub fn rates_lanes<const W: usize>(
+    g: &GeomLanes<W>,
+    vr: &[Lanes<W>; 4],
+    vz: &[Lanes<W>; 4],
+) -> ([Lanes<W>; 4], Lanes<W>) {
+    let zero = Lanes::splat(0.0);
+    let (mut drr, mut dzz, mut lrz, mut lzr, mut vdot) = (zero, zero, zero, zero, zero);
+    for a in 0..4 {
+        drr = drr + g.br[a] * vr[a];
+        dzz = dzz + g.bz[a] * vz[a];
+        lrz = lrz + g.bz[a] * vr[a];
+        lzr = lzr + g.br[a] * vz[a];
+        vdot = vdot + (g.dvol[a][0] * vr[a] + g.dvol[a][1] * vz[a]);
+    }
+    let dtt = vdot / g.vol - drr - dzz;
+    ([drr, dzz, dtt, 0.5 * (lrz + lzr)], 0.5 * (lrz - lzr))
+}
+
+/// [`stress_forces`] on lanes; `f[a][0]`, `f[a][1]`: node a's (r, z) force.
+#[inline(always)]
+pub fn stress_forces_lanes<const W: usize>(
+    g: &GeomLanes<W>,
+    sig: &[Lanes<W>; 4],
+) -> [[Lanes<W>; 2]; 4] {
+    let [srr, szz, stt, srz] = *sig;
+    let (arr, azz, arz) = (g.vol * (srr - stt), g.vol * (szz - stt), g.vol * srz);
+    let mut f = [[Lanes::splat(0.0); 2]; 4];
+    for a in 0..4 {
+        f[a][0] = -(arr * g.br[a] + arz * g.bz[a] + stt * g.dvol[a][0]);
+        f[a][1] = -(azz * g.bz[a] + arz * g.br[a] + stt * g.dvol[a][1]);
+    }
+    f
+}
+
+/// [`hourglass_gamma`] and [`hourglass_velocity`] on lanes.
+#[inline(always)]
+pub fn hourglass_lanes<const W: usize>(
+    g: &GeomLanes<W>,
+    r: &[Lanes<W>; 4],
+    z: &[Lanes<W>; 4],
+    vr: &[Lanes<W>; 4],
+    vz: &[Lanes<W>; 4],
+) -> ([Lanes<W>; 4], [Lanes<W>; 2]) {
+    let hr = r[0] - r[1] + r[2] - r[3];
+    let hz = z[0] - z[1] + z[2] - z[3];
+    let h = [1.0, -1.0, 1.0, -1.0];
+    let mut gam = [Lanes::splat(0.0); 4];
+    let mut q = [Lanes::splat(0.0); 2];
+    for a in 0..4 {
+        gam[a] = Lanes::splat(h[a]) - hr * g.br[a] - hz * g.bz[a];
+    }
+    for a in 0..4 {
+        q[0] = q[0] + gam[a] * vr[a];
+        q[1] = q[1] + gam[a] * vz[a];
+    }
+    (gam, q)
+}
+
+/// [`char_length`] on lanes.
+#[inline(always)]
+pub fn char_length_lanes<const W: usize>(
+    r: &[Lanes<W>; 4],
+    z: &[Lanes<W>; 4],
+    area: Lanes<W>,
+) -> Lanes<W> {
+    let (a, b) = (r[2] - r[0], z[2] - z[0]);
+    let (c, d) = (r[3] - r[1], z[3] - z[1]);
+    let d02 = a * a + b * b;
+    let d13 = c * c + d * d;
+    let m = Lanes(std::array::from_fn(|l| d02.0[l].max(d13.0[l]).sqrt()));
+    area / m
 }

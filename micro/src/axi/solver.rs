@@ -12,10 +12,11 @@
 
 use super::contact::{detect, resolve, ContactPair, ContactScratch, Surface};
 use super::element::{
-    bulk_viscosity, char_length, element_dt, geometry, hourglass_coefficient, hourglass_gamma,
-    hourglass_velocity, mass_weights, rates, stress_forces,
+    bulk_viscosity, char_length, char_length_lanes, element_dt, geometry, geometry_lanes,
+    hourglass_lanes, mass_weights, rates_lanes, stress_forces_lanes,
 };
 use super::mesh::{boundary_edges, AxiMesh};
+use crate::hex::element::Lanes;
 use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
 use materials::point::{update_point_cached, PointCache};
 use materials::{Material, PointInput, PointState, Strength};
@@ -670,18 +671,22 @@ impl AxiModel {
     }
 
     fn element_pass(&mut self, dt: f64) {
-        let (elems, x, xn, vn, st, emass, eroded, vol0) = (
-            &self.elems,
-            &self.x,
-            &self.x_new,
-            &self.v_new,
-            &self.st,
-            &self.emass,
-            &self.eroded,
-            &self.vol0,
-        );
-        let (elem_body, bodies, p, mass) =
-            (&self.elem_body, &self.bodies, &self.params, &self.mass);
+        let ctx = AxiElemCtx {
+            elems: &self.elems,
+            x: &self.x,
+            xn: &self.x_new,
+            vn: &self.v_new,
+            st: &self.st,
+            emass: &self.emass,
+            eroded: &self.eroded,
+            vol0: &self.vol0,
+            elem_body: &self.elem_body,
+            bodies: &self.bodies,
+            p: &self.params,
+            mass: &self.mass,
+            dt,
+        };
+        let avx2 = crate::hex::solver::lanes_avx2();
         self.st_new
             .par_chunks_mut(CHUNK_E)
             .zip(self.eout.par_chunks_mut(CHUNK_E))
@@ -690,54 +695,21 @@ impl AxiModel {
             .zip(self.epart.par_iter_mut())
             .enumerate()
             .for_each(|(c, ((((stn, out), fout), cache), part))| {
-                let base = c * CHUNK_E;
-                let mut acc = ElemPartial::default();
-                for k in 0..stn.len() {
-                    let e = base + k;
-                    if eroded[e] {
-                        stn[k] = st[e];
-                        out[k] = ElemOut {
-                            dt: f64::INFINITY,
-                            ..Default::default()
-                        };
-                        fout[k] = [[0.0; 2]; 4];
-                        continue;
-                    }
-                    let q = elems[e];
-                    let xo = q.map(|i| x[i as usize]);
-                    let xe = q.map(|i| xn[i as usize]);
-                    let ve = q.map(|i| vn[i as usize]);
-                    let xm = std::array::from_fn(|a| {
-                        [0.5 * (xo[a][0] + xe[a][0]), 0.5 * (xo[a][1] + xe[a][1])]
-                    });
-                    let mat = &bodies[elem_body[e] as usize].material;
-                    let mn = q.map(|i| mass[i as usize]);
-                    let (o, s) = element_update(
-                        mat,
-                        p,
-                        &st[e],
-                        emass[e],
-                        &mn,
-                        &xm,
-                        &xe,
-                        &ve,
-                        dt,
-                        &mut fout[k],
-                        &mut cache[k],
-                    );
-                    stn[k] = s;
-                    out[k] = o;
-                    if o.flag != 0 && acc.first_flag == usize::MAX {
-                        acc.first_flag = e;
-                    }
-                    if o.dt < acc.dt_min {
-                        acc.dt_min = o.dt;
-                        acc.dt_arg = e;
-                    }
-                    acc.hg_power += o.hg_power;
-                    acc.internal += s.pt.e_int * vol0[e];
+                let mut chunk = AxiChunk {
+                    base: c * CHUNK_E,
+                    stn,
+                    out,
+                    fout,
+                    cache,
+                };
+                #[cfg(target_arch = "x86_64")]
+                if avx2 {
+                    // SAFETY: the CPU supports AVX2 (checked at run time).
+                    *part = unsafe { axi_chunk_avx2(&ctx, &mut chunk) };
+                    return;
                 }
-                *part = acc;
+                let _ = avx2;
+                *part = axi_chunk::<AXI_LANES>(&ctx, &mut chunk);
             });
     }
 
@@ -791,125 +763,255 @@ impl AxiModel {
 /// Largest a_h Σ γ²/m · dt the viscous hourglass force may reach (stable below 2).
 const HG_RATE_LIMIT: f64 = 0.5;
 
-/// One element's update: rates at mid-step geometry `xm`, material update,
-/// forces and dt at end geometry `xe` with mid-step velocities `ve`.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn element_update(
-    mat: &Material,
-    p: &Params,
-    old: &ElemState,
-    emass: f64,
-    node_mass: &[f64; 4],
-    xm: &[[f64; 2]; 4],
-    xe: &[[f64; 2]; 4],
-    ve: &[[f64; 2]; 4],
+/// Elements per SIMD block of the element pass.
+const AXI_LANES: usize = 4;
+
+/// What the element pass reads.
+struct AxiElemCtx<'a> {
+    elems: &'a [[u32; 4]],
+    x: &'a [[f64; 2]],
+    xn: &'a [[f64; 2]],
+    vn: &'a [[f64; 2]],
+    st: &'a [ElemState],
+    emass: &'a [f64],
+    eroded: &'a [bool],
+    vol0: &'a [f64],
+    elem_body: &'a [u32],
+    bodies: &'a [BodySpec],
+    p: &'a Params,
+    mass: &'a [f64],
     dt: f64,
-    force: &mut [[f64; 2]; 4],
-    cache: &mut PointCache,
-) -> (ElemOut, ElemState) {
-    let gm = geometry(xm);
-    let gn = geometry(xe);
-    let mut out = ElemOut::default();
-    if !(gn.area > 0.0 && gn.rbar > 0.0 && gm.area > 0.0) {
-        out.flag = if gn.area.is_finite() {
-            FLAG_INVERTED
-        } else {
-            FLAG_NONFINITE
-        };
-        out.dt = f64::INFINITY;
-        *force = [[0.0; 2]; 4];
-        return (
-            out,
-            ElemState {
-                vol: gn.vol,
-                ..*old
-            },
-        );
+}
+
+/// One chunk's outputs (elements `base..`).
+struct AxiChunk<'a> {
+    base: usize,
+    stn: &'a mut [ElemState],
+    out: &'a mut [ElemOut],
+    fout: &'a mut [[[f64; 2]; 4]],
+    cache: &'a mut [PointCache],
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn axi_chunk_avx2(ctx: &AxiElemCtx, ch: &mut AxiChunk) -> ElemPartial {
+    axi_chunk::<AXI_LANES>(ctx, ch)
+}
+
+/// The element pass over one chunk: live elements in blocks of `W`, sums in
+/// element order.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn axi_chunk<const W: usize>(ctx: &AxiElemCtx, ch: &mut AxiChunk) -> ElemPartial {
+    let mut acc = ElemPartial::default();
+    let mut idx = [0usize; W];
+    let mut n = 0;
+    for k in 0..ch.stn.len() {
+        let e = ch.base + k;
+        if ctx.eroded[e] {
+            ch.stn[k] = ctx.st[e];
+            ch.out[k] = ElemOut {
+                dt: f64::INFINITY,
+                ..Default::default()
+            };
+            ch.fout[k] = [[0.0; 2]; 4];
+            continue;
+        }
+        idx[n] = k;
+        n += 1;
+        if n == W {
+            element_block(ctx, ch, &idx, n, &mut acc);
+            n = 0;
+        }
     }
-    let (d, spin) = rates(&gm, ve);
+    if n > 0 {
+        element_block(ctx, ch, &idx, n, &mut acc);
+    }
+    acc
+}
+
+/// Elements `base + idx[..n]`: rates at the mid-step geometry, material
+/// update, forces and dt at the end geometry with the mid-step velocities.
+/// Geometry and forces run on `W` lanes (each lane bitwise the lone-element
+/// arithmetic); the material update runs lane by lane.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn element_block<const W: usize>(
+    ctx: &AxiElemCtx,
+    ch: &mut AxiChunk,
+    idx: &[usize; W],
+    n: usize,
+    acc: &mut ElemPartial,
+) {
+    let p = ctx.p;
+    let dt = ctx.dt;
+    let elem = |l: usize| ch.base + idx[if l < n { l } else { 0 }];
+    let zero = Lanes::<W>::splat(0.0);
+    let (mut re, mut ze, mut rm, mut zm, mut vr, mut vz) = (
+        [zero; 4], [zero; 4], [zero; 4], [zero; 4], [zero; 4], [zero; 4],
+    );
+    for l in 0..W {
+        let q = &ctx.elems[elem(l)];
+        for a in 0..4 {
+            let i = q[a] as usize;
+            let (xo, xe, ve) = (ctx.x[i], ctx.xn[i], ctx.vn[i]);
+            re[a].0[l] = xe[0];
+            ze[a].0[l] = xe[1];
+            rm[a].0[l] = 0.5 * (xo[0] + xe[0]);
+            zm[a].0[l] = 0.5 * (xo[1] + xe[1]);
+            vr[a].0[l] = ve[0];
+            vz[a].0[l] = ve[1];
+        }
+    }
+    let gm = geometry_lanes(&rm, &zm);
+    let gn = geometry_lanes(&re, &ze);
+    let (d, w_rz) = rates_lanes(&gm, &vr, &vz);
     let vol_rate = d[0] + d[1] + d[2];
-    let rho_old = emass / old.vol;
-    let rho_new = emass / gn.vol;
-    let q = bulk_viscosity(
-        p.bulk_q_linear,
-        p.bulk_q_quadratic,
-        rho_new,
-        old.c,
-        gn.area.sqrt(),
-        vol_rate,
-    );
-    let mut pt = old.pt;
-    // The cached update needs no powf on the elastic path and returns the
-    // sound speed from the EOS evaluation it made anyway.
-    let (outcome, c_new) = update_point_cached(
-        mat,
-        &mut pt,
-        &PointInput {
-            d,
-            spin,
-            dt,
-            rho_old,
+    let sqrt_area: Lanes<W> = Lanes(std::array::from_fn(|l| gn.area.0[l].sqrt()));
+    let (gam, qh) = hourglass_lanes(&gn, &re, &ze, &vr, &vz);
+    let le = char_length_lanes(&re, &ze, gn.area);
+    // Material update lane by lane; stress and hourglass coefficient back
+    // into lanes.
+    let mut live = [false; W];
+    let mut sig = [zero; 4];
+    let mut ah_l = zero;
+    let mut c_l = [0.0; W];
+    let mut failed = [false; W];
+    for l in 0..n {
+        let (k, e) = (idx[l], ch.base + idx[l]);
+        let old = &ctx.st[e];
+        if !(gn.area.0[l] > 0.0 && gn.rbar.0[l] > 0.0 && gm.area.0[l] > 0.0) {
+            ch.out[k] = ElemOut {
+                dt: f64::INFINITY,
+                hg_power: 0.0,
+                flag: if gn.area.0[l].is_finite() {
+                    FLAG_INVERTED
+                } else {
+                    FLAG_NONFINITE
+                },
+            };
+            ch.fout[k] = [[0.0; 2]; 4];
+            ch.stn[k] = ElemState {
+                vol: gn.vol.0[l],
+                ..*old
+            };
+            continue;
+        }
+        let dl = [d[0].0[l], d[1].0[l], d[2].0[l], d[3].0[l], 0.0, 0.0];
+        let spin = [w_rz.0[l], 0.0, 0.0];
+        let rho_old = ctx.emass[e] / old.vol;
+        let rho_new = ctx.emass[e] / gn.vol.0[l];
+        let q = bulk_viscosity(
+            p.bulk_q_linear,
+            p.bulk_q_quadratic,
             rho_new,
-            q,
-        },
-        cache,
-    );
-    // The sound speed comes with the update: no need to hold a stale one.
-    let (c, rho_c, e_c) = (c_new, rho_new, pt.e_int);
-    let s = pt.stress();
-    let mut f = stress_forces(&gn, &[s[0] - q, s[1] - q, s[2] - q, s[3]]);
-    let gam = hourglass_gamma(&gn, xe);
-    let qh = hourglass_velocity(&gam, ve);
-    let mut ah = hourglass_coefficient(p.hourglass, rho_new, c, &gn);
-    // The viscous hourglass force is explicit: its mode decays at the rate
-    // a_h Σ γ_a²/m_a, and central differences are stable only while that
-    // rate times dt stays below 2. A distorted element (large γ) or a light
-    // corner node can push it past, and the mode then grows each step. Hold
-    // the damping at the explicit limit (with a margin) instead.
-    let rate: f64 = (0..4)
-        .filter(|&a| node_mass[a] > 0.0)
-        .map(|a| gam[a] * gam[a] / node_mass[a])
-        .sum();
-    if ah * rate * dt > HG_RATE_LIMIT {
-        ah = HG_RATE_LIMIT / (rate * dt);
+            old.c,
+            sqrt_area.0[l],
+            vol_rate.0[l],
+        );
+        let st = &mut ch.stn[k];
+        st.pt = old.pt;
+        // The cached update needs no powf on the elastic path and returns the
+        // sound speed from the EOS evaluation it made anyway.
+        let (outcome, c) = update_point_cached(
+            &ctx.bodies[ctx.elem_body[e] as usize].material,
+            &mut st.pt,
+            &PointInput {
+                d: dl,
+                spin,
+                dt,
+                rho_old,
+                rho_new,
+                q,
+            },
+            &mut ch.cache[k],
+        );
+        // The sound speed comes with the update: no need to hold a stale one.
+        st.vol = gn.vol.0[l];
+        st.c = c;
+        st.rho_c = rho_new;
+        st.e_c = st.pt.e_int;
+        let s = st.pt.stress();
+        sig[0].0[l] = s[0] - q;
+        sig[1].0[l] = s[1] - q;
+        sig[2].0[l] = s[2] - q;
+        sig[3].0[l] = s[3];
+        let mut ah = 0.25 * p.hourglass * rho_new * c * sqrt_area.0[l] * gn.rbar.0[l];
+        // The viscous hourglass force is explicit: its mode decays at the rate
+        // a_h Σ γ_a²/m_a, and central differences are stable only while that
+        // rate times dt stays below 2. A distorted element (large γ) or a light
+        // corner node can push it past, and the mode then grows each step. Hold
+        // the damping at the explicit limit (with a margin) instead.
+        let nodes = &ctx.elems[e];
+        let mut rate = -0.0;
+        for a in 0..4 {
+            let m = ctx.mass[nodes[a] as usize];
+            if m > 0.0 {
+                rate += gam[a].0[l] * gam[a].0[l] / m;
+            }
+        }
+        if ah * rate * dt > HG_RATE_LIMIT {
+            ah = HG_RATE_LIMIT / (rate * dt);
+        }
+        ah_l.0[l] = ah;
+        c_l[l] = c;
+        failed[l] = outcome.failed;
+        live[l] = true;
     }
+    let mut f = stress_forces_lanes(&gn, &sig);
     for a in 0..4 {
-        f[a][0] -= ah * gam[a] * qh[0];
-        f[a][1] -= ah * gam[a] * qh[1];
+        let g = ah_l * gam[a];
+        f[a][0] = f[a][0] - g * qh[0];
+        f[a][1] = f[a][1] - g * qh[1];
     }
-    out.hg_power = ah * (qh[0] * qh[0] + qh[1] * qh[1]);
-    out.dt = element_dt(
-        p.bulk_q_linear,
-        p.bulk_q_quadratic,
-        c,
-        char_length(xe, gn.area),
-        vol_rate,
-    );
-    *force = f;
-    let finite = pt.p.is_finite()
-        && pt.e_int.is_finite()
-        && pt.s.iter().all(|v| v.is_finite())
-        && out.dt.is_finite()
-        && f.iter().all(|fa| fa[0].is_finite() && fa[1].is_finite());
-    if !finite {
-        out.flag = FLAG_NONFINITE;
-        out.dt = f64::INFINITY;
-        out.hg_power = 0.0;
-        *force = [[0.0; 2]; 4];
-    } else if outcome.failed && p.erosion {
-        out.flag = FLAG_FAILED;
+    let hg_power = ah_l * (qh[0] * qh[0] + qh[1] * qh[1]);
+    for l in 0..n {
+        let (k, e) = (idx[l], ch.base + idx[l]);
+        if live[l] {
+            let mut o = ElemOut {
+                dt: element_dt(
+                    p.bulk_q_linear,
+                    p.bulk_q_quadratic,
+                    c_l[l],
+                    le.0[l],
+                    vol_rate.0[l],
+                ),
+                hg_power: hg_power.0[l],
+                flag: 0,
+            };
+            let fk = &mut ch.fout[k];
+            for a in 0..4 {
+                fk[a] = [f[a][0].0[l], f[a][1].0[l]];
+            }
+            let st = &ch.stn[k];
+            // One sum catches any NaN or infinity among the checked values.
+            let probe = st.pt.p
+                + st.pt.e_int
+                + st.pt.s.iter().sum::<f64>()
+                + o.dt
+                + fk.iter().flatten().sum::<f64>();
+            if !probe.is_finite() {
+                o.flag = FLAG_NONFINITE;
+                o.dt = f64::INFINITY;
+                o.hg_power = 0.0;
+                *fk = [[0.0; 2]; 4];
+            } else if failed[l] && p.erosion {
+                o.flag = FLAG_FAILED;
+            }
+            ch.out[k] = o;
+        }
+        // Every live element (inverted ones too) in element order.
+        let o = &ch.out[k];
+        if o.flag != 0 && acc.first_flag == usize::MAX {
+            acc.first_flag = e;
+        }
+        if o.dt < acc.dt_min {
+            acc.dt_min = o.dt;
+            acc.dt_arg = e;
+        }
+        acc.hg_power += o.hg_power;
+        acc.internal += ch.stn[k].pt.e_int * ctx.vol0[e];
     }
-    (
-        out,
-        ElemState {
-            pt,
-            vol: gn.vol,
-            c,
-            rho_c,
-            e_c,
-        },
-    )
 }
 
 impl FeModel for AxiModel {

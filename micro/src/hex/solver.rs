@@ -1109,7 +1109,7 @@ const LANES: usize = 4;
 
 /// Whether the element kernel may use AVX2 (the same operations in wider
 /// registers: no FMA contraction, so results are bitwise those of SSE2).
-fn lanes_avx2() -> bool {
+pub(crate) fn lanes_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::is_x86_feature_detected!("avx2")
