@@ -10,8 +10,11 @@
 //!
 //! Sub-domain metrics (s = SPH spacing, L = box edge, the substrate surface
 //! is the deformed FE surface):
-//! - area_ratio: lateral s × s cells holding a child particle within one
-//!   spacing of the surface, times s², over L²;
+//! - area_ratio: A/A0 of the box's material: lateral s × s cells (anchored
+//!   at the box's low corner, so that the lattice starts at cell centres)
+//!   holding a child particle within one spacing of the surface, times s²,
+//!   over the box's cross-section L² (above 1 when the material flattens
+//!   beyond the box);
 //! - interface_layer_thickness_m: as `nano::metrics` (slabs of height s over
 //!   the child's lateral cells where particle and substrate volume fractions
 //!   both exceed 10 %), with the substrate volume taken from the FE surface
@@ -61,7 +64,8 @@ use crate::sim::{Simulation, Snapshot};
 pub struct SubInfo {
     pub name: String,
     pub spacing: f64,
-    pub edge: f64,
+    /// The sub-domain's box (its x/y sides anchor the metric cells).
+    pub region: coupling::subdomain::BoxRegion,
     pub max_interface_t: f64,
 }
 
@@ -94,18 +98,33 @@ pub struct SubMetrics {
     pub interface_temperature_k: f64,
 }
 
-fn cell(x: &[f64; 3], s: f64) -> (i64, i64) {
-    ((x[0] / s).floor() as i64, (x[1] / s).floor() as i64)
+/// Lateral cell of `x`: cells of edge `s` anchored at the box's low
+/// corner `o`, so that the lattice (aligned with the box sides at half a
+/// spacing) starts at cell centres, not on cell edges.
+fn cell(x: &[f64; 3], o: [f64; 3], s: f64) -> (i64, i64) {
+    (
+        ((x[0] - o[0]) / s).floor() as i64,
+        ((x[1] - o[1]) / s).floor() as i64,
+    )
 }
 
-/// The metrics of child `c` (spacing `s`, box edge `l`) now.
-pub fn sub_metrics(c: &SphChild, s: f64, l: f64) -> SubMetrics {
-    sub_metrics_of(c, s, l, None)
+/// The metrics of child `c` (spacing `s`, box `b`) now.
+pub fn sub_metrics(c: &SphChild, s: f64, b: &coupling::subdomain::BoxRegion) -> SubMetrics {
+    sub_metrics_of(c, s, b, None)
 }
 
 /// [`sub_metrics`] over the particles whose insertion id `i` has
-/// `keep[i]` (all when `None`): a part of a larger SPH body.
-pub fn sub_metrics_of(c: &SphChild, s: f64, l: f64, keep: Option<&[bool]>) -> SubMetrics {
+/// `keep[i]` (all when `None`): a part of a larger SPH body. The area
+/// ratio is A/A0 of that material: its footprint over its initial
+/// footprint, the box's cross-section L².
+pub fn sub_metrics_of(
+    c: &SphChild,
+    s: f64,
+    b: &coupling::subdomain::BoxRegion,
+    keep: Option<&[bool]>,
+) -> SubMetrics {
+    let o = b.lo;
+    let l = b.hi[0] - b.lo[0];
     let mut f = c.model.fields();
     if let Some(keep) = keep {
         let idx: Vec<usize> = (0..f.id.len())
@@ -123,10 +142,10 @@ pub fn sub_metrics_of(c: &SphChild, s: f64, l: f64, keep: Option<&[bool]>) -> Su
     let mut cells = std::collections::BTreeSet::new();
     let mut t_max: f64 = 0.0;
     for (i, x) in f.positions.iter().enumerate() {
-        cells.insert(cell(x, s));
+        cells.insert(cell(x, o, s));
         if let Some((_, gap, _)) = g.gap(x, s) {
             if gap < s {
-                foot.insert(cell(x, s));
+                foot.insert(cell(x, o, s));
                 t_max = t_max.max(f.temperature[i]);
             }
         }
@@ -139,7 +158,7 @@ pub fn sub_metrics_of(c: &SphChild, s: f64, l: f64, keep: Option<&[bool]>) -> Su
     }
     let heights: Vec<f64> = cells
         .iter()
-        .filter_map(|&(i, j)| g.height_at((i as f64 + 0.5) * s, (j as f64 + 0.5) * s))
+        .filter_map(|&(i, j)| g.height_at(o[0] + (i as f64 + 0.5) * s, o[1] + (j as f64 + 0.5) * s))
         .collect();
     let (kmin, kmax) = match (slabs.keys().next(), slabs.keys().next_back()) {
         (Some(&a), Some(&b)) => (a, b),
@@ -198,7 +217,7 @@ impl CoupledState {
     pub fn sample(&mut self) -> Vec<SubMetrics> {
         let mut out = Vec::new();
         for (c, s) in self.h.children.iter().zip(self.subs.iter_mut()) {
-            let m = sub_metrics(c, s.spacing, s.edge);
+            let m = sub_metrics(c, s.spacing, &s.region);
             s.max_interface_t = s.max_interface_t.max(m.interface_temperature_k);
             out.push(m);
         }
@@ -473,10 +492,11 @@ pub fn state(
         .input
         .subdomains
         .iter()
-        .map(|sd| SubInfo {
+        .zip(&parts.boxes)
+        .map(|(sd, b)| SubInfo {
             name: sd.name.clone(),
             spacing: sd.spacing.0,
-            edge: sd.size.0,
+            region: *b,
             max_interface_t: 0.0,
         })
         .collect();

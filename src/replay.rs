@@ -172,7 +172,7 @@ pub fn replay(
         std::fs::rename(&partial, out.join("replay.h5"))
             .map_err(|e| RunError::Output(e.to_string()))?;
     }
-    let m = crate::coupled::sub_metrics(&child, sd.spacing.0 / refine as f64, sd.size.0);
+    let m = crate::coupled::sub_metrics(&child, sd.spacing.0 / refine as f64, &parts.boxes[k]);
     let outcome = ReplayOutcome {
         subdomain: name,
         refine,

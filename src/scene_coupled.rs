@@ -614,14 +614,37 @@ pub fn full_sph(
         sphere_cube_edge(p.elements_across),
         Part::Full,
     );
+    let dx = sd.spacing.0;
+    // The box's particles exactly as the coupled run has them (the same
+    // lattice points of the same shell and core elements, bit for bit),
+    // then the rest of the sphere on the continuation of that lattice.
+    let boxed = fill(&sphere.nodes, &sphere.elems, &bx, dx);
+    let key = |p: &[f64; 3]| {
+        [
+            ((p[0] - bx.lo[0]) / dx - 0.5).round() as i64,
+            ((p[1] - bx.lo[1]) / dx - 0.5).round() as i64,
+            ((bx.hi[2] - p[2]) / dx - 0.5).round() as i64,
+        ]
+    };
+    let in_box: std::collections::BTreeSet<[i64; 3]> = boxed.iter().map(|(p, _)| key(p)).collect();
+    let n = (2.0 * r / dx).ceil() + 2.0;
     let all = BoxRegion {
-        lo: [-2.0 * r, -2.0 * r, -1.0],
-        hi: [2.0 * r, 2.0 * r, 4.0 * r],
+        lo: [bx.lo[0] - n * dx, bx.lo[1] - n * dx, -1.0],
+        hi: [bx.hi[0] + n * dx, bx.hi[1] + n * dx, bx.hi[2] + n * dx],
         width: 0.0,
     };
-    let dx = sd.spacing.0;
-    let points = fill(&sphere.nodes, &sphere.elems, &all, dx);
-    let inside: Vec<Region> = points.iter().map(|(x, _)| bx.region(*x)).collect();
+    let mut points: Vec<([f64; 3], bool)> = Vec::new();
+    let mut inside: Vec<Region> = Vec::new();
+    for &(p, shell) in &boxed {
+        points.push((p, false));
+        inside.push(if shell { Region::Shell } else { Region::Core });
+    }
+    for (p, _) in fill(&sphere.nodes, &sphere.elems, &all, dx) {
+        if !in_box.contains(&key(&p)) {
+            points.push((p, false));
+            inside.push(Region::Outside);
+        }
+    }
     let w = s.half_width.0;
     let block = graded_block(
         [-w, w],

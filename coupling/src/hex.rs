@@ -25,13 +25,38 @@ pub struct HexParent {
     scratch: Vec<f64>,
     /// Weighted hourglass work so far, J.
     hourglass: f64,
+    /// Elements around each node (for the heat the children hand over).
+    node_elems: Vec<Vec<u32>>,
+    /// Heat received from the children, J: in all, and the part that went
+    /// into elements of weight 0 (the handshake shell), whose internal
+    /// energy the account does not otherwise count.
+    heat_in: f64,
+    heat_in_shell: f64,
+    /// Elements of weight 0 and their temperatures before a step.
+    shell: Vec<u32>,
+    shell_t: Vec<f64>,
 }
 
 impl HexParent {
     pub fn new(model: HexModel) -> Self {
         let ne = model.elements().len();
         let nn = model.positions().len();
+        let mut node_elems = vec![Vec::new(); nn];
+        for (e, el) in model.elements().iter().enumerate() {
+            for &n in el {
+                node_elems[n as usize].push(e as u32);
+            }
+        }
+        for v in &mut node_elems {
+            v.sort_unstable();
+            v.dedup();
+        }
         HexParent {
+            node_elems,
+            heat_in: 0.0,
+            heat_in_shell: 0.0,
+            shell: Vec::new(),
+            shell_t: Vec::new(),
             own_mass: model.node_mass().to_vec(),
             model,
             weight: vec![1.0; ne],
@@ -42,6 +67,16 @@ impl HexParent {
             scratch: Vec::new(),
             hourglass: 0.0,
         }
+    }
+
+    /// The elements of weight 0: the child's material there is real, so
+    /// their temperature is what the children's heat makes it (their own
+    /// plastic heating, from the FE's energy-less deformation, is undone
+    /// after each step).
+    fn set_shell(&mut self) {
+        self.shell = (0..self.weight.len() as u32)
+            .filter(|&e| self.weight[e as usize] == 0.0)
+            .collect();
     }
 
     fn reset_mass(&mut self) {
@@ -58,6 +93,7 @@ impl HexParent {
     /// of the coupled impact are not planar ramps.
     pub fn set_weights(&mut self, weight: Vec<f64>) {
         self.weight = weight;
+        self.set_shell();
         self.reset_mass();
         self.model.coupling_scale_forces(&self.weight);
     }
@@ -83,7 +119,7 @@ impl HexParent {
             .sum();
         micro::EnergyAccount {
             kinetic,
-            internal,
+            internal: internal + self.heat_in_shell,
             hourglass: self.hourglass,
             ..e
         }
@@ -117,7 +153,12 @@ impl HexParent {
             .enumerate()
             .map(|(e, s)| self.weight[e] * s.pt.e_int * self.model.initial_volume(e))
             .sum();
-        ke + ie + self.hourglass
+        ke + ie + self.hourglass + self.heat_in_shell
+    }
+
+    /// Heat the children have handed to the FE nodes so far, J.
+    pub fn heat_received(&self) -> f64 {
+        self.heat_in
     }
 }
 
@@ -218,11 +259,17 @@ impl Participant for HexParent {
             .coupling_add_velocity(&self.load_nodes, &self.scratch);
         self.model.coupling_clip_dt(dt);
         let t0 = self.model.time();
+        let st = self.model.element_states();
+        self.shell_t.clear();
+        self.shell_t
+            .extend(self.shell.iter().map(|&e| st[e as usize].pt.temp));
         self.model.step().map_err(|e| CouplingError::Step {
             who: "FE parent".into(),
             time: t0,
             cause: e.to_string(),
         })?;
+        self.model
+            .coupling_set_temperatures(&self.shell, &self.shell_t);
         self.model.coupling_scale_forces(&self.weight);
         self.hourglass += self
             .model
@@ -257,6 +304,7 @@ impl Parent for HexParent {
                 }
             })
             .collect();
+        self.set_shell();
         self.reset_mass();
         self.model.coupling_scale_forces(&self.weight);
     }
@@ -331,6 +379,24 @@ impl Parent for HexParent {
             })
             .collect();
         self.model.coupling_add_velocity(nodes, &dv);
+        // The FE puts a node's heat into its live elements in equal shares;
+        // book the shares of weight-0 elements (their e_int is not counted).
+        let st = self.model.element_states();
+        for (k, &n) in nodes.iter().enumerate() {
+            if heat[k] == 0.0 {
+                continue;
+            }
+            let live = |e: &&u32| st[**e as usize].status != micro::hex::element::Status::Eroded;
+            let around = &self.node_elems[n as usize];
+            let n_live = around.iter().filter(live).count();
+            let n_shell = around
+                .iter()
+                .filter(live)
+                .filter(|&&e| self.weight[e as usize] == 0.0)
+                .count();
+            self.heat_in += heat[k];
+            self.heat_in_shell += heat[k] * n_shell as f64 / n_live.max(1) as f64;
+        }
         self.model.coupling_add_heat(nodes, heat);
     }
 
@@ -354,6 +420,10 @@ impl HexParent {
             b.put_u64(&format!("{prefix}{n}"), v);
         }
         b.put_f64(&format!("{prefix}coupling.hourglass"), vec![self.hourglass]);
+        b.put_f64(
+            &format!("{prefix}coupling.heat"),
+            vec![self.heat_in, self.heat_in_shell],
+        );
         Ok(())
     }
 
@@ -361,6 +431,7 @@ impl HexParent {
     /// built from the same case.
     pub fn restore_state(&mut self, prefix: &str, b: &micro::StateBlob) -> Result<(), String> {
         let hg = b.f64(&format!("{prefix}coupling.hourglass"), 1)?[0];
+        let heat = b.f64(&format!("{prefix}coupling.heat"), 2)?.to_vec();
         let mut m = micro::StateBlob::default();
         for (n, v) in &b.f64s {
             if let Some(k) = n.strip_prefix(prefix) {
@@ -376,6 +447,8 @@ impl HexParent {
         }
         self.model.restore_state(&m)?;
         self.hourglass = hg;
+        self.heat_in = heat[0];
+        self.heat_in_shell = heat[1];
         Ok(())
     }
 }

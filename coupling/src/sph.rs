@@ -5,7 +5,12 @@
 //! trapezoid rule, temperature imposed). The impulse the SPH delivers to
 //! them is the trapezoid of m·a over each sub-step, which is exactly what
 //! leapfrog gives the free particles, so momentum balances pair by pair.
-//! Heat generated at slaved particles is not yet returned (zero).
+//! Heat: a slaved particle's temperature is the FE's, imposed after every
+//! sub-step; what the SPH physics raised it by in that sub-step (times
+//! its heat capacity m c) is the heat it generated there. That heat is
+//! handed to the parent (window sums, spread to the FE nodes by the
+//! transpose map) and taken out of the particle's internal energy, so it
+//! is counted once.
 //!
 //! With a [`SurfaceLink`] the particles also meet an FE surface of the
 //! parent ([`crate::surface`]); the reaction impulse is integrated with
@@ -71,9 +76,14 @@ pub struct SphChild {
     cur_v: Vec<f64>,
     target_v: Vec<f64>,
     target_t: Vec<f64>,
+    /// Temperature imposed on the slaves at the start of the sub-step, and
+    /// their heat capacity m c, J/K.
+    cur_t: Vec<f64>,
+    cap: Vec<f64>,
     impulse: Vec<f64>,
     heat: Vec<f64>,
     mid: Vec<f64>,
+    dq: Vec<f64>,
     pub surface: Option<SurfaceLink>,
 }
 
@@ -87,9 +97,12 @@ impl SphChild {
             cur_v: Vec::new(),
             target_v: Vec::new(),
             target_t: Vec::new(),
+            cur_t: Vec::new(),
+            cap: Vec::new(),
             impulse: Vec::new(),
             heat: Vec::new(),
             mid: Vec::new(),
+            dq: Vec::new(),
         }
     }
 
@@ -104,6 +117,8 @@ impl SphChild {
         self.cur_v = vec![0.0; 3 * n];
         self.target_v = vec![0.0; 3 * n];
         self.target_t = vec![0.0; n];
+        self.cur_t = self.model.coupling_temperatures(&self.slaves);
+        self.cap = self.model.coupling_inertia(&self.slaves).1;
         self.impulse = vec![0.0; 3 * n];
         self.heat = vec![0.0; n];
     }
@@ -142,9 +157,19 @@ impl Participant for SphChild {
             time: t0,
             cause: e.to_string(),
         })?;
+        // Heat the SPH generated at the slaves in this sub-step, handed on.
+        let t_sph = self.model.coupling_temperatures(&self.slaves);
+        self.dq.clear();
+        for (k, t) in t_sph.iter().enumerate() {
+            let q = self.cap[k] * (t - self.cur_t[k]);
+            self.heat[k] += q;
+            self.dq.push(-q);
+        }
+        self.model.coupling_add_energy(&self.slaves, &self.dq);
         self.model
             .coupling_set_state(&self.slaves, &self.target_v, &self.target_t);
         self.cur_v.copy_from_slice(&self.target_v);
+        self.cur_t.copy_from_slice(&self.target_t);
         let f_new = self.model.coupling_forces(&self.slaves);
         for k in 0..f_new.len() {
             self.impulse[k] += 0.5 * dt * (f_old[k] + f_new[k]);
@@ -166,12 +191,8 @@ impl Child for SphChild {
         self.slaves = (0..self.x_ref.len() as u32)
             .filter(|&i| blend.in_overlap(&self.x_ref[i as usize], tol))
             .collect();
-        let n = self.slaves.len();
-        self.cur_v = vec![0.0; 3 * n];
-        self.target_v = vec![0.0; 3 * n];
-        self.target_t = vec![0.0; n];
-        self.impulse = vec![0.0; 3 * n];
-        self.heat = vec![0.0; n];
+        let slaves = std::mem::take(&mut self.slaves);
+        self.set_slaves(slaves);
     }
     fn handshake_points(&self) -> Vec<[f64; 3]> {
         self.slaves
@@ -204,6 +225,7 @@ impl Child for SphChild {
         self.model
             .coupling_set_state(&self.slaves, velocity, temperature);
         self.cur_v.copy_from_slice(velocity);
+        self.cur_t.copy_from_slice(temperature);
     }
     fn surface_nodes(&self) -> Vec<u32> {
         self.surface.as_ref().map_or(Vec::new(), |s| s.nodes())
@@ -284,6 +306,8 @@ impl SphChild {
         }
         self.model.restore_state(&st)?;
         self.cur_v = cur_v;
+        // At a window boundary the slaves hold the imposed temperature.
+        self.cur_t = self.model.coupling_temperatures(&self.slaves);
         self.impulse.iter_mut().for_each(|j| *j = 0.0);
         self.heat.iter_mut().for_each(|j| *j = 0.0);
         Ok(())

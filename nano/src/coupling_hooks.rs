@@ -62,3 +62,22 @@ impl SphModel {
         &self.x
     }
 }
+
+impl SphModel {
+    /// Temperatures of particles `idx`, K.
+    pub fn coupling_temperatures(&self, idx: &[u32]) -> Vec<f64> {
+        idx.iter().map(|&i| self.state[i as usize].temp).collect()
+    }
+
+    /// Add energy `de` (J per particle, any sign) to the internal energy
+    /// of particles `idx`: heat handed to (or taken from) another model.
+    /// The sound speed is re-derived, as a restore would.
+    pub fn coupling_add_energy(&mut self, idx: &[u32], de: &[f64]) {
+        for (k, &i) in idx.iter().enumerate() {
+            let i = i as usize;
+            let m = &self.materials[self.mat[i] as usize];
+            self.state[i].e_int += de[k] * m.density / self.mass[i];
+            self.c[i] = crate::forces::sound_speed(m, &self.state[i], self.rho[i]);
+        }
+    }
+}

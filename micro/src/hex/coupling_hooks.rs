@@ -104,3 +104,14 @@ impl HexModel {
         }
     }
 }
+
+impl HexModel {
+    /// Set the temperature of elements `elems` (K), internal energy
+    /// untouched: for elements of energy weight 0 whose temperature a
+    /// coupled model carries instead.
+    pub fn coupling_set_temperatures(&mut self, elems: &[u32], temp: &[f64]) {
+        for (k, &e) in elems.iter().enumerate() {
+            self.elems[e as usize].pt.temp = temp[k];
+        }
+    }
+}
