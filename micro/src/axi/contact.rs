@@ -212,7 +212,7 @@ pub fn detect(
     // penetrations to a linearisation residual, so a node deeper than this
     // is a false match (a node behind a folded or sliding side face).
     const MAX_DEPTH: f64 = 0.5;
-    const MAX_DEPTH_OLD: f64 = 0.05;
+    const MAX_DEPTH_OLD: f64 = 0.3;
     // Scale of the push-out of nodes already inside (see above).
     const PUSH_OUT: f64 = 0.25;
     for &n in &slave.nodes {

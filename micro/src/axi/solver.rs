@@ -195,8 +195,6 @@ pub struct AxiModel {
     node_mass_share: Vec<[f64; 4]>,
     vol0: Vec<f64>,
     eroded: Vec<bool>,
-    /// Steps redone at a shorter dt (see `attempt_step`); a diagnostic, not state.
-    step_retries: u64,
     walls: Vec<RigidWall>,
     prescribed: Vec<PrescribedVelocity>,
     /// (node, [c_rr, c_rz, c_zz]) damping of the non-reflecting boundary, per radian.
@@ -430,7 +428,6 @@ impl AxiModel {
             node_mass_share,
             vol0,
             eroded: vec![false; ne],
-            step_retries: 0,
             walls: rigid_walls,
             prescribed,
             dampers,
@@ -474,11 +471,6 @@ impl AxiModel {
             })
             .collect();
         self.surfaces_dirty = false;
-    }
-
-    /// Steps redone at a shorter dt because they outran their end state's stability limit.
-    pub fn step_retries(&self) -> u64 {
-        self.step_retries
     }
 
     /// Mass removed with eroded elements, kg (full revolution).
@@ -741,160 +733,6 @@ impl AxiModel {
             });
     }
 
-    /// One try at a step of `dt`. Nothing is committed before the end, so a
-    /// try that asks for a retry leaves the model as it was.
-    fn attempt_step(&mut self, dt: f64, may_retry: bool) -> Result<Attempt, StepError> {
-        let dt_avg = 0.5 * (self.dt_prev + dt);
-        let t_new = self.time + dt;
-        let clock = std::time::Instant::now();
-        self.external_forces();
-        let t1 = clock.elapsed().as_secs_f64();
-        self.node_pass(dt, dt_avg);
-        let t2 = clock.elapsed().as_secs_f64();
-        if let Some(n) = self.npart.iter().find_map(|p| p.first_bad) {
-            return Err(StepError::NonFiniteNode {
-                node: n,
-                time: t_new,
-                cause: "position or velocity is not finite".into(),
-            });
-        }
-        let (w_contact, d_ke_contact) = self.contact(dt);
-        let (w_ext, w_wall, d_ke) = self.constraints(dt);
-        let d_ke = d_ke + d_ke_contact;
-        // Work of the non-reflecting forces, dt_avg f · v_avg.
-        let w_damp: f64 = self
-            .dampers
-            .iter()
-            .map(|&(n, _)| {
-                let i = n as usize;
-                let (f, a, b) = (self.f_ext[i], self.v[i], self.v_new[i]);
-                dt_avg * 0.5 * (f[0] * (a[0] + b[0]) + f[1] * (a[1] + b[1]))
-            })
-            .sum();
-
-        let t3 = clock.elapsed().as_secs_f64();
-        self.element_pass(dt);
-        let t4 = clock.elapsed().as_secs_f64();
-        let mut dt_min = f64::INFINITY;
-        let mut dt_arg = 0;
-        let mut hg_power = 0.0;
-        let mut internal = 0.0;
-        let mut first_flag = usize::MAX;
-        for p in &self.epart {
-            if p.dt_min < dt_min {
-                dt_min = p.dt_min;
-                dt_arg = p.dt_arg;
-            }
-            hg_power += p.hg_power;
-            internal += p.internal;
-            first_flag = first_flag.min(p.first_flag);
-        }
-        // Failures: stop (nothing committed) or erode.
-        let mut to_erode: Vec<(usize, bool)> = Vec::new();
-        if first_flag != usize::MAX {
-            for e in first_flag..self.elems.len() {
-                let flag = self.eout[e].flag;
-                if flag == 0 {
-                    continue;
-                }
-                let bad = flag == FLAG_INVERTED || flag == FLAG_NONFINITE;
-                if bad && !self.params.erode_on_failure {
-                    let cause = if flag == FLAG_INVERTED {
-                        "non-positive area or centroid radius at the end of the step"
-                    } else {
-                        "stress, energy or force is not finite"
-                    };
-                    return Err(if flag == FLAG_INVERTED {
-                        StepError::InvertedElement {
-                            element: e,
-                            time: t_new,
-                            volume: TWO_PI * self.st_new[e].vol,
-                            cause: cause.into(),
-                        }
-                    } else {
-                        StepError::NonFiniteElement {
-                            element: e,
-                            time: t_new,
-                            cause: cause.into(),
-                        }
-                    });
-                }
-                to_erode.push((e, bad));
-            }
-        }
-        if !to_erode.is_empty() {
-            // Recompute dt without the eroded elements.
-            let eroding: Vec<usize> = to_erode.iter().map(|t| t.0).collect();
-            dt_min = f64::INFINITY;
-            for (e, o) in self.eout.iter().enumerate() {
-                if o.dt < dt_min && !self.eroded[e] && eroding.binary_search(&e).is_err() {
-                    dt_min = o.dt;
-                    dt_arg = e;
-                }
-            }
-        }
-        let dt_next = self.params.dt_safety * dt_min;
-        // The dt of a step comes from the state at its start. When an element
-        // is crushed within one step (a node thrown at it, a sliver at the
-        // crater rim), its own end state can be stable only at a shorter dt,
-        // and taking the step anyway lets the bulk viscosity overshoot and
-        // feed energy in, step after step. Redo such a step at the shorter dt.
-        if may_retry && dt > dt_min && dt_next > self.params.dt_collapse_ratio * self.dt0 {
-            self.step_retries += 1;
-            return Ok(Attempt::Retry(dt_next));
-        }
-        if (dt_next.is_nan() || dt_next < self.params.dt_collapse_ratio * self.dt0)
-            && self.live_elements() > to_erode.len()
-        {
-            return Err(StepError::DtCollapse {
-                element: dt_arg,
-                time: t_new,
-                dt: dt_next,
-                dt0: self.dt0,
-                cause: "element stable time step fell below the collapse ratio".into(),
-            });
-        }
-        // Commit.
-        let eroding_any = !to_erode.is_empty();
-        let mut kinetic: f64 = self.npart.iter().map(|p| p.kinetic).sum::<f64>() + d_ke;
-        for (e, bad) in to_erode {
-            if bad {
-                // Keep the last good state for output and booking.
-                self.st_new[e] = self.st[e];
-            }
-            kinetic -= self.erode(e);
-        }
-        if eroding_any {
-            // A failed element's partial sum may be non-finite: recount serially.
-            internal = (0..self.elems.len())
-                .filter(|&e| !self.eroded[e])
-                .map(|e| self.st_new[e].pt.e_int * self.vol0[e])
-                .sum();
-        }
-        let t5 = clock.elapsed().as_secs_f64();
-        self.gather();
-        let t6 = clock.elapsed().as_secs_f64();
-        self.phase_time[0] += t1 + (t3 - t2);
-        self.phase_time[1] += t2 - t1;
-        self.phase_time[2] += t4 - t3;
-        self.phase_time[3] += t6 - t5;
-        std::mem::swap(&mut self.x, &mut self.x_new);
-        std::mem::swap(&mut self.v, &mut self.v_new);
-        std::mem::swap(&mut self.st, &mut self.st_new);
-        self.time = t_new;
-        self.steps += 1;
-        self.dt_prev = dt;
-        self.dt_next = dt_next;
-        let a = &mut self.account;
-        a.kinetic = kinetic;
-        a.internal = internal;
-        a.hourglass += dt * hg_power;
-        a.contact -= w_contact;
-        a.boundary += w_wall - w_damp;
-        a.external_work += w_ext;
-        Ok(Attempt::Committed)
-    }
-
     /// Remove element `e` (state `st_new`, velocities `v_new`): book its energy and mass.
     /// Returns the kinetic energy removed.
     fn erode(&mut self, e: usize) -> f64 {
@@ -921,16 +759,6 @@ impl AxiModel {
         ke
     }
 }
-
-/// Outcome of one try at a step.
-enum Attempt {
-    Committed,
-    /// The step outran the stability limit of its own end state: redo it with this dt.
-    Retry(f64),
-}
-
-/// Times a step may be redone with a shorter dt before it is taken as it is.
-const MAX_STEP_RETRIES: usize = 3;
 
 /// Largest a_h Σ γ²/m · dt the viscous hourglass force may reach (stable below 2).
 const HG_RATE_LIMIT: f64 = 0.5;
@@ -1200,14 +1028,147 @@ impl FeModel for AxiModel {
     }
 
     fn step(&mut self) -> Result<(), StepError> {
-        let mut dt = self.dt_next;
-        for attempt in 0..=MAX_STEP_RETRIES {
-            match self.attempt_step(dt, attempt < MAX_STEP_RETRIES)? {
-                Attempt::Committed => return Ok(()),
-                Attempt::Retry(shorter) => dt = shorter,
+        let dt = self.dt_next;
+        let dt_avg = 0.5 * (self.dt_prev + dt);
+        let t_new = self.time + dt;
+        let clock = std::time::Instant::now();
+        self.external_forces();
+        let t1 = clock.elapsed().as_secs_f64();
+        self.node_pass(dt, dt_avg);
+        let t2 = clock.elapsed().as_secs_f64();
+        if let Some(n) = self.npart.iter().find_map(|p| p.first_bad) {
+            return Err(StepError::NonFiniteNode {
+                node: n,
+                time: t_new,
+                cause: "position or velocity is not finite".into(),
+            });
+        }
+        let (w_contact, d_ke_contact) = self.contact(dt);
+        let (w_ext, w_wall, d_ke) = self.constraints(dt);
+        let d_ke = d_ke + d_ke_contact;
+        // Work of the non-reflecting forces, dt_avg f · v_avg.
+        let w_damp: f64 = self
+            .dampers
+            .iter()
+            .map(|&(n, _)| {
+                let i = n as usize;
+                let (f, a, b) = (self.f_ext[i], self.v[i], self.v_new[i]);
+                dt_avg * 0.5 * (f[0] * (a[0] + b[0]) + f[1] * (a[1] + b[1]))
+            })
+            .sum();
+
+        let t3 = clock.elapsed().as_secs_f64();
+        self.element_pass(dt);
+        let t4 = clock.elapsed().as_secs_f64();
+        let mut dt_min = f64::INFINITY;
+        let mut dt_arg = 0;
+        let mut hg_power = 0.0;
+        let mut internal = 0.0;
+        let mut first_flag = usize::MAX;
+        for p in &self.epart {
+            if p.dt_min < dt_min {
+                dt_min = p.dt_min;
+                dt_arg = p.dt_arg;
+            }
+            hg_power += p.hg_power;
+            internal += p.internal;
+            first_flag = first_flag.min(p.first_flag);
+        }
+        // Failures: stop (nothing committed) or erode.
+        let mut to_erode: Vec<(usize, bool)> = Vec::new();
+        if first_flag != usize::MAX {
+            for e in first_flag..self.elems.len() {
+                let flag = self.eout[e].flag;
+                if flag == 0 {
+                    continue;
+                }
+                let bad = flag == FLAG_INVERTED || flag == FLAG_NONFINITE;
+                if bad && !self.params.erode_on_failure {
+                    let cause = if flag == FLAG_INVERTED {
+                        "non-positive area or centroid radius at the end of the step"
+                    } else {
+                        "stress, energy or force is not finite"
+                    };
+                    return Err(if flag == FLAG_INVERTED {
+                        StepError::InvertedElement {
+                            element: e,
+                            time: t_new,
+                            volume: TWO_PI * self.st_new[e].vol,
+                            cause: cause.into(),
+                        }
+                    } else {
+                        StepError::NonFiniteElement {
+                            element: e,
+                            time: t_new,
+                            cause: cause.into(),
+                        }
+                    });
+                }
+                to_erode.push((e, bad));
             }
         }
-        unreachable!("the last attempt may not ask for a retry")
+        if !to_erode.is_empty() {
+            // Recompute dt without the eroded elements.
+            let eroding: Vec<usize> = to_erode.iter().map(|t| t.0).collect();
+            dt_min = f64::INFINITY;
+            for (e, o) in self.eout.iter().enumerate() {
+                if o.dt < dt_min && !self.eroded[e] && eroding.binary_search(&e).is_err() {
+                    dt_min = o.dt;
+                    dt_arg = e;
+                }
+            }
+        }
+        let dt_next = self.params.dt_safety * dt_min;
+        if (dt_next.is_nan() || dt_next < self.params.dt_collapse_ratio * self.dt0)
+            && self.live_elements() > to_erode.len()
+        {
+            return Err(StepError::DtCollapse {
+                element: dt_arg,
+                time: t_new,
+                dt: dt_next,
+                dt0: self.dt0,
+                cause: "element stable time step fell below the collapse ratio".into(),
+            });
+        }
+        // Commit.
+        let eroding_any = !to_erode.is_empty();
+        let mut kinetic: f64 = self.npart.iter().map(|p| p.kinetic).sum::<f64>() + d_ke;
+        for (e, bad) in to_erode {
+            if bad {
+                // Keep the last good state for output and booking.
+                self.st_new[e] = self.st[e];
+            }
+            kinetic -= self.erode(e);
+        }
+        if eroding_any {
+            // A failed element's partial sum may be non-finite: recount serially.
+            internal = (0..self.elems.len())
+                .filter(|&e| !self.eroded[e])
+                .map(|e| self.st_new[e].pt.e_int * self.vol0[e])
+                .sum();
+        }
+        let t5 = clock.elapsed().as_secs_f64();
+        self.gather();
+        let t6 = clock.elapsed().as_secs_f64();
+        self.phase_time[0] += t1 + (t3 - t2);
+        self.phase_time[1] += t2 - t1;
+        self.phase_time[2] += t4 - t3;
+        self.phase_time[3] += t6 - t5;
+        std::mem::swap(&mut self.x, &mut self.x_new);
+        std::mem::swap(&mut self.v, &mut self.v_new);
+        std::mem::swap(&mut self.st, &mut self.st_new);
+        self.time = t_new;
+        self.steps += 1;
+        self.dt_prev = dt;
+        self.dt_next = dt_next;
+        let a = &mut self.account;
+        a.kinetic = kinetic;
+        a.internal = internal;
+        a.hourglass += dt * hg_power;
+        a.contact -= w_contact;
+        a.boundary += w_wall - w_damp;
+        a.external_work += w_ext;
+        Ok(())
     }
 
     fn energy(&self) -> EnergyAccount {
