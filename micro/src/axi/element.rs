@@ -34,47 +34,17 @@ pub struct Geom {
 
 #[inline]
 pub fn geometry(x: &[[f64; 2]; 4]) -> Geom {
-    let (r, z) = (
-        [x[0][0], x[1][0], x[2][0], x[3][0]],
-        [x[0][1], x[1][1], x[2][1], x[3][1]],
-    );
-    let a2 = (r[2] - r[0]) * (z[3] - z[1]) - (r[3] - r[1]) * (z[2] - z[0]);
-    let area = 0.5 * a2;
-    let inv = 1.0 / a2;
-    let br = [
-        (z[1] - z[3]) * inv,
-        (z[2] - z[0]) * inv,
-        (z[3] - z[1]) * inv,
-        (z[0] - z[2]) * inv,
-    ];
-    let bz = [
-        (r[3] - r[1]) * inv,
-        (r[0] - r[2]) * inv,
-        (r[1] - r[3]) * inv,
-        (r[2] - r[0]) * inv,
-    ];
-    // V = (1/6) Σ (r_i + r_{i+1}) (r_i z_{i+1} − r_{i+1} z_i) over the edges.
-    let mut cr = [0.0; 4];
-    let mut sr = [0.0; 4];
-    for i in 0..4 {
-        let j = (i + 1) & 3;
-        cr[i] = r[i] * z[j] - r[j] * z[i];
-        sr[i] = r[i] + r[j];
-    }
-    let vol = (sr[0] * cr[0] + sr[1] * cr[1] + sr[2] * cr[2] + sr[3] * cr[3]) / 6.0;
-    let mut dvol = [[0.0; 2]; 4];
-    for a in 0..4 {
-        let (p, nx) = ((a + 3) & 3, (a + 1) & 3);
-        dvol[a][0] = (cr[a] + sr[a] * z[nx] + cr[p] - sr[p] * z[p]) / 6.0;
-        dvol[a][1] = (sr[p] * r[p] - sr[a] * r[nx]) / 6.0;
-    }
+    // One formula: the lane kernel with a single lane (bitwise the same).
+    let r = x.map(|p| Lanes([p[0]]));
+    let z = x.map(|p| Lanes([p[1]]));
+    let g = geometry_lanes::<1>(&r, &z);
     Geom {
-        area,
-        rbar: 2.0 * vol * inv,
-        vol,
-        dvol,
-        br,
-        bz,
+        area: g.area.0[0],
+        rbar: g.rbar.0[0],
+        vol: g.vol.0[0],
+        dvol: g.dvol.map(|d| [d[0].0[0], d[1].0[0]]),
+        br: g.br.map(|b| b.0[0]),
+        bz: g.bz.map(|b| b.0[0]),
     }
 }
 
