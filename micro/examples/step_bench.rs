@@ -18,6 +18,30 @@ fn cpu_seconds() -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
+/// FNV-1a over the bits of the node and element fields: equal fingerprints
+/// mean bitwise equal states (to check that a speed-up changed nothing).
+fn fingerprint(f: &micro::Fields) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325_u64;
+    let mut eat = |v: f64| {
+        for b in v.to_bits().to_le_bytes() {
+            h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for p in f.coords.iter().chain(&f.velocity) {
+        p.iter().for_each(|&c| eat(c));
+    }
+    for a in [
+        &f.eps_p,
+        &f.temperature,
+        &f.pressure,
+        &f.von_mises,
+        &f.volume,
+    ] {
+        a.iter().for_each(|&c| eat(c));
+    }
+    h
+}
+
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     let kind = a.get(1).map_or("hex", |s| s.as_str()).to_string();
@@ -58,6 +82,7 @@ fn main() {
             cpu * per,
             model.energy()
         );
+        println!("state fingerprint {:016x}", fingerprint(&model.fields()));
         let ph = match (&hex, &axi) {
             (Some(h), _) => h.phase_seconds(),
             (_, Some(a)) => a.phase_times(),

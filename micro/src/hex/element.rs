@@ -400,13 +400,14 @@ pub fn update_element(
     force: &mut [[f64; 3]; 8],
 ) {
     let conn: [u32; 8] = std::array::from_fn(|i| i as u32);
+    let (xl, vl) = (gather_lanes(x, &[&conn], 1), gather_lanes(v, &[&conn], 1));
     let inp = BlockInput::<1> {
         mats: [mat],
         vol0: [vol0],
         inv_mass: [0.0],
         old: [old],
-        x: &gather_lanes(x, &[&conn], 1),
-        v: &gather_lanes(v, &[&conn], 1),
+        x: &xl,
+        v: &vl,
         n: 1,
     };
     struct One<'a>(&'a mut ElemState, &'a mut [[f64; 3]; 8], PointCache);
@@ -421,7 +422,7 @@ pub fn update_element(
             &mut self.2
         }
     }
-    update_block(prm, &inp, dt, &mut One(new, force, PointCache::default()));
+    update_block::<1, false>(prm, &inp, dt, &mut One(new, force, PointCache::default()));
 }
 
 /// Largest `a_h Σ_I 1/m_I · Δt` the viscous hourglass damping may reach: the
@@ -436,6 +437,7 @@ pub const HG_RATE_LIMIT: f64 = 0.5;
 /// compiler emits packed SIMD instructions; each lane performs exactly the
 /// operations of a lone element, so results do not depend on the blocking.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(transparent)]
 pub struct Lanes<const W: usize>(pub [f64; W]);
 
 impl<const W: usize> Lanes<W> {
@@ -566,7 +568,7 @@ pub trait BlockOut {
 
 /// [`update_element`] on a block of `W` elements (the first `inp.n` lanes).
 #[inline(always)]
-pub fn update_block<const W: usize>(
+pub fn update_block<const W: usize, const AVX: bool>(
     prm: &ElemParams,
     inp: &BlockInput<W>,
     dt: f64,
@@ -735,8 +737,9 @@ pub fn update_block<const W: usize>(
     // and f_I −= a_h Σ_α q_α γ_αI = −a_h Σ_α q_α h_αI + (a_h/V) M B_I with
     // M = Σ_α q_α ⊗ (h_α·x): the second term joins the stress, so the γ
     // vectors are never formed.
-    let mut hg = [[Lanes::splat(0.0); 3]; 8];
     let mut hg_work = Lanes::splat(0.0);
+    // a_h q_α per component, when hourglass control is on.
+    let mut hg_q = None;
     if prm.hourglass > 0.0 {
         let hx = [hg_project(x), hg_project(y), hg_project(z)];
         let hv = [
@@ -769,24 +772,52 @@ pub fn update_block<const W: usize>(
                 sig[r][j] = sig[r][j] - kv * mm;
             }
         }
+        let mut q = qa;
         for r in 0..3 {
-            let node = hg_expand(&[
-                a_h * qa[r][0],
-                a_h * qa[r][1],
-                a_h * qa[r][2],
-                a_h * qa[r][3],
-            ]);
+            for al in 0..4 {
+                q[r][al] = a_h * qa[r][al];
+            }
+        }
+        hg_q = Some(q);
+    }
+    let stress_force =
+        |i: usize, r: usize| -(sig[r][0] * b[i][0] + sig[r][1] * b[i][1] + sig[r][2] * b[i][2]);
+    let mut f = [[Lanes::splat(0.0); 3]; 8];
+    match &hg_q {
+        Some(q) => {
+            for r in 0..3 {
+                let node = hg_expand(&q[r]);
+                for i in 0..8 {
+                    f[i][r] = stress_force(i, r) - node[i];
+                }
+            }
+        }
+        // Without hourglass forces: x − 0 = x, so this is the same sum.
+        None => {
             for i in 0..8 {
-                hg[i][r] = node[i];
+                for r in 0..3 {
+                    f[i][r] = stress_force(i, r);
+                }
             }
         }
     }
-    let mut f = [[Lanes::splat(0.0); 3]; 8];
-    for i in 0..8 {
-        for r in 0..3 {
-            f[i][r] = -(sig[r][0] * b[i][0] + sig[r][1] * b[i][1] + sig[r][2] * b[i][2]) - hg[i][r];
+    // The finiteness probe's force sum, lane-wise in the order of a plain
+    // loop over the element's 24 values.
+    let mut fsum = Lanes::splat(0.0);
+    for fi in &f {
+        for &fr in fi {
+            fsum = fsum + fr;
         }
     }
+    #[cfg(target_arch = "x86_64")]
+    let rows = if AVX {
+        // SAFETY: AVX is set only on CPUs with AVX2 (checked at run time).
+        Some(unsafe { avx::force_rows(&f) })
+    } else {
+        None
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let rows: Option<[[[f64; 3]; 8]; W]> = None;
     // Stable dt: l_e / (Q + sqrt(Q² + c²)), l_e = V / A_max.
     let le = vol / max_face_area_lanes(inp.x);
     for k in 0..inp.n {
@@ -794,12 +825,17 @@ pub fn update_block<const W: usize>(
             continue;
         }
         let fk = out.force(k);
-        for i in 0..8 {
-            for r in 0..3 {
-                fk[i][r] = f[i][r].0[k];
+        match &rows {
+            Some(rows) => *fk = rows[k],
+            None => {
+                for i in 0..8 {
+                    for r in 0..3 {
+                        fk[i][r] = f[i][r].0[k];
+                    }
+                }
             }
         }
-        let fsum = fk.iter().flatten().sum::<f64>();
+        let fsum = fsum.0[k];
         let st = out.state(k);
         st.hg_work = hg_work.0[k];
         let (c, ev, le) = (c_l[k], ev_l[k], le.0[k]);
@@ -840,6 +876,90 @@ pub fn gather_lanes<const W: usize>(
         }
     }
     out
+}
+
+/// The lane transposes with AVX shuffles (W = 4): the same values moved,
+/// no arithmetic, so results are those of the plain loops.
+#[cfg(target_arch = "x86_64")]
+pub mod avx {
+    use super::Lanes;
+    use std::arch::x86_64::*;
+    use std::mem::MaybeUninit;
+
+    /// [`gather_lanes`](super::gather_lanes) for `W = 4`: each node's xyz
+    /// is read with one masked load (the fourth double is not touched) and
+    /// four nodes are transposed into lanes by unpack/permute.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub fn gather_lanes<const W: usize>(
+        nodes: &[[f64; 3]],
+        conn: &[&[u32; 8]; W],
+        n: usize,
+    ) -> [[Lanes<W>; 8]; 3] {
+        assert!(W == 4);
+        let el: [&[u32; 8]; 4] = std::array::from_fn(|l| conn[if l < n { l } else { 0 }]);
+        let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
+        // Every value is written below (no zero fill first).
+        let mut out = MaybeUninit::<[[Lanes<W>; 8]; 3]>::uninit();
+        let dst = out.as_mut_ptr() as *mut f64;
+        for i in 0..8 {
+            let r: [__m256d; 4] = std::array::from_fn(|l| {
+                let p = &nodes[el[l][i] as usize];
+                // SAFETY: p is valid for 3 doubles; lane 3 is masked off.
+                unsafe { _mm256_maskload_pd(p.as_ptr(), mask) }
+            });
+            let t0 = _mm256_unpacklo_pd(r[0], r[1]); // x0 x1 z0 z1
+            let t1 = _mm256_unpackhi_pd(r[0], r[1]); // y0 y1 -  -
+            let t2 = _mm256_unpacklo_pd(r[2], r[3]); // x2 x3 z2 z3
+            let t3 = _mm256_unpackhi_pd(r[2], r[3]); // y2 y3 -  -
+            let xyz = [
+                _mm256_permute2f128_pd(t0, t2, 0x20),
+                _mm256_permute2f128_pd(t1, t3, 0x20),
+                _mm256_permute2f128_pd(t0, t2, 0x31),
+            ];
+            for c in 0..3 {
+                // SAFETY: Lanes<4> is 4 contiguous doubles (repr transparent).
+                unsafe { _mm256_storeu_pd(dst.add(4 * (8 * c + i)), xyz[c]) };
+            }
+        }
+        // SAFETY: all 3 × 8 lanes of 4 doubles were stored above.
+        unsafe { out.assume_init() }
+    }
+
+    /// Lane forces `f[node][component]` (W = 4) as one `[[f64; 3]; 8]` per
+    /// lane: six 4×4 transposes of consecutive values.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub fn force_rows<const W: usize>(f: &[[Lanes<W>; 3]; 8]) -> [[[f64; 3]; 8]; W] {
+        assert!(W == 4);
+        let mut rows = std::mem::MaybeUninit::<[[[f64; 3]; 8]; W]>::uninit();
+        let src = f.as_ptr() as *const f64;
+        let dst = rows.as_mut_ptr() as *mut f64;
+        for g in 0..6 {
+            // SAFETY: f is 24 groups of 4 contiguous doubles (Lanes<4> is
+            // repr transparent) and rows 4 × 24 doubles; g < 6 stays in bounds.
+            unsafe {
+                let a: [__m256d; 4] =
+                    std::array::from_fn(|j| _mm256_loadu_pd(src.add(4 * (4 * g + j))));
+                let t0 = _mm256_unpacklo_pd(a[0], a[1]);
+                let t1 = _mm256_unpackhi_pd(a[0], a[1]);
+                let t2 = _mm256_unpacklo_pd(a[2], a[3]);
+                let t3 = _mm256_unpackhi_pd(a[2], a[3]);
+                _mm256_storeu_pd(dst.add(4 * g), _mm256_permute2f128_pd(t0, t2, 0x20));
+                _mm256_storeu_pd(dst.add(24 + 4 * g), _mm256_permute2f128_pd(t1, t3, 0x20));
+                _mm256_storeu_pd(dst.add(48 + 4 * g), _mm256_permute2f128_pd(t0, t2, 0x31));
+                _mm256_storeu_pd(dst.add(72 + 4 * g), _mm256_permute2f128_pd(t1, t3, 0x31));
+            }
+        }
+        // SAFETY: all 4 × 24 doubles were stored above.
+        unsafe { rows.assume_init() }
+    }
 }
 
 /// Stable dt of an element at rest in its initial state.

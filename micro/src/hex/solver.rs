@@ -22,7 +22,8 @@ use rayon::prelude::*;
 
 use crate::hex::contact::{Contact, ContactInput, ContactState};
 use crate::hex::element::{
-    gather_lanes, initial_dt, update_block, BlockInput, BlockOut, ElemParams, ElemState, Status,
+    gather_lanes, initial_dt, update_block, BlockInput, BlockOut, ElemParams, ElemState, Lanes,
+    Status,
 };
 use crate::hex::mesh::{face_neighbours, HexMesh};
 use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
@@ -632,7 +633,8 @@ impl HexModel {
         let x = &self.x;
         let v = &self.v;
         let mass = &self.mass;
-        let forces = &self.forces;
+        // Element forces as one flat list: `adj` holds 8 e + local node.
+        let forces = self.forces.as_flattened();
         let adj = &self.adj;
         let adj_start = &self.adj_start;
         let f_ext = &self.f_ext;
@@ -653,31 +655,43 @@ impl HexModel {
                 let mut sums = NodeSums::default();
                 // max |v|² then one root: sqrt is monotone, so this is max |v|.
                 let mut v2max = 0.0_f64;
-                for (k, (xn, vn)) in xs.iter_mut().zip(vs.iter_mut()).enumerate() {
-                    let n = ci * CHUNK + k;
-                    if live_count[n] == 0 {
-                        *xn = x[n];
-                        *vn = [0.0; 3];
+                // This chunk's nodes (equal lengths let the compiler drop
+                // the per-node bounds checks).
+                let r = ci * CHUNK..ci * CHUNK + xs.len();
+                let (x, v, mass) = (&x[r.clone()], &v[r.clone()], &mass[r.clone()]);
+                let (live_count, node_contact) = (&live_count[r.clone()], &node_contact[r.clone()]);
+                let (f_ext, fix_mask) = (&f_ext[r.clone()], &fix_mask[r.clone()]);
+                let (presc_of, dashpot_of) = (&presc_of[r.clone()], &dashpot_of[r.clone()]);
+                let starts = &adj_start[r.start..=r.end];
+                let len = xs.len();
+                assert!(vs.len() == len && x.len() == len && v.len() == len && mass.len() == len);
+                assert!(live_count.len() == len && node_contact.len() == len && f_ext.len() == len);
+                assert!(fix_mask.len() == len && presc_of.len() == len && dashpot_of.len() == len);
+                for k in 0..len {
+                    if live_count[k] == 0 {
+                        xs[k] = x[k];
+                        vs[k] = [0.0; 3];
                         continue;
                     }
                     // Contact forces sit only on flagged nodes: skip the
                     // 24-byte read elsewhere.
-                    let mut f = if node_contact[n] { f_ext[n] } else { [0.0; 3] };
-                    for &idx in &adj[adj_start[n] as usize..adj_start[n + 1] as usize] {
-                        let fe = &forces[(idx >> 3) as usize][(idx & 7) as usize];
+                    let mut f = if node_contact[k] { f_ext[k] } else { [0.0; 3] };
+                    for &idx in &adj[starts[k] as usize..starts[k + 1] as usize] {
+                        let fe = &forces[idx as usize];
                         f[0] += fe[0];
                         f[1] += fe[1];
                         f[2] += fe[2];
                     }
-                    let m = mass[n];
+                    let (vo, xo) = (&v[k], &x[k]);
+                    let m = mass[k];
                     let h = dt_avg / m;
-                    let mut vf = [v[n][0] + h * f[0], v[n][1] + h * f[1], v[n][2] + h * f[2]];
-                    if dashpot_of[n] != NONE {
+                    let mut vf = [vo[0] + h * f[0], vo[1] + h * f[1], vo[2] + h * f[2]];
+                    if dashpot_of[k] != NONE {
                         // Dashpot force −C v̄ with v̄ the mean of the old and new
                         // velocity (Crank–Nicolson; an explicit dashpot is only
                         // marginally stable at dt ≈ l/c):
                         // (I + Δt_avg C/2m) v = v_free − Δt_avg C v_old/2m.
-                        let c = &dashpots[dashpot_of[n] as usize].c;
+                        let c = &dashpots[dashpot_of[k] as usize].c;
                         let g = 0.5 * h;
                         let a = [
                             [1.0 + g * c[0], g * c[3], g * c[5]],
@@ -691,59 +705,57 @@ impl HexModel {
                                 c[5] * u[0] + c[4] * u[1] + c[2] * u[2],
                             ]
                         };
-                        let cvo = cv(&v[n]);
+                        let cvo = cv(vo);
                         let rhs = [vf[0] - g * cvo[0], vf[1] - g * cvo[1], vf[2] - g * cvo[2]];
                         let vs = solve3(&a, &rhs);
-                        let vm = [0, 1, 2].map(|k| 0.5 * (v[n][k] + vs[k]));
+                        let vm = [0, 1, 2].map(|k| 0.5 * (vo[k] + vs[k]));
                         let cvm = cv(&vm);
                         sums.absorbed += (0..3).map(|k| cvm[k] * vm[k] * dt_avg).sum::<f64>();
                         vf = vs;
                     }
+                    // Work of a constraint: m (v_c − v_f)·(v + v_c)/2.
+                    let work = |vc: &[f64; 3], vf: &[f64; 3]| -> f64 {
+                        (0..3)
+                            .map(|a| m * (vc[a] - vf[a]) * 0.5 * (vo[a] + vc[a]))
+                            .sum()
+                    };
                     let mut vc = vf;
-                    if presc_of[n] != NONE {
-                        let p = &prescribed[presc_of[n] as usize];
-                        if time < p.until {
-                            vc = p.velocity;
+                    let mask = fix_mask[k];
+                    if presc_of[k] != NONE || mask != 0 {
+                        if presc_of[k] != NONE {
+                            let p = &prescribed[presc_of[k] as usize];
+                            if time < p.until {
+                                vc = p.velocity;
+                            }
                         }
-                    }
-                    let mask = fix_mask[n];
-                    if mask != 0 {
                         for (a, c) in vc.iter_mut().enumerate() {
                             if mask & (1 << a) != 0 {
                                 *c = 0.0;
                             }
                         }
+                        sums.external += work(&vc, &vf);
                     }
-                    // Work of the constraint: m (v_c − v_f)·(v + v_c)/2.
-                    let work = |vc: &[f64; 3], vf: &[f64; 3]| -> f64 {
-                        (0..3)
-                            .map(|a| m * (vc[a] - vf[a]) * 0.5 * (v[n][a] + vc[a]))
-                            .sum()
-                    };
-                    sums.external += work(&vc, &vf);
+                    // (Unconstrained, the work is a sum of zeros: adding it
+                    // changes nothing, and a non-finite v_f fails the step.)
                     for w in walls {
                         let a = w.axis;
-                        let trial = x[n][a] + dt * vc[a];
+                        let trial = xo[a] + dt * vc[a];
                         if (trial - w.coord) * w.normal_sign < 0.0 {
                             let before = vc;
-                            vc[a] = (w.coord - x[n][a]) / dt;
+                            vc[a] = (w.coord - xo[a]) / dt;
                             sums.wall += work(&vc, &before);
                         }
                     }
-                    let xnew = [
-                        x[n][0] + dt * vc[0],
-                        x[n][1] + dt * vc[1],
-                        x[n][2] + dt * vc[2],
-                    ];
+                    let xnew = [xo[0] + dt * vc[0], xo[1] + dt * vc[1], xo[2] + dt * vc[2]];
                     let v2 = vc[0] * vc[0] + vc[1] * vc[1] + vc[2] * vc[2];
                     if sums.bad.is_none() && !(v2.is_finite() && xnew.iter().all(|c| c.is_finite()))
                     {
-                        sums.bad = Some((n, "velocity or position not finite"));
+                        sums.bad = Some((r.start + k, "velocity or position not finite"));
                     }
                     sums.kinetic += 0.5 * m * v2;
                     v2max = v2max.max(v2);
-                    *xn = xnew;
-                    *vn = vc;
+                    xs[k] = xnew;
+                    vs[k] = vc;
                 }
                 sums.vmax = v2max.sqrt();
                 sums
@@ -780,7 +792,7 @@ impl HexModel {
                     return unsafe { element_chunk_avx2(&ctx, ci * CHUNK, sts, fs, cs) };
                 }
                 let _ = avx2;
-                element_chunk::<LANES>(&ctx, ci * CHUNK, sts, fs, cs)
+                element_chunk::<LANES, false>(&ctx, ci * CHUNK, sts, fs, cs)
             })
             .collect_into_vec(&mut self.elem_sums);
     }
@@ -1129,13 +1141,13 @@ unsafe fn element_chunk_avx2(
     fs: &mut [[[f64; 3]; 8]],
     cs: &mut [PointCache],
 ) -> ElemSums {
-    element_chunk::<LANES>(ctx, base, sts, fs, cs)
+    element_chunk::<LANES, true>(ctx, base, sts, fs, cs)
 }
 
 /// Element phase of one chunk (elements `base..`): live elements in blocks
 /// of `W`, in index order, so the sums are those of a plain loop.
 #[inline(always)]
-fn element_chunk<const W: usize>(
+fn element_chunk<const W: usize, const AVX: bool>(
     ctx: &ElemCtx,
     base: usize,
     sts: &mut [ElemState],
@@ -1155,12 +1167,12 @@ fn element_chunk<const W: usize>(
         idx[n] = k;
         n += 1;
         if n == W {
-            element_block(ctx, base, &idx, n, sts, fs, cs, &mut sums);
+            element_block::<W, AVX>(ctx, base, &idx, n, sts, fs, cs, &mut sums);
             n = 0;
         }
     }
     if n > 0 {
-        element_block(ctx, base, &idx, n, sts, fs, cs, &mut sums);
+        element_block::<W, AVX>(ctx, base, &idx, n, sts, fs, cs, &mut sums);
     }
     sums
 }
@@ -1168,7 +1180,7 @@ fn element_chunk<const W: usize>(
 /// The first `n` elements `base + idx[..n]` through the block kernel.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn element_block<const W: usize>(
+fn element_block<const W: usize, const AVX: bool>(
     ctx: &ElemCtx,
     base: usize,
     idx: &[usize; W],
@@ -1185,8 +1197,8 @@ fn element_block<const W: usize>(
         vol0: std::array::from_fn(|l| ctx.vol0[lane(l)]),
         inv_mass: std::array::from_fn(|l| ctx.inv_mass[lane(l)]),
         old: std::array::from_fn(|l| &ctx.old[lane(l)]),
-        x: &gather_lanes(ctx.x, &conn, n),
-        v: &gather_lanes(ctx.v, &conn, n),
+        x: &gather::<W, AVX>(ctx.x, &conn, n),
+        v: &gather::<W, AVX>(ctx.v, &conn, n),
         n,
     };
     struct Out<'a, const W: usize> {
@@ -1209,12 +1221,27 @@ fn element_block<const W: usize>(
             &mut self.cs[self.idx[k]]
         }
     }
-    update_block(ctx.prm, &inp, ctx.dt, &mut Out { idx, sts, fs, cs });
+    update_block::<W, AVX>(ctx.prm, &inp, ctx.dt, &mut Out { idx, sts, fs, cs });
     for &k in &idx[..n] {
         let st = &sts[k];
         sums.flagged |= st.status != Status::Ok;
         sums.add(base + k, st, ctx.vol0[base + k]);
     }
+}
+
+/// [`gather_lanes`], with AVX shuffles when `AVX` (only set on AVX2 CPUs).
+#[inline(always)]
+fn gather<const W: usize, const AVX: bool>(
+    nodes: &[[f64; 3]],
+    conn: &[&[u32; 8]; W],
+    n: usize,
+) -> [[Lanes<W>; 8]; 3] {
+    #[cfg(target_arch = "x86_64")]
+    if AVX && W == 4 {
+        // SAFETY: AVX is set only after the run-time AVX2 check.
+        return unsafe { crate::hex::element::avx::gather_lanes(nodes, conn, n) };
+    }
+    gather_lanes(nodes, conn, n)
 }
 
 /// Solve a 3×3 system by Cramer's rule (well conditioned: I + positive C).
