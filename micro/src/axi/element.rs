@@ -137,6 +137,22 @@ pub fn bulk_viscosity(q_lin: f64, q_quad: f64, rho: f64, c: f64, l: f64, vol_rat
     }
 }
 
+/// Largest bulk-viscosity length, in element thicknesses A/d_max: 2√2, so
+/// √A (the usual 2D length) is kept for every rectangle up to aspect ratio
+/// 7.9 (a square has √A = √2 A/d_max) and only slivers are limited.
+pub const Q_LENGTH_PER_THICKNESS: f64 = 2.0 * std::f64::consts::SQRT_2;
+
+/// Bulk-viscosity length of an element with area `area` and thickness
+/// `char_len` (A/d_max, as for dt): √A, but at most 2√2 thicknesses. √A is
+/// the element's size along any direction; a sliver (a crushed rim element
+/// tens of times longer than it is thick) is crushed across its thickness,
+/// and q ∝ l² ε̇v² with l = √A would be (√A/h)² too large: its work q ΔV in
+/// one step would be many times the kinetic energy of the motion making it.
+#[inline]
+pub fn viscosity_length(area: f64, char_len: f64) -> f64 {
+    area.sqrt().min(Q_LENGTH_PER_THICKNESS * char_len)
+}
+
 /// Stable step of one element: l / (Q + √(Q² + c²)), Q = q1 c + q2 l |ε̇v| (compression).
 #[inline]
 pub fn element_dt(q_lin: f64, q_quad: f64, c: f64, l: f64, vol_rate: f64) -> f64 {

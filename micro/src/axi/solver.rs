@@ -13,7 +13,7 @@
 use super::contact::{detect, resolve, ContactPair, ContactScratch, Surface};
 use super::element::{
     bulk_viscosity, char_length, char_length_lanes, element_dt, geometry, geometry_lanes,
-    hourglass_lanes, mass_weights, rates_lanes, stress_forces_lanes,
+    hourglass_lanes, mass_weights, rates_lanes, stress_forces_lanes, viscosity_length,
 };
 use super::mesh::{boundary_edges, AxiMesh};
 use crate::hex::element::Lanes;
@@ -901,12 +901,14 @@ fn element_block<const W: usize>(
         let spin = [w_rz.0[l], 0.0, 0.0];
         let rho_old = ctx.emass[e] / old.vol;
         let rho_new = ctx.emass[e] / gn.vol.0[l];
+        // √A, or for a sliver a few thicknesses (see `viscosity_length`).
+        let l_q = viscosity_length(gn.area.0[l], le.0[l]);
         let q = bulk_viscosity(
             p.bulk_q_linear,
             p.bulk_q_quadratic,
             rho_new,
             old.c,
-            sqrt_area.0[l],
+            l_q,
             vol_rate.0[l],
         );
         let st = &mut ch.stn[k];
