@@ -209,14 +209,17 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
                 ),
             );
         }
-        if sd.spacing.0 > 0.5 * h_fe {
+        // Every shell element needs lattice points of its own (their mass
+        // is its nodes' mass; a node left without any is refused when the
+        // parent is built), so the spacing may not exceed the elements.
+        if sd.spacing.0 > h_fe {
             return bad(
                 f("spacing"),
                 format!(
-                    "{} m is not finer than the FE elements ({} m); allowed: ≤ {} m",
+                    "{} m is coarser than the FE elements ({} m); allowed: ≤ {} m",
                     num(sd.spacing.0),
                     num(h_fe),
-                    num(0.5 * h_fe)
+                    num(h_fe)
                 ),
             );
         }

@@ -1,7 +1,7 @@
 //! Coupled cases (issue 4): the shipped cases validate, and bad `[coupling]`
 //! input exits 2 naming the field.
 
-use coupling::Participant;
+use coupling::{Child, Participant};
 use std::path::Path;
 use std::process::Command;
 
@@ -393,7 +393,11 @@ fn initial_by_id(c: &coupling::sph::SphChild) -> Vec<[f64; 3]> {
 #[test]
 fn coupled_scene_against_a_fully_resolved_sph_particle() {
     let p = root().join("cases/coupled/fe_sph_vs_full_sph.toml");
-    let lc = splat::case::load_case(Some(&p), &[]).unwrap();
+    // Variants by hand: SPLAT_CMP_SET="particle.elements_across=24;...".
+    let sets: Vec<String> = std::env::var("SPLAT_CMP_SET")
+        .map(|s| s.split(';').map(String::from).collect())
+        .unwrap_or_default();
+    let lc = splat::case::load_case(Some(&p), &sets).unwrap();
     let end = lc.case.end_time.0 * (1.0 - 1e-12);
     let clock = std::time::Instant::now();
     let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
@@ -535,4 +539,115 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
     // FE particle's temperature. The interface layer, one or two slabs of
     // the spacing, differs by one slab.
     assert!(ratio <= 0.2);
+}
+
+/// Diagnostic (run by hand): the energy account of a coupled run split
+/// into the FE side (with the slaves' kinetic energy, which the FE's
+/// nodes carry) and the SPH side (free kinetic energy, internal,
+/// artificial, contact, surface penalty), with the work exchanged between
+/// them as the SPH sees it: the child's window impulse on each slave times
+/// the slave's displacement, and the surface reaction impulse times the
+/// surface nodes' (linear) displacement. Each side's residual (change −
+/// work received) locates an energy error.
+/// `SPLAT_CASE=cases/coupled/... SPLAT_END="20 ns" cargo test --release
+/// --test coupling_cases energy_split -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn energy_split_of_a_coupled_run() {
+    let case = std::env::var("SPLAT_CASE")
+        .unwrap_or_else(|_| "cases/coupled/fe_sph_agglomerate_500.toml".into());
+    let end = std::env::var("SPLAT_END").unwrap_or_else(|_| "20 ns".into());
+    let every: u64 = std::env::var("SPLAT_EVERY")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100);
+    let lc = splat::case::load_case(
+        Some(&root().join(case)),
+        &[format!("end_time=\"{end}\""), "coupling.record=true".into()],
+    )
+    .unwrap();
+    let t_end = lc.case.end_time.0 * (1.0 - 1e-12);
+    let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
+    let slave_ke = |c: &coupling::sph::SphChild| -> f64 {
+        let f = c.model.fields();
+        c.slaves()
+            .iter()
+            .map(|&i| {
+                let (m, v) = (f.mass[i as usize], f.velocity[i as usize]);
+                0.5 * m * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+            })
+            .sum()
+    };
+    let sides = |st: &splat::coupled::CoupledState| -> (f64, f64) {
+        let p = st.h.parent.account();
+        let mut fe = p.total();
+        let mut sph = 0.0;
+        for c in &st.h.children {
+            let e = c.model.energy();
+            let ks = slave_ke(c);
+            fe += ks;
+            sph += e.total() - e.boundary - ks;
+            if let Some(s) = c.surface.as_ref() {
+                sph += s.potential(c.model.coupling_positions());
+            }
+        }
+        (fe, sph)
+    };
+    let (fe0, sph0) = sides(&st);
+    let e0 = st.initial;
+    let mut prev: Vec<Vec<f64>> =
+        st.h.children
+            .iter()
+            .map(|c| c.handshake_positions().iter().flatten().copied().collect())
+            .collect();
+    let (mut w_slave, mut w_surf) = (vec![0.0; prev.len()], vec![0.0; prev.len()]);
+    while st.h.parent.time() < t_end {
+        st.h.step().unwrap();
+        for (k, ws) in st.h.take_windows().into_iter().enumerate() {
+            for w in ws {
+                for i in 0..w.positions.len() {
+                    w_slave[k] += w.force_mean[i] * (w.positions[i] - prev[k][i]);
+                }
+                prev[k] = w.positions.clone();
+                for i in 0..w.surface_impulse.len() {
+                    w_surf[k] +=
+                        w.surface_impulse[i] * (w.surface_end[i] - w.surface_start[i]) / w.dt;
+                }
+            }
+        }
+        if st.h.windows() % every == 0 || st.h.parent.time() >= t_end {
+            let (fe, sph) = sides(&st);
+            let (ws, wf): (f64, f64) = (w_slave.iter().sum(), w_surf.iter().sum());
+            let a = st.account();
+            println!(
+                "t {:.3e} s: error {:+.3e} of E0; FE side change {:+.4e} J, SPH side change {:+.4e} J; work SPH→FE: slaves {:+.4e} J, surface {:+.4e} J; residual FE {:+.3e} J, SPH {:+.3e} J; children' penalty U {:.3e} J",
+                st.h.parent.time(),
+                (a.total() - e0) / e0,
+                fe - fe0,
+                sph - sph0,
+                ws,
+                wf,
+                fe - fe0 - ws - wf,
+                sph - sph0 + ws + wf,
+                st.h
+                    .children
+                    .iter()
+                    .filter_map(|c| c.surface.as_ref().map(|s| s.potential(c.model.coupling_positions())))
+                    .sum::<f64>()
+            );
+            for (k, c) in st.h.children.iter().enumerate() {
+                let n = c.model.len() as u32;
+                let sl = c.slaves();
+                let free: Vec<u32> = (0..n).filter(|i| sl.binary_search(i).is_err()).collect();
+                let fs: f64 = c.model.coupling_forces(sl).iter().map(|f| f.abs()).sum();
+                let ff: f64 = c.model.coupling_forces(&free).iter().map(|f| f.abs()).sum();
+                println!("    child {k}: Σ|m a| slaves {fs:.3e} N ({} slaves, sorted {}), free {ff:.3e} N", sl.len(), sl.windows(2).all(|w| w[0] < w[1]));
+                let e = c.model.energy();
+                println!(
+                    "    child {k}: kinetic {:.4e} (slaves {:.4e}), internal {:.4e}, artificial {:.3e}, contact {:.3e}, boundary {:.3e}; work on slaves {:+.4e}, on surface {:+.4e} J",
+                    e.kinetic, slave_ke(c), e.internal, e.artificial, e.contact, e.boundary, w_slave[k], w_surf[k]
+                );
+            }
+        }
+    }
 }

@@ -99,6 +99,8 @@ struct Scratch {
     xs: Vec<f64>,
     sx0: Vec<f64>,
     sx1: Vec<f64>,
+    /// Surface node velocities at the window start.
+    sv0: Vec<f64>,
     f0: Vec<f64>,
     r0: Vec<f64>,
     nodal: Vec<f64>,
@@ -144,7 +146,13 @@ pub fn drive_window<C: Child>(
         lerp(tt, t0, t1);
         child.set_targets(vt, tt);
         if !sx0.is_empty() {
-            lerp(xs, sx0, sx1);
+            if last {
+                // Exactly the end value: the next window starts from it.
+                xs.clear();
+                xs.extend_from_slice(sx1);
+            } else {
+                lerp(xs, sx0, sx1);
+            }
             child.set_surface(xs);
         }
         child.advance(dt)?;
@@ -364,7 +372,9 @@ impl<P: Parent, C: Child> Hierarchy<P, C> {
             gather(&ut, &self.union_of[k], 1, &mut s.nt0);
             self.maps[k].interpolate(&s.nv0, 3, &mut s.v0);
             self.maps[k].interpolate(&s.nt0, 1, &mut s.t0);
-            s.sx0 = self.parent.positions(&self.surface_nodes[k]);
+            // The surface where the child has it (see step 2).
+            s.sx0 = c.surface_positions();
+            s.sv0 = self.parent.sample(&self.surface_nodes[k]).0;
         }
         self.parent.set_window_load(&self.load_nodes, &self.load);
         let c1 = Instant::now();
@@ -378,7 +388,27 @@ impl<P: Parent, C: Child> Hierarchy<P, C> {
             gather(&ut, &self.union_of[k], 1, &mut s.nt1);
             self.maps[k].interpolate(&s.nv1, 3, &mut s.v1);
             self.maps[k].interpolate(&s.nt1, 1, &mut s.t1);
-            s.sx1 = self.parent.positions(&self.surface_nodes[k]);
+            // The child's surface moves by the window times the mean of
+            // the nodes' velocities at its start and end, as the slaves
+            // do (the map of the same velocities, `drive_window`). The
+            // parent is central-difference: its nodes move at the end
+            // velocity through the step, but the energy a load held over
+            // the step gives it is the load times the mean velocity. With
+            // the surface moving at the end velocity the child's work on
+            // it exceeds what the parent receives by F·(v1 − v0)·w/2 a
+            // window, one-signed where the stiff penalty drives the nodes
+            // (F and the nodes' acceleration in phase): 1.1 % of the
+            // energy lost over the 40 ns of the 500 m/s coupled case. The
+            // child's surface then trails the parent's by w·(v1 − v0)/2,
+            // which does not accumulate (the sum telescopes).
+            let sv1 = self.parent.sample(&self.surface_nodes[k]).0;
+            s.sx1.clear();
+            s.sx1.extend(
+                s.sx0
+                    .iter()
+                    .zip(s.sv0.iter().zip(&sv1))
+                    .map(|(x, (a, b))| x + w * (0.5 * (a + b))),
+            );
         }
         let c3 = Instant::now();
         // 3. Children sub-cycle.

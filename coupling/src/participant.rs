@@ -129,6 +129,10 @@ pub trait Child: Participant {
     }
     /// Surface node positions (3 per node) at the end of the next `advance`.
     fn set_surface(&mut self, _positions: &[f64]) {}
+    /// Surface node positions (3 per node) the child has now.
+    fn surface_positions(&self) -> Vec<f64> {
+        Vec::new()
+    }
     /// Reaction force (3 per surface node, N) on the surface now.
     fn surface_reaction(&self) -> Vec<f64> {
         Vec::new()

@@ -235,6 +235,12 @@ impl Child for SphChild {
             s.surface.set_positions(positions);
         }
     }
+    fn surface_positions(&self) -> Vec<f64> {
+        self.surface.as_ref().map_or(Vec::new(), |s| {
+            let g = s.surface.geometry.read().expect("surface lock");
+            g.positions().iter().flatten().copied().collect()
+        })
+    }
     fn surface_reaction(&self) -> Vec<f64> {
         self.surface
             .as_ref()
