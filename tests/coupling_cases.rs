@@ -605,13 +605,17 @@ fn energy_split_of_a_coupled_run() {
         st.h.step().unwrap();
         for (k, ws) in st.h.take_windows().into_iter().enumerate() {
             for w in ws {
-                for i in 0..w.positions.len() {
-                    w_slave[k] += w.force_mean[i] * (w.positions[i] - prev[k][i]);
+                for ((f, x), x0) in w.force_mean.iter().zip(&w.positions).zip(&prev[k]) {
+                    w_slave[k] += f * (x - x0);
                 }
                 prev[k] = w.positions.clone();
-                for i in 0..w.surface_impulse.len() {
-                    w_surf[k] +=
-                        w.surface_impulse[i] * (w.surface_end[i] - w.surface_start[i]) / w.dt;
+                for ((j, a), b) in w
+                    .surface_impulse
+                    .iter()
+                    .zip(&w.surface_start)
+                    .zip(&w.surface_end)
+                {
+                    w_surf[k] += j * (b - a) / w.dt;
                 }
             }
         }
@@ -619,6 +623,22 @@ fn energy_split_of_a_coupled_run() {
             let (fe, sph) = sides(&st);
             let (ws, wf): (f64, f64) = (w_slave.iter().sum(), w_surf.iter().sum());
             let a = st.account();
+            // Kinetic energy of the slaves' mass as the FE nodes carry it
+            // (lumped: the spread mass at the node velocities) minus theirs.
+            let m = &st.h.parent.model;
+            let (mn, vn) = (m.node_mass(), m.velocities());
+            let lumped: f64 = (0..mn.len())
+                .map(|n| {
+                    0.5 * mn[n] * (vn[n][0] * vn[n][0] + vn[n][1] * vn[n][1] + vn[n][2] * vn[n][2])
+                })
+                .sum::<f64>()
+                - st.h.parent.account().kinetic;
+            let ks: f64 = st.h.children.iter().map(slave_ke).sum();
+            println!(
+                "  slaves' kinetic energy lumped at the FE nodes {lumped:.4e} J, interpolated {ks:.4e} J, gap {:+.3e} J; error with the lumped one {:+.3e}",
+                lumped - ks,
+                (a.total() + lumped - ks - e0) / e0
+            );
             println!(
                 "t {:.3e} s: error {:+.3e} of E0; FE side change {:+.4e} J, SPH side change {:+.4e} J; work SPH→FE: slaves {:+.4e} J, surface {:+.4e} J; residual FE {:+.3e} J, SPH {:+.3e} J; children' penalty U {:.3e} J",
                 st.h.parent.time(),
