@@ -175,6 +175,8 @@ pub fn read(path: &Path) -> Result<Checkpoint, String> {
     let e = |m: String| format!("{}: not a valid checkpoint: {m}", path.display());
     verify_sum(path).map_err(e)?;
     let f = hdf5::File::open(path).map_err(|x| e(x.to_string()))?;
+    let len = crate::output::h5::file_len(path).map_err(|x| e(x.to_string()))?;
+    use crate::output::h5::read_all;
     let complete: u8 = f
         .attr("complete")
         .and_then(|a| a.read_scalar())
@@ -184,7 +186,7 @@ pub fn read(path: &Path) -> Result<Checkpoint, String> {
     }
     let json = f
         .dataset("loop_state_json")
-        .and_then(|d| d.read_raw::<u8>())
+        .and_then(|d| read_all::<u8>(&d, len))
         .map_err(|x| e(x.to_string()))?;
     let state: LoopState = serde_json::from_slice(&json).map_err(|x| e(x.to_string()))?;
     let g = f.group("model").map_err(|x| e(x.to_string()))?;
@@ -194,9 +196,15 @@ pub fn read(path: &Path) -> Result<Checkpoint, String> {
     for n in names {
         let d = g.dataset(&n).map_err(|x| e(x.to_string()))?;
         if let Some(name) = n.strip_prefix("f64.") {
-            model.put_f64(name, d.read_raw::<f64>().map_err(|x| e(x.to_string()))?);
+            model.put_f64(
+                name,
+                read_all::<f64>(&d, len).map_err(|x| e(x.to_string()))?,
+            );
         } else if let Some(name) = n.strip_prefix("u64.") {
-            model.put_u64(name, d.read_raw::<u64>().map_err(|x| e(x.to_string()))?);
+            model.put_u64(
+                name,
+                read_all::<u64>(&d, len).map_err(|x| e(x.to_string()))?,
+            );
         } else {
             return Err(e(format!("unknown dataset '{n}'")));
         }

@@ -712,6 +712,14 @@ fn write_handshake(st: &CoupledState, out: &Path, status: &str) -> hdf5::Result<
     for (k, rec) in recs.iter().enumerate() {
         let g = file.create_group(&format!("subdomain_{k}"))?;
         str_attr(&g, "name", &st.subs[k].name)?;
+        // Readers take the name from these bytes: a variable-length string is
+        // read through HDF5's global heap, whose parser crashes (SIGSEGV in
+        // H5HG_read, libhdf5 1.10) on a corrupt file; found by `fuzz/run`.
+        let name = st.subs[k].name.as_bytes();
+        g.new_attr::<u8>()
+            .shape(name.len().max(1))
+            .create("name_utf8")?
+            .write_raw(if name.is_empty() { &[0u8][..] } else { name })?;
         g.new_attr::<f64>()
             .create("spacing")?
             .write_scalar(&st.subs[k].spacing)?;
@@ -807,22 +815,39 @@ pub struct HandshakeReader {
     prev: coupling::WindowData,
 }
 
+use crate::output::h5::{file_len, read_all};
+
 impl HandshakeReader {
     pub fn open(path: &Path, k: usize) -> Result<Self, String> {
         let f = |e: hdf5::Error| format!("{}: {e}", path.display());
         let file = hdf5::File::open(path).map_err(f)?;
+        let len = file_len(path).map_err(f)?;
         let g = file
             .group(&format!("subdomain_{k}"))
             .map_err(|e| format!("{}: no sub-domain {k}: {e}", path.display()))?;
-        let name: hdf5::types::VarLenUnicode =
-            g.attr("name").and_then(|a| a.read_scalar()).map_err(f)?;
+        let name_bytes = g
+            .attr("name_utf8")
+            .and_then(|a| read_all::<u8>(&a, len))
+            .map_err(f)?;
+        let name = String::from_utf8(name_bytes)
+            .map_err(|e| format!("{}: sub-domain {k} name: {e}", path.display()))?
+            .trim_end_matches('\0')
+            .to_string();
         let subcycles: u32 = g
             .attr("subcycles")
             .and_then(|a| a.read_scalar())
             .map_err(f)?;
         let windows: u64 = g.attr("windows").and_then(|a| a.read_scalar()).map_err(f)?;
-        let u32s = |n: &str| g.dataset(n).and_then(|d| d.read_raw::<u32>()).map_err(f);
-        let f64s = |n: &str| g.dataset(n).and_then(|d| d.read_raw::<f64>()).map_err(f);
+        let u32s = |n: &str| {
+            g.dataset(n)
+                .and_then(|d| read_all::<u32>(&d, len))
+                .map_err(f)
+        };
+        let f64s = |n: &str| {
+            g.dataset(n)
+                .and_then(|d| read_all::<f64>(&d, len))
+                .map_err(f)
+        };
         let pts = f64s("points")?;
         let recording = SubdomainRecording {
             subcycles,
@@ -864,14 +889,15 @@ impl HandshakeReader {
         let path = self.path.display().to_string();
         let f = |e: hdf5::Error| format!("{path}: windows/{sname}: {e}");
         let g = self.group.group(&sname).map_err(f)?;
+        let len = file_len(&self.path).map_err(f)?;
         let first: u64 = g.attr("first").and_then(|a| a.read_scalar()).map_err(f)?;
         let dt = g
             .dataset("dt")
-            .and_then(|d| d.read_raw::<f64>())
+            .and_then(|d| read_all::<f64>(&d, len))
             .map_err(f)?;
         let sub = g
             .dataset("substeps")
-            .and_then(|d| d.read_raw::<u32>())
+            .and_then(|d| read_all::<u32>(&d, len))
             .map_err(f)?;
         if sub.len() != dt.len() {
             return Err(format!(
@@ -892,7 +918,7 @@ impl HandshakeReader {
             .collect();
         for name in WINDOW_FIELDS {
             let d = g.dataset(name).map_err(f)?;
-            let flat = d.read_raw::<f64>().map_err(f)?;
+            let flat = read_all::<f64>(&d, len).map_err(f)?;
             let shape = d.shape();
             if shape.len() != 2 || shape[0] != n || flat.len() != n * shape[1] {
                 return Err(format!(

@@ -19,6 +19,9 @@ pub fn case_bytes(data: &[u8]) {
 }
 
 /// Read arbitrary bytes as a checkpoint file (the reader `--resume` uses).
+/// Damaged bytes stop at the `.sum` check, before HDF5 parses anything.
+/// Past it (bytes given a matching sum), libhdf5 1.10 itself crashes on
+/// crafted files (SIGSEGV in H5VM_memcpyvv); see fuzz/README.md.
 pub fn checkpoint_bytes(data: &[u8], scratch: &Path) {
     if std::fs::write(scratch, data).is_ok() {
         let _ = crate::checkpoint::read(scratch);

@@ -2,6 +2,9 @@
 //! HDF5 readers used by resume, run in CI. The same entry points back the
 //! cargo-fuzz targets in `fuzz/` for long runs. Iterations:
 //! `SPLAT_FUZZ_CASES` (default 100 000) and `SPLAT_FUZZ_H5` (default 3 000).
+//! With `SPLAT_FUZZ_SEED_DIR` set, each pass also writes its seed files to
+//! `$SPLAT_FUZZ_SEED_DIR/<target>/`, the starting corpus `fuzz/run` gives the
+//! cargo-fuzz target of the same name.
 
 use splat::fuzzing;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -115,8 +118,21 @@ fn toml_corpus() -> Vec<Vec<u8>> {
     files.iter().map(|p| std::fs::read(p).unwrap()).collect()
 }
 
+/// Write the seeds of target `name` for the cargo-fuzz pass, when asked to.
+fn export_seeds(name: &str, corpus: &[Vec<u8>]) {
+    let Some(root) = std::env::var_os("SPLAT_FUZZ_SEED_DIR") else {
+        return;
+    };
+    let dir = Path::new(&root).join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    for (k, seed) in corpus.iter().enumerate() {
+        std::fs::write(dir.join(format!("seed-{k:03}")), seed).unwrap();
+    }
+}
+
 /// Run `n` mutated inputs through `f`; save and report any input that panics.
 fn fuzz(name: &str, corpus: &[Vec<u8>], n: usize, mut f: impl FnMut(&[u8])) {
+    export_seeds(name, corpus);
     let mut rng = Rng(0x5eed_0000 + name.len() as u64);
     let mut crashes: Vec<PathBuf> = Vec::new();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("fuzz-{name}"));
@@ -248,4 +264,48 @@ fn fuzz_handshake_reader() {
     fuzz("handshake_reader", &[seed], n, |d| {
         fuzzing::handshake_bytes(d, &scratch)
     });
+}
+
+/// Inputs the cargo-fuzz pass (`fuzz/run`) found, kept as regressions. This
+/// checkpoint has a matching `.sum` and a dataset whose element type claims
+/// gigabytes: before the bounded read it made HDF5 allocate over 4 GiB.
+#[test]
+fn fuzz_found_checkpoint_with_a_huge_element_type_is_refused() {
+    fuzzing::quiet_hdf5();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fuzz-regressions");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("checkpoint_dtype_oom.h5");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        root.join("tests/fuzz_regressions/checkpoint_dtype_oom.h5"),
+        &path,
+    )
+    .unwrap();
+    splat::checkpoint::write_sum(&path).unwrap();
+    let err = match splat::checkpoint::read(&path) {
+        Ok(_) => panic!("a corrupt checkpoint was accepted"),
+        Err(e) => e,
+    };
+    println!("refused: {err}");
+    assert!(err.contains("more data than its"), "{err}");
+}
+
+/// A partial fields.h5 whose mesh arrays have the wrong rank: `reopen`
+/// indexed the shape without checking it and panicked (found by `fuzz/run`).
+#[test]
+fn fuzz_found_fields_file_with_a_bad_mesh_shape_is_refused() {
+    fuzzing::quiet_hdf5();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fuzz-regressions-fields");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        root.join("tests/fuzz_regressions/fields_bad_mesh_shape.h5"),
+        dir.join("fields.h5.partial"),
+    )
+    .unwrap();
+    match splat::output::h5::FieldWriter::reopen(&dir, 1) {
+        Ok(_) => panic!("a corrupt fields file was accepted"),
+        Err(e) => println!("refused: {e}"),
+    }
 }

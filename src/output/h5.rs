@@ -34,6 +34,39 @@ fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> H5Result<()> {
         .write_scalar(&v)
 }
 
+/// Read a whole dataset or attribute, refusing one whose shape claims more
+/// data than its file holds: on a corrupt header the plain read would try to
+/// allocate without bound and abort (found by `fuzz/run`). splat writes no
+/// compressed data, so none of its arrays can be larger than its file.
+pub fn read_all<T: hdf5::H5Type>(c: &hdf5::Container, file_bytes: u64) -> H5Result<Vec<T>> {
+    let space = c.space()?;
+    // HDF5 converts through a buffer sized by the file's element type, which
+    // a corrupt header can make huge even when the shape is small.
+    let element = std::mem::size_of::<T>().max(c.dtype()?.size());
+    let bytes = space
+        .shape()
+        .iter()
+        .try_fold(element as u128, |n, &d| n.checked_mul(d as u128));
+    match bytes {
+        Some(b) if b <= file_bytes as u128 => c.read_raw::<T>(),
+        _ => Err(hdf5::Error::from(
+            format!(
+                "'{}' has shape {:?}, more data than its {file_bytes}-byte file holds",
+                c.name(),
+                space.shape()
+            )
+            .as_str(),
+        )),
+    }
+}
+
+/// The length of a file, for `read_all`.
+pub fn file_len(path: &Path) -> H5Result<u64> {
+    std::fs::metadata(path)
+        .map(|m| m.len())
+        .map_err(|e| hdf5::Error::from(format!("{}: {e}", path.display()).as_str()))
+}
+
 fn f64_attr(loc: &hdf5::Location, name: &str, value: f64) -> H5Result<()> {
     loc.new_attr::<f64>().create(name)?.write_scalar(&value)
 }
@@ -119,13 +152,24 @@ impl FieldWriter {
             frames.push((n.clone(), t));
         }
         // FE: the mesh; SPH: the particles, one vertex each (as `create` wrote them).
+        let bad_shape = |name: &str, shape: &[usize]| {
+            hdf5::Error::from(format!("'{name}' has shape {shape:?}").as_str())
+        };
         let (nodes, cells, nodes_per_cell) = if file.link_exists("mesh") {
             let mesh = file.group("mesh")?;
             let cells = mesh.dataset("cells")?.shape();
-            (mesh.dataset("coords0")?.shape()[0], cells[0], cells[1])
+            let coords = mesh.dataset("coords0")?.shape();
+            match (cells.as_slice(), coords.as_slice()) {
+                (&[e, k], &[n, 3]) => (n, e, k),
+                (&[_, _], _) => return Err(bad_shape("mesh/coords0", &coords)),
+                _ => return Err(bad_shape("mesh/cells", &cells)),
+            }
         } else {
-            let n = file.group("particles")?.dataset("mass")?.shape()[0];
-            (n, n, 1)
+            let mass = file.group("particles")?.dataset("mass")?.shape();
+            match mass.as_slice() {
+                &[n] => (n, n, 1),
+                _ => return Err(bad_shape("particles/mass", &mass)),
+            }
         };
         Ok(FieldWriter {
             file,
@@ -267,10 +311,11 @@ fn write_sph_frame(g: &hdf5::Group, p: &ParticleFields) -> H5Result<()> {
 /// Read the named frame datasets back (for tests, replay and comparisons).
 pub fn read_frame_f64(path: &Path, frame: usize, name: &str) -> H5Result<Vec<f64>> {
     let file = hdf5::File::open(path)?;
-    file.group("frames")?
+    let d = file
+        .group("frames")?
         .group(&format!("{frame:06}"))?
-        .dataset(name)?
-        .read_raw::<f64>()
+        .dataset(name)?;
+    read_all::<f64>(&d, file_len(path)?)
 }
 
 /// Number of frames in a fields.h5.
