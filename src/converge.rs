@@ -23,25 +23,28 @@ fn merged(base: &[String], refine: Vec<String>) -> Vec<String> {
     out
 }
 
+/// The FE particle and substrate of an impact at refinement `factor`.
+fn impact_sets(case: &Case, factor: f64) -> Vec<String> {
+    let mut s = Vec::new();
+    if let Some(p) = &case.particle {
+        let n = ((p.elements_across as f64 * factor).round() as usize).max(1);
+        s.push(format!("particle.elements_across={n}"));
+    }
+    if let Some(sub) = &case.substrate {
+        s.push(format!(
+            "substrate.fine_size={:e}",
+            sub.fine_size.0 / factor
+        ));
+    }
+    s
+}
+
 /// `--set` overrides that put a case at refinement `factor` (1 = as written).
 pub fn refinement_sets(case: &Case, factor: f64) -> Vec<String> {
     let scale = |n: usize| ((n as f64 * factor).round() as usize).max(1);
     let mut s = Vec::new();
     match case.kind {
-        Kind::Impact => {
-            if let Some(p) = &case.particle {
-                s.push(format!(
-                    "particle.elements_across={}",
-                    scale(p.elements_across)
-                ));
-            }
-            if let Some(sub) = &case.substrate {
-                s.push(format!(
-                    "substrate.fine_size={:e}",
-                    sub.fine_size.0 / factor
-                ));
-            }
-        }
+        Kind::Impact => s.extend(impact_sets(case, factor)),
         Kind::Taylor => {
             if let Some(b) = &case.bar {
                 s.push(format!("bar.elements_radial={}", scale(b.elements_radial)));
@@ -73,9 +76,30 @@ pub fn refinement_sets(case: &Case, factor: f64) -> Vec<String> {
                 ));
             }
         }
-        Kind::Coupled => {}
+        Kind::Coupled => {
+            // The FE parent and every SPH sub-domain together, so the ratio
+            // of SPH spacing to FE element size stays as written.
+            s.extend(impact_sets(case, factor));
+            for (k, spacing) in subdomain_spacings(case).into_iter().enumerate() {
+                s.push(format!(
+                    "coupling.subdomains.{k}.spacing={:e}",
+                    spacing / factor
+                ));
+            }
+        }
     }
     s
+}
+
+/// The SPH spacing (m) of each `[[coupling.subdomains]]`, in order.
+pub(crate) fn subdomain_spacings(case: &Case) -> Vec<f64> {
+    let input = case
+        .coupling
+        .clone()
+        .and_then(|t| t.try_into::<crate::scene_coupled::CouplingInput>().ok());
+    input.map_or_else(Vec::new, |c| {
+        c.subdomains.iter().map(|sd| sd.spacing.0).collect()
+    })
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -166,7 +190,6 @@ pub fn converge(
     out: &Path,
     threads: usize,
 ) -> Result<Study, CaseError> {
-    let file = lc.file();
     if levels < 2 {
         return Err(CaseError::new(
             "--levels",
@@ -179,13 +202,6 @@ pub fn converge(
             "--ratio",
             "ratio",
             format!("{ratio} is out of range; allowed: 1 < ratio ≤ 4"),
-        ));
-    }
-    if lc.case.kind == Kind::Coupled {
-        return Err(CaseError::new(
-            &file,
-            "kind",
-            "converge does not refine coupled cases in this build yet",
         ));
     }
     // The finest level must fit before anything runs.
@@ -264,7 +280,13 @@ pub fn converge(
     let mut metrics = BTreeMap::new();
     if let Some(first) = runs.first() {
         for name in first.metrics.keys() {
-            if name.starts_with("ns_per") || name == "particles" || name == "neighbours_mean" {
+            // Cost and bookkeeping figures are not solution metrics.
+            let bookkeeping = name.starts_with("ns_per")
+                || name.starts_with("coupling_")
+                || name.ends_with("_change_rel")
+                || name == "particles"
+                || name == "neighbours_mean";
+            if bookkeeping {
                 continue;
             }
             let values: Vec<f64> = runs
@@ -364,6 +386,25 @@ mod tests {
         println!("observed order {p:.6} (exact 2), extrapolated {e:.6} (exact 1)");
         assert!((p - 2.0).abs() < 1e-12 && (e - 1.0).abs() < 1e-12);
         assert!(m.changes_shrink);
+    }
+
+    #[test]
+    fn a_coupled_case_refines_its_fe_parent_and_every_subdomain_together() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/coupled/fe_sph_small.toml");
+        let lc = crate::case::load_case(Some(&path), &[]).unwrap();
+        let sets = refinement_sets(&lc.case, 1.5);
+        println!("{sets:?}");
+        assert_eq!(
+            sets,
+            [
+                "particle.elements_across=24",
+                "substrate.fine_size=6.666666666666666e-7",
+                "coupling.subdomains.0.spacing=2e-7",
+            ]
+        );
+        // The refined case loads, with the spacing it was given.
+        let refined = crate::case::load_case(Some(&path), &sets).unwrap();
+        assert_eq!(subdomain_spacings(&refined.case), [2e-7]);
     }
 
     #[test]

@@ -160,6 +160,9 @@ pub fn variants(lc: &LoadedCase, reduced: bool) -> Vec<Variant> {
                     "very soft substrate (extreme.soft_al)".into(),
                     vec!["substrate.material=\"extreme.soft_al\"".into()],
                 );
+                if c.kind == Kind::Coupled {
+                    handshake_variants(c, reduced, &mut add);
+                }
                 let tm_sub = melt(&s.material);
                 if tm_sub.is_finite() && !reduced {
                     let t = (0.95 * tm_sub).round();
@@ -173,6 +176,30 @@ pub fn variants(lc: &LoadedCase, reduced: bool) -> Vec<Variant> {
         }
     }
     out
+}
+
+/// Coupled cases: the handshake shell from 1 to 4 SPH layers (every
+/// sub-domain at once; the reduced sweep keeps the thinnest).
+fn handshake_variants(
+    c: &crate::case::Case,
+    reduced: bool,
+    add: &mut impl FnMut(&str, String, Vec<String>),
+) {
+    let spacings = crate::converge::subdomain_spacings(c);
+    let layers: &[usize] = if reduced { &[1] } else { &[1, 2, 4] };
+    for &n in layers {
+        let sets = spacings
+            .iter()
+            .enumerate()
+            .map(|(k, dx)| {
+                format!(
+                    "coupling.subdomains.{k}.handshake_width={:e}",
+                    n as f64 * dx
+                )
+            })
+            .collect();
+        add("handshake", format!("{n} SPH layers"), sets);
+    }
 }
 
 /// Run one variant as a child process and classify what happened.
