@@ -57,8 +57,12 @@ fn seed_500_flattening_changes_shrink() {
         "cases/seed/fe_fe_single_500.toml",
         "conv_seed",
         &[
-            "particle.elements_across=12",
-            "substrate.fine_size=\"1.6 um\"",
+            // 16/24/36 across. The coarser 12/18/27 sequence stopped
+            // shrinking (8.2e-3 then 1.2e-2) when the axi bulk viscosity
+            // stopped over-damping slivers (017c8b1): at 12 across the rim
+            // elements are slivers from the start.
+            "particle.elements_across=16",
+            "substrate.fine_size=\"1.25 um\"",
             "end_time=\"40 ns\"",
         ],
         "3",
@@ -80,7 +84,7 @@ fn seed_500_flattening_changes_shrink() {
         };
         println!(
             "| {i} | {:.0} | {x:.5} | {change} |",
-            12.0 * 1.5f64.powi(i as i32)
+            16.0 * 1.5f64.powi(i as i32)
         );
     }
     println!(
