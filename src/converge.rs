@@ -277,8 +277,25 @@ pub fn converge(
             metrics,
         });
     }
+    // A level that stopped early has the metrics of a shorter run: the study
+    // uses the complete levels before the first one that did not complete.
+    let complete = runs
+        .iter()
+        .position(|r| r.status != "complete")
+        .unwrap_or(runs.len());
+    if complete < runs.len() {
+        eprintln!(
+            "level {complete} did not complete ({}); the study uses levels 0..{complete}",
+            runs[complete].status
+        );
+    }
+    let used = if complete >= 2 {
+        &runs[..complete]
+    } else {
+        &runs[..0]
+    };
     let mut metrics = BTreeMap::new();
-    if let Some(first) = runs.first() {
+    if let Some(first) = used.first() {
         for name in first.metrics.keys() {
             // Cost and bookkeeping figures are not solution metrics.
             let bookkeeping = name.starts_with("ns_per")
@@ -289,7 +306,7 @@ pub fn converge(
             if bookkeeping {
                 continue;
             }
-            let values: Vec<f64> = runs
+            let values: Vec<f64> = used
                 .iter()
                 .map(|r| r.metrics.get(name).copied().unwrap_or(f64::NAN))
                 .collect();
@@ -324,11 +341,16 @@ fn write_outputs(study: &Study, out: &Path) -> Result<(), String> {
             l.level, l.factor, l.size, l.steps, l.wall_s, l.peak_rss_bytes
         );
         for n in &names {
+            // Levels after the first incomplete one are not in the study.
             let m = &study.metrics[*n];
+            let value = m
+                .values
+                .get(i)
+                .map_or(String::new(), |v| format!("{v:.9e}"));
+            let err = m.error_rel.get(i).copied().flatten();
             csv += &format!(
-                ",{:.9e},{}",
-                m.values[i],
-                m.error_rel[i].map_or(String::new(), |e| format!("{e:.6e}"))
+                ",{value},{}",
+                err.map_or(String::new(), |e| format!("{e:.6e}"))
             );
         }
         csv.push('\n');

@@ -375,7 +375,7 @@ impl CoupledState {
 
     /// Start (or, resumed, continue) recording into `out`.
     fn attach(&mut self, out: &Path, resumed: bool) -> Result<(), String> {
-        for f in ["handshake.h5", "handshake.h5.partial"] {
+        for f in ["handshake.h5", "handshake.h5.sum", "handshake.h5.partial"] {
             let _ = std::fs::remove_file(out.join(f));
         }
         for (k, p) in segment_files(out) {
@@ -460,8 +460,11 @@ impl CoupledState {
         if self.h.records.is_some() {
             self.write_segment()?;
             let clock = std::time::Instant::now();
-            write_handshake(self, out, status)
-                .map_err(|e| format!("{}: {e}", out.join("handshake.h5").display()))?;
+            let done = out.join("handshake.h5");
+            write_handshake(self, out, status).map_err(|e| format!("{}: {e}", done.display()))?;
+            // Replay checks the file against this before HDF5 parses it:
+            // libhdf5 crashes on some damaged files (fuzz/README.md).
+            crate::checkpoint::write_sum(&done).map_err(|e| format!("{}: {e}", done.display()))?;
             for (_, p) in segment_files(out) {
                 let _ = std::fs::remove_file(p);
             }
@@ -768,6 +771,8 @@ fn write_handshake(st: &CoupledState, out: &Path, status: &str) -> hdf5::Result<
             }
         }
     }
+    // HDF5 writes its last metadata when the last handle goes, not at close().
+    drop(groups);
     file.flush()?;
     file.close()?;
     std::fs::rename(&partial, out.join("handshake.h5")).map_err(h5e)
@@ -819,6 +824,8 @@ use crate::output::h5::{file_len, read_all};
 
 impl HandshakeReader {
     pub fn open(path: &Path, k: usize) -> Result<Self, String> {
+        crate::checkpoint::verify_sum(path)
+            .map_err(|m| format!("{}: not a valid recording: {m}", path.display()))?;
         let f = |e: hdf5::Error| format!("{}: {e}", path.display());
         let file = hdf5::File::open(path).map_err(f)?;
         let len = file_len(path).map_err(f)?;

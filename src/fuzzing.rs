@@ -21,7 +21,8 @@ pub fn case_bytes(data: &[u8]) {
 /// Read arbitrary bytes as a checkpoint file (the reader `--resume` uses).
 /// Damaged bytes stop at the `.sum` check, before HDF5 parses anything.
 /// Past it (bytes given a matching sum), libhdf5 1.10 itself crashes on
-/// crafted files (SIGSEGV in H5VM_memcpyvv); see fuzz/README.md.
+/// crafted files within a thousand inputs (SIGSEGV in H5VM_memcpyvv), so
+/// this target stops at the check; see fuzz/README.md.
 pub fn checkpoint_bytes(data: &[u8], scratch: &Path) {
     if std::fs::write(scratch, data).is_ok() {
         let _ = crate::checkpoint::read(scratch);
@@ -39,8 +40,10 @@ pub fn fields_bytes(data: &[u8], dir: &Path) {
 
 /// Read arbitrary bytes as a recorded `handshake.h5` (the reader replay uses):
 /// open each sub-domain and stream every recorded segment.
+/// The bytes get a matching `.sum`, as a crafted file could, so the fuzzer
+/// reaches the reading behind the checksum that stops damaged files.
 pub fn handshake_bytes(data: &[u8], scratch: &Path) {
-    if std::fs::write(scratch, data).is_err() {
+    if std::fs::write(scratch, data).is_err() || crate::checkpoint::write_sum(scratch).is_err() {
         return;
     }
     for k in 0..2 {

@@ -189,10 +189,12 @@ fn coupled_impact_runs_replays_bitwise_and_refuses_a_bad_handshake_file() {
     );
     assert!(differing.is_empty() && r["mismatched_windows"].as_u64() == Some(0));
     assert!(r["windows"].as_u64().unwrap() > 50);
-    // A truncated handshake file: exit 2 naming the file.
+    // A truncated handshake file (with the sum of the whole one): exit 2
+    // naming the file, refused by the checksum before HDF5 opens it.
     let bad = dir.join("bad");
     std::fs::create_dir_all(&bad).unwrap();
     std::fs::copy(run.join("run.json"), bad.join("run.json")).unwrap();
+    std::fs::copy(run.join("handshake.h5.sum"), bad.join("handshake.h5.sum")).unwrap();
     let bytes = std::fs::read(run.join("handshake.h5")).unwrap();
     std::fs::write(bad.join("handshake.h5"), &bytes[..bytes.len() / 2]).unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_splat"))
@@ -214,6 +216,7 @@ fn coupled_impact_runs_replays_bitwise_and_refuses_a_bad_handshake_file() {
     );
     assert_eq!(out.status.code(), Some(2));
     assert!(e.contains(bad.join("handshake.h5").to_str().unwrap()));
+    assert!(e.contains("damaged or truncated"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
