@@ -48,83 +48,78 @@ pub fn geometry(x: &[[f64; 2]; 4]) -> Geom {
     }
 }
 
+/// `g` as a one-lane block, for the scalar forms of the lane kernels.
+fn one_lane(g: &Geom) -> GeomLanes<1> {
+    let l = |v: f64| Lanes([v]);
+    GeomLanes {
+        area: l(g.area),
+        rbar: l(g.rbar),
+        vol: l(g.vol),
+        dvol: g.dvol.map(|d| [l(d[0]), l(d[1])]),
+        br: g.br.map(l),
+        bz: g.bz.map(l),
+    }
+}
+
 /// Rate of deformation (Sym6: rr, zz, θθ, rz, 0, 0) and spin ([W_rz, 0, 0]).
+/// One formula: the lane kernel with a single lane.
 #[inline]
 pub fn rates(g: &Geom, v: &[[f64; 2]; 4]) -> ([f64; 6], [f64; 3]) {
-    let mut drr = 0.0;
-    let mut dzz = 0.0;
-    let mut lrz = 0.0; // ∂v_r/∂z
-    let mut lzr = 0.0; // ∂v_z/∂r
-    let mut vdot = 0.0;
-    for a in 0..4 {
-        drr += g.br[a] * v[a][0];
-        dzz += g.bz[a] * v[a][1];
-        lrz += g.bz[a] * v[a][0];
-        lzr += g.br[a] * v[a][1];
-        vdot += g.dvol[a][0] * v[a][0] + g.dvol[a][1] * v[a][1];
-    }
-    let dtt = vdot / g.vol - drr - dzz;
+    let (d, w) = rates_lanes(
+        &one_lane(g),
+        &v.map(|p| Lanes([p[0]])),
+        &v.map(|p| Lanes([p[1]])),
+    );
     (
-        [drr, dzz, dtt, 0.5 * (lrz + lzr), 0.0, 0.0],
-        [0.5 * (lrz - lzr), 0.0, 0.0],
+        [d[0].0[0], d[1].0[0], d[2].0[0], d[3].0[0], 0.0, 0.0],
+        [w.0[0], 0.0, 0.0],
     )
 }
 
 /// Nodal internal forces (per radian) from the Cauchy stress
-/// `[σrr, σzz, σθθ, σrz]`: f_a = −∂/∂x_a of the stress work.
+/// `[σrr, σzz, σθθ, σrz]`: f_a = −∂/∂x_a of the stress work (the lane kernel
+/// with a single lane).
 #[inline]
 pub fn stress_forces(g: &Geom, sig: &[f64; 4]) -> [[f64; 2]; 4] {
-    let [srr, szz, stt, srz] = *sig;
-    // Power V[(σrr−σθθ) D_rr + (σzz−σθθ) D_zz + 2 σrz D_rz] + σθθ V̇.
-    let (arr, azz, arz) = (g.vol * (srr - stt), g.vol * (szz - stt), g.vol * srz);
-    let mut f = [[0.0; 2]; 4];
-    for a in 0..4 {
-        f[a][0] = -(arr * g.br[a] + arz * g.bz[a] + stt * g.dvol[a][0]);
-        f[a][1] = -(azz * g.bz[a] + arz * g.br[a] + stt * g.dvol[a][1]);
-    }
-    f
+    let f = stress_forces_lanes(&one_lane(g), &sig.map(|s| Lanes([s])));
+    f.map(|fa| [fa[0].0[0], fa[1].0[0]])
 }
 
 /// Flanagan–Belytschko hourglass shape vector: Γ = (1, −1, 1, −1)
 /// orthogonalised against the linear fields, γ_a = Γ_a − (Γ·r) b_ra − (Γ·z) b_za.
 #[inline]
 pub fn hourglass_gamma(g: &Geom, x: &[[f64; 2]; 4]) -> [f64; 4] {
-    let hr = x[0][0] - x[1][0] + x[2][0] - x[3][0];
-    let hz = x[0][1] - x[1][1] + x[2][1] - x[3][1];
-    let h = [1.0, -1.0, 1.0, -1.0];
-    let mut gam = [0.0; 4];
-    for a in 0..4 {
-        gam[a] = h[a] - hr * g.br[a] - hz * g.bz[a];
-    }
-    gam
+    let r = x.map(|p| Lanes([p[0]]));
+    let z = x.map(|p| Lanes([p[1]]));
+    hourglass_gamma_lanes(&one_lane(g), &r, &z).map(|v| v.0[0])
 }
 
 /// Hourglass mode velocities q_i = Σ γ_a v_ia (zero for any linear field).
 #[inline]
 pub fn hourglass_velocity(gam: &[f64; 4], v: &[[f64; 2]; 4]) -> [f64; 2] {
-    let mut q = [0.0; 2];
-    for a in 0..4 {
-        q[0] += gam[a] * v[a][0];
-        q[1] += gam[a] * v[a][1];
-    }
-    q
+    let q = hourglass_velocity_lanes(
+        &gam.map(|g| Lanes([g])),
+        &v.map(|p| Lanes([p[0]])),
+        &v.map(|p| Lanes([p[1]])),
+    );
+    q.map(|v| v.0[0])
 }
 
 /// Viscous hourglass coefficient (per radian), LS-DYNA type-1 style:
 /// a_h = QH ρ c √A r̄ / 4, so a mode of nodal amplitude u feels about
 /// QH × critical damping.
 #[inline]
-pub fn hourglass_coefficient(qh: f64, rho: f64, c: f64, g: &Geom) -> f64 {
-    0.25 * qh * rho * c * g.area.sqrt() * g.rbar
+pub fn hourglass_coefficient(qh: f64, rho: f64, c: f64, area: f64, rbar: f64) -> f64 {
+    0.25 * qh * rho * c * area.sqrt() * rbar
 }
 
 /// Characteristic length for the time step: area over the longest diagonal
 /// (≈ 0.71 h for a square), the conservative quad estimate.
 #[inline]
 pub fn char_length(x: &[[f64; 2]; 4], area: f64) -> f64 {
-    let d02 = (x[2][0] - x[0][0]).powi(2) + (x[2][1] - x[0][1]).powi(2);
-    let d13 = (x[3][0] - x[1][0]).powi(2) + (x[3][1] - x[1][1]).powi(2);
-    area / d02.max(d13).sqrt()
+    let r = x.map(|p| Lanes([p[0]]));
+    let z = x.map(|p| Lanes([p[1]]));
+    char_length_lanes(&r, &z, Lanes([area])).0[0]
 }
 
 /// Bulk viscosity (compression only): q = ρ l (q2 l ε̇v² + q1 c |ε̇v|).
@@ -283,28 +278,32 @@ pub fn stress_forces_lanes<const W: usize>(
     f
 }
 
-/// [`hourglass_gamma`] and [`hourglass_velocity`] on lanes.
+/// [`hourglass_gamma`] on lanes.
 #[inline(always)]
-pub fn hourglass_lanes<const W: usize>(
+pub fn hourglass_gamma_lanes<const W: usize>(
     g: &GeomLanes<W>,
     r: &[Lanes<W>; 4],
     z: &[Lanes<W>; 4],
-    vr: &[Lanes<W>; 4],
-    vz: &[Lanes<W>; 4],
-) -> ([Lanes<W>; 4], [Lanes<W>; 2]) {
+) -> [Lanes<W>; 4] {
     let hr = r[0] - r[1] + r[2] - r[3];
     let hz = z[0] - z[1] + z[2] - z[3];
     let h = [1.0, -1.0, 1.0, -1.0];
-    let mut gam = [Lanes::splat(0.0); 4];
+    std::array::from_fn(|a| Lanes::splat(h[a]) - hr * g.br[a] - hz * g.bz[a])
+}
+
+/// [`hourglass_velocity`] on lanes.
+#[inline(always)]
+pub fn hourglass_velocity_lanes<const W: usize>(
+    gam: &[Lanes<W>; 4],
+    vr: &[Lanes<W>; 4],
+    vz: &[Lanes<W>; 4],
+) -> [Lanes<W>; 2] {
     let mut q = [Lanes::splat(0.0); 2];
-    for a in 0..4 {
-        gam[a] = Lanes::splat(h[a]) - hr * g.br[a] - hz * g.bz[a];
-    }
     for a in 0..4 {
         q[0] = q[0] + gam[a] * vr[a];
         q[1] = q[1] + gam[a] * vz[a];
     }
-    (gam, q)
+    q
 }
 
 /// [`char_length`] on lanes.

@@ -13,7 +13,8 @@
 use super::contact::{detect, resolve, ContactPair, ContactScratch, Surface};
 use super::element::{
     bulk_viscosity, char_length, char_length_lanes, element_dt, geometry, geometry_lanes,
-    hourglass_lanes, mass_weights, rates_lanes, stress_forces_lanes, viscosity_length,
+    hourglass_coefficient, hourglass_gamma_lanes, hourglass_velocity_lanes, mass_weights,
+    rates_lanes, stress_forces_lanes, viscosity_length,
 };
 use super::mesh::{boundary_edges, AxiMesh};
 use crate::hex::element::Lanes;
@@ -867,8 +868,8 @@ fn element_block<const W: usize>(
     let gn = geometry_lanes(&re, &ze);
     let (d, w_rz) = rates_lanes(&gm, &vr, &vz);
     let vol_rate = d[0] + d[1] + d[2];
-    let sqrt_area: Lanes<W> = Lanes(std::array::from_fn(|l| gn.area.0[l].sqrt()));
-    let (gam, qh) = hourglass_lanes(&gn, &re, &ze, &vr, &vz);
+    let gam = hourglass_gamma_lanes(&gn, &re, &ze);
+    let qh = hourglass_velocity_lanes(&gam, &vr, &vz);
     let le = char_length_lanes(&re, &ze, gn.area);
     // Material update lane by lane; stress and hourglass coefficient back
     // into lanes.
@@ -938,7 +939,7 @@ fn element_block<const W: usize>(
         sig[1].0[l] = s[1] - q;
         sig[2].0[l] = s[2] - q;
         sig[3].0[l] = s[3];
-        let mut ah = 0.25 * p.hourglass * rho_new * c * sqrt_area.0[l] * gn.rbar.0[l];
+        let mut ah = hourglass_coefficient(p.hourglass, rho_new, c, gn.area.0[l], gn.rbar.0[l]);
         // The viscous hourglass force is explicit: its mode decays at the rate
         // a_h Σ γ_a²/m_a, and central differences are stable only while that
         // rate times dt stays below 2. A distorted element (large γ) or a light
