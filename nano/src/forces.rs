@@ -12,7 +12,7 @@
 //! vector, so the two sides of a pair cancel to round-off.
 
 use crate::model::{DensityMode, SphModel};
-use crate::pairs::{ForceBlock, ForceInputs, RateBlock, RateInputs};
+use crate::pairs::{ForceBlock, ForceInputs, RateBlock, RateInputs, Rates};
 use materials::tensor::{ddot, deviator};
 use materials::{update_point, Material, PointInput, PointState, Sym6};
 use rayon::prelude::*;
@@ -98,6 +98,120 @@ pub(crate) fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
     ]
 }
 
+/// Particles per block of the pair passes: each pair inside a block is
+/// evaluated once (see `pairs`). The results do not depend on it.
+pub(crate) const PAIR_BLOCK: usize = 8192;
+
+thread_local! {
+    /// Pass A scratch of this thread (kept between steps: no allocation).
+    static RATE_SCRATCH: std::cell::RefCell<RateBlock> = std::cell::RefCell::new(RateBlock::new());
+    /// Pass B scratch of this thread.
+    static FORCE_SCRATCH: std::cell::RefCell<ForceBlock> = std::cell::RefCell::new(ForceBlock::new());
+}
+
+/// What the per-particle end of pass A reads.
+struct RateCtx<'a> {
+    p: &'a crate::model::Params,
+    dt: f64,
+    inv_dim: f64,
+    h: &'a [f64],
+    h_coef: &'a [f64],
+    mass: &'a [f64],
+    rho_old: &'a [f64],
+    st_old: &'a [PointState],
+    c_old: &'a [f64],
+    mats: &'a [Material],
+    mat: &'a [u32],
+}
+
+/// The end of pass A for particle i from its sums (None: eroded): density,
+/// h, Balsara factor and the constitutive update. Returns a failure cause.
+fn rate_update(
+    i: usize,
+    sums: Option<Rates>,
+    (rho_n, h_n, st_n, bal): (&mut f64, &mut f64, &mut PointState, &mut f64),
+    cx: &RateCtx,
+) -> Option<String> {
+    let (p, dt, h) = (cx.p, cx.dt, cx.h);
+    let Some(sums) = sums else {
+        // Eroded: frozen, in no list.
+        *rho_n = cx.rho_old[i];
+        *h_n = h[i];
+        *st_n = cx.st_old[i];
+        *bal = 1.0;
+        return None;
+    };
+    let hi = h[i];
+    let (mut l, rho_sum) = (sums.l, sums.rho);
+    let r_old = cx.rho_old[i];
+    let inv_r = 1.0 / r_old;
+    for row in l.iter_mut() {
+        for e in row.iter_mut() {
+            *e *= inv_r;
+        }
+    }
+    let tr = l[0][0] + l[1][1] + l[2][2];
+    // Balsara (1995) switch: viscosity off in shear, on in compression.
+    *bal = if p.balsara {
+        let curl = ((l[2][1] - l[1][2]).powi(2)
+            + (l[0][2] - l[2][0]).powi(2)
+            + (l[1][0] - l[0][1]).powi(2))
+        .sqrt();
+        tr.abs() / (tr.abs() + curl + 1e-4 * cx.c_old[i] / hi)
+    } else {
+        1.0
+    };
+    let r_new = match p.density {
+        DensityMode::Continuity => r_old * (-dt * tr).exp(),
+        DensityMode::Summation => rho_sum,
+    };
+    *rho_n = r_new;
+    *h_n = if p.variable_h {
+        cx.h_coef[i] * (cx.mass[i] / r_new).powf(cx.inv_dim)
+    } else {
+        hi
+    };
+    let (d, spin) = materials::tensor::split_velocity_gradient(&l);
+    let m = &cx.mats[cx.mat[i] as usize];
+    let mut st = cx.st_old[i];
+    let out = update_point(
+        m,
+        &mut st,
+        &PointInput {
+            d,
+            spin,
+            dt,
+            rho_old: r_old,
+            rho_new: r_new,
+            q: 0.0,
+        },
+    );
+    // The no-tension rule for failed points changes the stress the
+    // force will use after update_point booked its work: book the
+    // work of the stress actually used (½(s⁰ + 0), ½(p⁰ + p_used)).
+    if out.failed && p.failed_no_tension {
+        let rho0 = m.density;
+        let dv = rho0 / r_new - rho0 / r_old;
+        let d_dev = deviator(&d);
+        st.e_int -= 0.5 * dt * ddot(&st.s, &d_dev) * 2.0 * rho0 / (r_old + r_new);
+        st.s = [0.0; 6];
+        let p_used = st.p.max(0.0);
+        st.e_int += 0.5 * (st.p - p_used) * dv;
+        st.p = p_used;
+    }
+    *st_n = st;
+    if !(r_new.is_finite() && r_new > 0.0) {
+        return Some(format!("density {r_new:e}"));
+    }
+    if !(st.p.is_finite() && st.e_int.is_finite() && st.s.iter().all(|s| s.is_finite())) {
+        return Some(format!(
+            "stress/energy non-finite (p {:e}, e_int {:e})",
+            st.p, st.e_int
+        ));
+    }
+    None
+}
+
 /// Failure of one particle found in a pass.
 pub(crate) struct Bad {
     pub particle: usize,
@@ -158,6 +272,7 @@ impl SphModel {
         let c_old = &self.c;
         let active = &self.active;
         let n = x.len();
+        assert!(active.len() == n && self.uniform.len() == n);
         assert!(v.len() == n && h.len() == n && mass.len() == n && primary.len() == n);
         let pairs = RateInputs {
             kern,
@@ -166,102 +281,54 @@ impl SphModel {
             mass,
             h,
             primary,
+            active,
             nl,
             uniform: &self.uniform,
         };
-        // The failure with the lowest index, if any (a min over unique
-        // indices is independent of scheduling; no per-step array).
+        let blk = self.pair_block.max(1);
+        // Blocks of particles in parallel, each in order; the failure with
+        // the lowest index, if any (a min over unique indices is independent
+        // of scheduling; no per-step array).
         (
-            &mut self.rho_new,
-            &mut self.h_new,
-            &mut self.state_new,
-            &mut self.balsara,
+            self.rho_new.par_chunks_mut(blk),
+            self.h_new.par_chunks_mut(blk),
+            self.state_new.par_chunks_mut(blk),
+            self.balsara.par_chunks_mut(blk),
         )
             .into_par_iter()
             .enumerate()
-            .map_init(RateBlock::new, |pb, (i, (rho_n, h_n, st_n, bal))| {
-                if !active[i] {
-                    // Eroded: frozen, in no list.
-                    *rho_n = rho_old[i];
-                    *h_n = h[i];
-                    *st_n = st_old[i];
-                    *bal = 1.0;
-                    return None;
-                }
-                let hi = h[i];
-                let sums = pairs.gather(i, pb);
-                let (mut l, rho_sum) = (sums.l, sums.rho);
-                let r_old = rho_old[i];
-                let inv_r = 1.0 / r_old;
-                for row in l.iter_mut() {
-                    for e in row.iter_mut() {
-                        *e *= inv_r;
-                    }
-                }
-                let tr = l[0][0] + l[1][1] + l[2][2];
-                // Balsara (1995) switch: viscosity off in shear, on in compression.
-                *bal = if p.balsara {
-                    let curl = ((l[2][1] - l[1][2]).powi(2)
-                        + (l[0][2] - l[2][0]).powi(2)
-                        + (l[1][0] - l[0][1]).powi(2))
-                    .sqrt();
-                    tr.abs() / (tr.abs() + curl + 1e-4 * c_old[i] / hi)
-                } else {
-                    1.0
-                };
-                let r_new = match p.density {
-                    DensityMode::Continuity => r_old * (-dt * tr).exp(),
-                    DensityMode::Summation => rho_sum,
-                };
-                *rho_n = r_new;
-                *h_n = if p.variable_h {
-                    h_coef[i] * (mass[i] / r_new).powf(inv_dim)
-                } else {
-                    hi
-                };
-                let (d, spin) = materials::tensor::split_velocity_gradient(&l);
-                let m = &mats[mat[i] as usize];
-                let mut st = st_old[i];
-                let out = update_point(
-                    m,
-                    &mut st,
-                    &PointInput {
-                        d,
-                        spin,
-                        dt,
-                        rho_old: r_old,
-                        rho_new: r_new,
-                        q: 0.0,
-                    },
-                );
-                // The no-tension rule for failed points changes the stress the
-                // force will use after update_point booked its work: book the
-                // work of the stress actually used (½(s⁰ + 0), ½(p⁰ + p_used)).
-                if out.failed && p.failed_no_tension {
-                    let rho0 = m.density;
-                    let dv = rho0 / r_new - rho0 / r_old;
-                    let d_dev = deviator(&d);
-                    st.e_int -= 0.5 * dt * ddot(&st.s, &d_dev) * 2.0 * rho0 / (r_old + r_new);
-                    st.s = [0.0; 6];
-                    let p_used = st.p.max(0.0);
-                    st.e_int += 0.5 * (st.p - p_used) * dv;
-                    st.p = p_used;
-                }
-                *st_n = st;
-                if !(r_new.is_finite() && r_new > 0.0) {
-                    return Some(format!("density {r_new:e}"));
-                }
-                if !(st.p.is_finite() && st.e_int.is_finite() && st.s.iter().all(|s| s.is_finite()))
-                {
-                    return Some(format!(
-                        "stress/energy non-finite (p {:e}, e_int {:e})",
-                        st.p, st.e_int
-                    ));
-                }
-                None
+            .filter_map(|(bi, (rho_c, h_c, st_c, bal_c))| {
+                let lo = bi * blk;
+                let mut first: Option<Bad> = None;
+                RATE_SCRATCH.with(|cell| {
+                    let pb = &mut *cell.borrow_mut();
+                    pairs.block(lo, lo + rho_c.len(), pb, |i, sums| {
+                        let k = i - lo;
+                        let cause = rate_update(
+                            i,
+                            sums,
+                            (&mut rho_c[k], &mut h_c[k], &mut st_c[k], &mut bal_c[k]),
+                            &RateCtx {
+                                p: &p,
+                                dt,
+                                inv_dim,
+                                h,
+                                h_coef,
+                                mass,
+                                rho_old,
+                                st_old,
+                                c_old,
+                                mats,
+                                mat,
+                            },
+                        );
+                        if first.is_none() {
+                            first = cause.map(|cause| Bad { particle: i, cause });
+                        }
+                    });
+                });
+                first
             })
-            .enumerate()
-            .filter_map(|(i, f)| f.map(|cause| Bad { particle: i, cause }))
             .min_by_key(|b| b.particle)
     }
 
@@ -287,6 +354,7 @@ impl SphModel {
             sr: &self.sr,
             rart: &self.rart,
             art_on: &self.art_on,
+            active: &self.active,
             nl: &self.nl,
             uniform: &self.uniform,
             surfaces: &self.surfaces,
@@ -298,7 +366,6 @@ impl SphModel {
             dim: p.dim,
             cfl: p.cfl,
         };
-        let active = &self.active;
         let n = pairs.x.len();
         assert!([
             pairs.v.len(),
@@ -315,53 +382,63 @@ impl SphModel {
             pairs.rart.len(),
             pairs.art_on.len(),
             pairs.uniform.len(),
+            pairs.active.len(),
         ]
         .iter()
         .all(|&l| l == n));
+        let blk = self.pair_block.max(1);
         (
-            &mut self.a_new,
-            &mut self.a_art,
-            &mut self.a_con,
-            &mut self.a_wall,
-            &mut self.heat,
-            &mut self.xsph,
+            self.a_new.par_chunks_mut(blk),
+            self.a_art.par_chunks_mut(blk),
+            self.a_con.par_chunks_mut(blk),
+            self.a_wall.par_chunks_mut(blk),
+            self.heat.par_chunks_mut(blk),
+            self.xsph.par_chunks_mut(blk),
         )
             .into_par_iter()
             .enumerate()
-            .map_init(
-                ForceBlock::new,
-                |pb, (i, (ai, aart, acon, awall, heat, xs))| {
-                    if !active[i] {
-                        *ai = [0.0; 3];
-                        *aart = [0.0; 3];
-                        *acon = [0.0; 3];
-                        *awall = [0.0; 3];
-                        *heat = 0.0;
-                        *xs = [0.0; 3];
-                        return (f64::INFINITY, i, 0);
-                    }
-                    let f = pairs.particle(i, pb);
-                    *ai = f.a;
-                    *aart = f.art;
-                    *acon = f.con;
-                    *awall = f.wall;
-                    *heat = f.heat;
-                    *xs = f.xsph;
-                    (f.dt, i, f.pairs)
-                },
-            )
+            .map(|(bi, (ai, aart, acon, awall, heat, xs))| {
+                let lo = bi * blk;
+                // (min dt, its particle, pairs) of the block, in order.
+                let mut red = (f64::INFINITY, usize::MAX, 0u64);
+                FORCE_SCRATCH.with(|cell| {
+                    let pb = &mut *cell.borrow_mut();
+                    pairs.block(lo, lo + ai.len(), pb, |i, f| {
+                        let k = i - lo;
+                        let Some(f) = f else {
+                            ai[k] = [0.0; 3];
+                            aart[k] = [0.0; 3];
+                            acon[k] = [0.0; 3];
+                            awall[k] = [0.0; 3];
+                            heat[k] = 0.0;
+                            xs[k] = [0.0; 3];
+                            red = min_dt(red, (f64::INFINITY, i, 0));
+                            return;
+                        };
+                        ai[k] = f.a;
+                        aart[k] = f.art;
+                        acon[k] = f.con;
+                        awall[k] = f.wall;
+                        heat[k] = f.heat;
+                        xs[k] = f.xsph;
+                        red = min_dt(red, (f.dt, i, f.pairs));
+                    });
+                });
+                red
+            })
             // Exact min with ties to the lower index: independent of scheduling.
-            .reduce(
-                || (f64::INFINITY, usize::MAX, 0),
-                |a, b| {
-                    let pairs = a.2 + b.2;
-                    if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) || a.0.is_nan() {
-                        (b.0, b.1, pairs)
-                    } else {
-                        (a.0, a.1, pairs)
-                    }
-                },
-            )
+            .reduce(|| (f64::INFINITY, usize::MAX, 0), min_dt)
+    }
+}
+
+/// Combine two (dt, particle, pairs): the smaller dt (ties and NaN as
+/// before: the lower index wins a tie, a NaN is replaced), pairs added.
+fn min_dt(a: (f64, usize, u64), b: (f64, usize, u64)) -> (f64, usize, u64) {
+    let pairs = a.2 + b.2;
+    if b.0 < a.0 || (b.0 == a.0 && b.1 < a.1) || a.0.is_nan() {
+        (b.0, b.1, pairs)
+    } else {
+        (a.0, a.1, pairs)
     }
 }
 

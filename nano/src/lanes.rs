@@ -11,23 +11,11 @@ pub(crate) const LANES: usize = 4;
 pub(crate) struct F4(pub [f64; LANES]);
 
 impl F4 {
-    #[inline(always)]
-    pub fn splat(x: f64) -> Self {
-        F4([x; LANES])
-    }
-
     /// Lanes k..k+4 of `a`.
     #[inline(always)]
     pub fn load<const N: usize>(a: &[f64; N], k: usize) -> Self {
         let s: &[f64; LANES] = a[k..k + LANES].try_into().expect("four lanes");
         F4(*s)
-    }
-
-    /// (l0 + l1) + (l2 + l3): the fixed order in which lanes are combined.
-    #[inline(always)]
-    pub fn total(self) -> f64 {
-        let l = self.0;
-        (l[0] + l[1]) + (l[2] + l[3])
     }
 }
 
@@ -54,6 +42,54 @@ impl AddAssign for F4 {
     #[inline(always)]
     fn add_assign(&mut self, r: F4) {
         *self = *self + r;
+    }
+}
+
+/// Running lane sums of `C` components kept lane by lane (the components of
+/// one lane side by side), for adding one pair's terms at a time; the same
+/// sums as `[F4; C]`, transposed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Rows<const C: usize>(pub [[f64; C]; LANES]);
+
+impl<const C: usize> Rows<C> {
+    pub const ZERO: Self = Rows([[0.0; C]; LANES]);
+
+    /// Add one pair's terms `t` to lane `lane % LANES`.
+    #[inline(always)]
+    pub fn add(&mut self, lane: usize, t: &[f64; C]) {
+        let r = &mut self.0[lane % LANES];
+        for c in 0..C {
+            r[c] += t[c];
+        }
+    }
+
+    #[inline(always)]
+    pub fn to_lanes(self) -> [F4; C] {
+        let mut l = [F4([0.0; LANES]); C];
+        for (c, lc) in l.iter_mut().enumerate() {
+            for (k, e) in lc.0.iter_mut().enumerate() {
+                *e = self.0[k][c];
+            }
+        }
+        l
+    }
+
+    #[inline(always)]
+    pub fn from_lanes(l: &[F4; C]) -> Self {
+        let mut r = Self::ZERO;
+        for (c, lc) in l.iter().enumerate() {
+            for (k, &e) in lc.0.iter().enumerate() {
+                r.0[k][c] = e;
+            }
+        }
+        r
+    }
+
+    /// Component c's lanes combined in the fixed order (l0 + l1) + (l2 + l3).
+    #[inline(always)]
+    pub fn total(&self, c: usize) -> f64 {
+        let r = &self.0;
+        (r[0][c] + r[1][c]) + (r[2][c] + r[3][c])
     }
 }
 
@@ -119,7 +155,14 @@ mod tests {
             let (x, y) = (a.0[k], b.0[k]);
             assert_eq!(s.0[k].to_bits(), ((x * y + x) / y - x).to_bits());
         }
-        assert_eq!(F4([1.0, 2.0, 3.0, 4.0]).total(), 10.0);
+        // Rows: the same sums transposed; one pair at a time into a lane.
+        let mut r = Rows::<2>::ZERO;
+        for (k, (&x, &y)) in a.0.iter().zip(&b.0).enumerate() {
+            r.add(k + 4, &[x, y]);
+        }
+        assert_eq!(r.to_lanes(), [a, b]);
+        assert_eq!(Rows::from_lanes(&[a, b]), r);
+        assert_eq!(Rows::from_lanes(&[F4([1.0, 2.0, 3.0, 4.0])]).total(0), 10.0);
         // Lane sums: the portable loop and the AVX one agree bit for bit.
         let mut f = [[0.0; 16]; 2];
         for (k, e) in f[0].iter_mut().enumerate() {
@@ -128,7 +171,7 @@ mod tests {
         for (k, e) in f[1].iter_mut().enumerate() {
             *e = (k as f64).sin() * 1e-3;
         }
-        let mut a = [F4::splat(0.1); 2];
+        let mut a = [F4([0.1; LANES]); 2];
         lane_sums::<false, 2, 16>(&f, 12, &mut a);
         let want = |c: usize, l: usize| 0.1 + f[c][l] + f[c][4 + l] + f[c][8 + l];
         for (c, ac) in a.iter().enumerate() {
@@ -138,7 +181,7 @@ mod tests {
         }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx") {
-            let mut b = [F4::splat(0.1); 2];
+            let mut b = [F4([0.1; LANES]); 2];
             // SAFETY: AVX is present (checked above).
             unsafe { lane_sums_avx(&f, 12, &mut b) };
             assert_eq!(a, b);

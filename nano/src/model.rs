@@ -244,6 +244,9 @@ pub struct SphModel {
     pub(crate) pairs: u64,
     /// Print per-phase timings (env NANO_PROFILE).
     pub(crate) profile: bool,
+    /// Particles per block of the pair passes (`forces::PAIR_BLOCK`; the
+    /// results do not depend on it).
+    pub(crate) pair_block: usize,
 }
 
 impl SphModel {
@@ -372,6 +375,13 @@ impl SphModel {
         f.von_mises = self.state.iter().map(|s| s.von_mises()).collect();
         f.stress = self.state.iter().map(|s| s.stress()).collect();
         f
+    }
+
+    /// Set the particles per block of the pair passes (at least 1). The
+    /// results are bitwise the same for any value: for tests and benchmarks.
+    #[doc(hidden)]
+    pub fn set_pair_block(&mut self, particles: usize) {
+        self.pair_block = particles.max(1);
     }
 
     /// Add a contact surface (e.g. FE surface segments) after building.

@@ -21,10 +21,20 @@
 //! A particle whose whole list shares its primary and h ("uniform", the
 //! usual case inside a body) takes a filter with fewer loads and tests; it
 //! computes the same values as the general one.
+//!
+//! Each pass runs over blocks of consecutive particles (`forces::PAIR_BLOCK`,
+//! in parallel, each in order). A pair inside a block is evaluated once, by
+//! its lower index, which adds the terms to its own sums and to the
+//! neighbour's running sums (every pair term is a symmetric expression times
+//! ±∇W, so j's term is i's with m_i for m_j and exact sign flips); pairs
+//! reaching outside the block are evaluated from each side. Since a list is
+//! in ascending order, j receives its terms in list order, each in the lane
+//! one pass over its list would use: the sums are bitwise those of a plain
+//! per-particle gather, for any block size and thread count.
 
 use crate::contact::{ContactLaw, ContactSurface, Probe};
 use crate::kernel::CubicSpline;
-use crate::lanes::{lane_sums, F4, LANES};
+use crate::lanes::{lane_sums, Rows, F4, LANES};
 use crate::neighbours::NeighbourList;
 use materials::Sym6;
 
@@ -71,6 +81,8 @@ fn have_avx2() -> bool {
 /// Geometry of the buffered pairs of particle i.
 struct Geom {
     m: usize,
+    /// Leading slots that are pads (see `start_run`).
+    pads: usize,
     j: [u32; CAP],
     dx: [f64; CAP],
     dy: [f64; CAP],
@@ -85,6 +97,7 @@ impl Geom {
     fn new() -> Self {
         Geom {
             m: 0,
+            pads: 0,
             j: [0; CAP],
             dx: [0.0; CAP],
             dy: [0.0; CAP],
@@ -152,6 +165,7 @@ impl Geom {
     #[inline(always)]
     fn carry(&mut self, done: usize) {
         let m = self.m.min(CAP);
+        self.pads = self.pads.saturating_sub(done);
         if done >= m {
             self.m = 0;
             return;
@@ -221,6 +235,7 @@ pub(crate) struct RateInputs<'a> {
     pub mass: &'a [f64],
     pub h: &'a [f64],
     pub primary: &'a [u32],
+    pub active: &'a [bool],
     pub nl: &'a NeighbourList,
     /// Particles whose whole list shares their primary and h.
     pub uniform: &'a [bool],
@@ -233,8 +248,12 @@ pub(crate) struct RateBlock {
     vy: [f64; CAP],
     vz: [f64; CAP],
     m: [f64; CAP],
-    /// Pair terms: the 9 of m_j (v_j − v_i) ⊗ ∇W, then m_j W.
+    /// Pair terms of i: the 9 of m_j (v_j − v_i) ⊗ ∇W, then m_j W.
     f: [[f64; CAP]; 10],
+    /// The same terms of the neighbour j (m_i in place of m_j).
+    fj: [[f64; CAP]; 10],
+    /// Running sums of the particles of the block.
+    acc: Vec<RateAcc>,
 }
 
 impl RateBlock {
@@ -246,6 +265,8 @@ impl RateBlock {
             vz: [0.0; CAP],
             m: [0.0; CAP],
             f: [[0.0; CAP]; 10],
+            fj: [[0.0; CAP]; 10],
+            acc: Vec::new(),
         }
     }
 }
@@ -258,30 +279,185 @@ pub(crate) struct Rates {
     pub rho: f64,
 }
 
-/// Lane sums of pass A: the 9 of L (row-major), then ρ.
-struct RateLanes {
-    l: [F4; 10],
+/// Running lane sums of pass A of one particle (the 9 of L row-major, then
+/// ρ) and how many pairs went into them: its next pair goes to lane
+/// `rank % LANES`.
+#[derive(Clone, Copy)]
+pub(crate) struct RateAcc {
+    l: Rows<10>,
+    rank: u32,
+}
+
+impl RateAcc {
+    const ZERO: RateAcc = RateAcc {
+        l: Rows::ZERO,
+        rank: 0,
+    };
+}
+
+/// Where a batch's pair terms for the neighbours go: the running sums of
+/// the block's particles `lo..`, for neighbours j < `hi` (none when hi = 0).
+struct Scatter<'s, A> {
+    acc: &'s mut [A],
+    lo: usize,
+    hi: usize,
+}
+
+impl<A> Scatter<'_, A> {
+    /// The running sums of neighbour j (lo <= j < hi).
+    #[inline(always)]
+    fn get(&mut self, j: u32) -> &mut A {
+        let k = j as usize - self.lo;
+        debug_assert!(k < self.acc.len());
+        // SAFETY: only pairs of a particle i ≥ lo with its upper neighbours
+        // j < hi are scattered (`scatter_count`), and acc holds hi − lo.
+        unsafe { self.acc.get_unchecked_mut(k) }
+    }
+}
+
+/// How many of the buffered pairs `..real` go to the scatter range (the
+/// buffer is in ascending j: those with j < hi, after the pads).
+#[inline(always)]
+fn scatter_count(g: &Geom, pads: usize, real: usize, hi: usize) -> usize {
+    if real <= pads || (g.j[pads] as usize) >= hi {
+        return pads;
+    }
+    if (g.j[real - 1] as usize) < hi {
+        return real;
+    }
+    let mut n = pads;
+    while n < real && (g.j[n] as usize) < hi {
+        n += 1;
+    }
+    n
+}
+
+/// Start the buffer of a run continuing sums that hold `rank` pairs: the
+/// first `rank % LANES` slots are pads (their terms are set to zero), so
+/// that the run's pairs land in the lanes they would in one pass over the
+/// whole list.
+#[inline(always)]
+fn start_run(g: &mut Geom, i: usize, rank: u32) {
+    let off = rank as usize % LANES;
+    for k in 0..off {
+        g.j[k] = i as u32;
+        g.dx[k] = 0.0;
+        g.dy[k] = 0.0;
+        g.dz[k] = 0.0;
+        g.r2[k] = 1.0;
+        g.inv_h[k] = 1.0;
+    }
+    g.m = off;
+    g.pads = off;
 }
 
 impl RateInputs<'_> {
-    /// The sums of particle i over its same-primary neighbours.
-    pub fn gather(&self, i: usize, b: &mut RateBlock) -> Rates {
+    /// Pass A of the particles `lo..hi`, in order: `out(i, sums)` (None for
+    /// an eroded particle).
+    ///
+    /// Each pair of the block is evaluated once, by its lower index, which
+    /// adds its terms to both particles' running lane sums; pairs with a
+    /// particle outside the block are evaluated from each side. Particle j's
+    /// list reads, in ascending order, neighbours below the block (added
+    /// first, before the sweep), those of the block below j (added by them
+    /// in the sweep, in ascending order), then its own upper ones: every
+    /// term goes to the lane and in the order of one pass over j's list, so
+    /// the sums are bitwise those of a gather, for any block size.
+    pub fn block(
+        &self,
+        lo: usize,
+        hi: usize,
+        b: &mut RateBlock,
+        out: impl FnMut(usize, Option<Rates>),
+    ) {
         #[cfg(target_arch = "x86_64")]
         if have_avx2() {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { self.gather_avx2(i, b) };
+            return unsafe { self.block_avx2(lo, hi, b, out) };
         }
-        self.gather_any::<false>(i, b)
+        self.block_any::<false>(lo, hi, b, out)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn gather_avx2(&self, i: usize, b: &mut RateBlock) -> Rates {
-        self.gather_any::<true>(i, b)
+    unsafe fn block_avx2(
+        &self,
+        lo: usize,
+        hi: usize,
+        b: &mut RateBlock,
+        out: impl FnMut(usize, Option<Rates>),
+    ) {
+        self.block_any::<true>(lo, hi, b, out)
     }
 
     #[inline(always)]
-    fn gather_any<const AVX: bool>(&self, i: usize, b: &mut RateBlock) -> Rates {
+    fn block_any<const AVX: bool>(
+        &self,
+        lo: usize,
+        hi: usize,
+        b: &mut RateBlock,
+        mut out: impl FnMut(usize, Option<Rates>),
+    ) {
+        let mut acc = std::mem::take(&mut b.acc);
+        acc.clear();
+        acc.resize(hi - lo, RateAcc::ZERO);
+        // Neighbours below the block, from each particle's side.
+        for i in lo..hi {
+            let list = self.nl.of(i);
+            let below = &list[..list.partition_point(|&j| (j as usize) < lo)];
+            let mut s = RateAcc::ZERO;
+            let mut none = Scatter {
+                acc: &mut [],
+                lo,
+                hi: 0,
+            };
+            self.run::<AVX>(i, below, &mut s, b, &mut none);
+            acc[i - lo] = s;
+        }
+        // The sweep: i's upper neighbours, the block's ones for both sides.
+        for i in lo..hi {
+            if !self.active[i] {
+                out(i, None);
+                continue;
+            }
+            let list = self.nl.of(i);
+            let upper = &list[list.partition_point(|&j| (j as usize) <= i)..];
+            let mut s = acc[i - lo];
+            let mut sc = Scatter {
+                acc: &mut acc,
+                lo,
+                hi,
+            };
+            self.run::<AVX>(i, upper, &mut s, b, &mut sc);
+            let mut l = [[0.0; 3]; 3];
+            for (a, row) in l.iter_mut().enumerate() {
+                for (c, e) in row.iter_mut().enumerate() {
+                    *e = s.l.total(3 * a + c);
+                }
+            }
+            let rates = Rates {
+                l,
+                rho: self.mass[i] * self.kern.w(0.0, self.h[i]) + s.l.total(9),
+            };
+            out(i, Some(rates));
+        }
+        b.acc = acc;
+    }
+
+    /// Add the pairs of i with the list entries `entries` to its sums `s`
+    /// (and, for neighbours in the scatter range, to theirs).
+    #[inline(always)]
+    fn run<const AVX: bool>(
+        &self,
+        i: usize,
+        entries: &[u32],
+        s: &mut RateAcc,
+        b: &mut RateBlock,
+        sc: &mut Scatter<RateAcc>,
+    ) {
+        if entries.is_empty() {
+            return;
+        }
         let xi = self.x[i];
         let vi = self.v[i];
         let hi = self.h[i];
@@ -289,39 +465,35 @@ impl RateInputs<'_> {
         let pi = self.primary[i];
         let uniform = self.uniform[i];
         let arrays = (self.x, self.h, self.primary);
-        let mut s = RateLanes {
-            l: [F4::splat(0.0); 10],
-        };
-        b.g.m = 0;
-        for chunk in self.nl.of(i).chunks(SUB) {
+        start_run(&mut b.g, i, s.rank);
+        let mut lanes = s.l.to_lanes();
+        let mut kept = 0;
+        for chunk in entries.chunks(SUB) {
             if b.g.m > CAP - SUB {
-                self.flush::<AVX>(b, vi, &mut s, false);
+                self.flush::<AVX>(i, b, vi, &mut lanes, sc, false);
             }
+            let m0 = b.g.m;
             b.g.filter(chunk, uniform, arrays, xi, hi, inv_hi, pi);
+            kept += b.g.m - m0;
         }
-        self.flush::<AVX>(b, vi, &mut s, true);
-        let mut l = [[0.0; 3]; 3];
-        for (a, row) in l.iter_mut().enumerate() {
-            for (c, e) in row.iter_mut().enumerate() {
-                *e = s.l[3 * a + c].total();
-            }
-        }
-        Rates {
-            l,
-            rho: self.mass[i] * self.kern.w(0.0, hi) + s.l[9].total(),
-        }
+        self.flush::<AVX>(i, b, vi, &mut lanes, sc, true);
+        s.l = Rows::from_lanes(&lanes);
+        s.rank += kept as u32;
     }
 
     #[inline(always)]
     fn flush<const AVX: bool>(
         &self,
+        i: usize,
         b: &mut RateBlock,
         vi: [f64; 3],
-        s: &mut RateLanes,
+        lanes: &mut [F4; 10],
+        sc: &mut Scatter<RateAcc>,
         last: bool,
     ) {
         let n = b.g.take(last);
         let real = b.g.m.min(n);
+        let pads = b.g.pads.min(n);
         b.g.kernel_and_pad(&self.kern, n);
         for k in 0..real {
             let j = b.g.j[k] as usize;
@@ -338,6 +510,8 @@ impl RateInputs<'_> {
             b.vz[k] = vi[2];
             b.m[k] = 0.0;
         }
+        let n_sc = scatter_count(&b.g, pads, real, sc.hi);
+        let mi = self.mass[i];
         // The pair terms into lanes (a plain loop over pairs: it vectorises)...
         for k in 0..n {
             let g = &b.g;
@@ -345,11 +519,8 @@ impl RateInputs<'_> {
             b.f[9][k] = mj * g.w[k];
             // m_j (v_j − v_i) ⊗ ∇W with ∇W = gf·d.
             let mg = mj * g.gf[k];
-            let mdv = [
-                mg * (b.vx[k] - vi[0]),
-                mg * (b.vy[k] - vi[1]),
-                mg * (b.vz[k] - vi[2]),
-            ];
+            let dv = [b.vx[k] - vi[0], b.vy[k] - vi[1], b.vz[k] - vi[2]];
+            let mdv = [mg * dv[0], mg * dv[1], mg * dv[2]];
             let d = g.d(k);
             for (a, &mdva) in mdv.iter().enumerate() {
                 for (c, &dc) in d.iter().enumerate() {
@@ -357,8 +528,37 @@ impl RateInputs<'_> {
                 }
             }
         }
+        for f in b.f.iter_mut() {
+            f[..pads].fill(0.0);
+        }
+        if n_sc > pads {
+            // j's terms: m_i (v_i − v_j) ⊗ ∇_j W = m_i (v_j − v_i) ⊗ ∇_i W
+            // (both signs flip exactly), and m_i W.
+            for k in 0..n {
+                let g = &b.g;
+                b.fj[9][k] = mi * g.w[k];
+                let mg = mi * g.gf[k];
+                let dv = [b.vx[k] - vi[0], b.vy[k] - vi[1], b.vz[k] - vi[2]];
+                let mdv = [mg * dv[0], mg * dv[1], mg * dv[2]];
+                let d = g.d(k);
+                for (a, &mdva) in mdv.iter().enumerate() {
+                    for (c, &dc) in d.iter().enumerate() {
+                        b.fj[3 * a + c][k] = mdva * dc;
+                    }
+                }
+            }
+            for k in pads..n_sc {
+                let t = sc.get(b.g.j[k]);
+                let mut add = [0.0; 10];
+                for (e, fc) in add.iter_mut().zip(&b.fj) {
+                    *e = fc[k];
+                }
+                t.l.add(t.rank as usize, &add);
+                t.rank += 1;
+            }
+        }
         // ... then summed in lanes.
-        lane_sums::<AVX, 10, CAP>(&b.f, n, &mut s.l);
+        lane_sums::<AVX, 10, CAP>(&b.f, n, lanes);
         b.g.carry(n);
     }
 }
@@ -383,6 +583,7 @@ pub(crate) struct ForceInputs<'a> {
     /// Artificial stress R/ρ².
     pub rart: &'a [Sym6],
     pub art_on: &'a [bool],
+    pub active: &'a [bool],
     pub nl: &'a NeighbourList,
     /// Particles whose whole list shares their primary and h.
     pub uniform: &'a [bool],
@@ -410,6 +611,10 @@ pub(crate) struct ForceBlock {
     s: [[f64; CAP]; 6],
     /// Pair terms: m_j gf t·d (3 components) and the heat.
     f: [[f64; CAP]; 4],
+    /// The same terms of the neighbour j.
+    fj: [[f64; CAP]; 4],
+    /// Running sums of the particles of the block.
+    acc: Vec<ForceSums>,
 }
 
 impl ForceBlock {
@@ -427,6 +632,8 @@ impl ForceBlock {
             bal: z,
             s: [z; 6],
             f: [z; 4],
+            fj: [z; 4],
+            acc: Vec::new(),
         }
     }
 }
@@ -464,18 +671,35 @@ struct Own {
     /// 1/W(Δp, h_i) of the artificial stress.
     inv_w_dp: f64,
     uniform: bool,
+    m: f64,
 }
 
-/// Running sums of pass B: the SPH momentum and heat in lanes, the rest in
-/// list order.
-struct ForceSums {
+/// Running sums of pass B of one particle: the SPH momentum and heat in
+/// lanes (its next pair goes to lane `rank % LANES`), the rest in list order.
+#[derive(Clone, Copy)]
+pub(crate) struct ForceSums {
     /// The SPH acceleration (3) and heat.
-    acc: [F4; 4],
+    acc: Rows<4>,
     art: [f64; 3],
     con: [f64; 3],
     xsph: [f64; 3],
     k_sum: f64,
-    pairs: u64,
+    /// Contacts so far.
+    contacts: u32,
+    /// SPH pairs so far.
+    rank: u32,
+}
+
+impl ForceSums {
+    const ZERO: ForceSums = ForceSums {
+        acc: Rows::ZERO,
+        art: [0.0; 3],
+        con: [0.0; 3],
+        xsph: [0.0; 3],
+        k_sum: 0.0,
+        contacts: 0,
+        rank: 0,
+    };
 }
 
 /// Out-of-plane extent that turns a 1D/2D particle mass into a 3D one for
@@ -490,34 +714,99 @@ fn thickness(spacing: f64, dim: usize) -> f64 {
 }
 
 impl ForceInputs<'_> {
-    /// Pass B for (active) particle i.
-    pub fn particle(&self, i: usize, b: &mut ForceBlock) -> ForceOut {
+    /// Pass B of the particles `lo..hi`, in order: `out(i, result)` (None
+    /// for an eroded particle). Pairs inside the block are evaluated once,
+    /// as in [`RateInputs::block`]; every sum gets its terms in the order
+    /// and lanes of one pass over the particle's list.
+    pub fn block(
+        &self,
+        lo: usize,
+        hi: usize,
+        b: &mut ForceBlock,
+        out: impl FnMut(usize, Option<ForceOut>),
+    ) {
         #[cfg(target_arch = "x86_64")]
         if have_avx2() {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { self.particle_avx2(i, b) };
+            return unsafe { self.block_avx2(lo, hi, b, out) };
         }
-        self.particle_any::<false>(i, b)
+        self.block_any::<false>(lo, hi, b, out)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn particle_avx2(&self, i: usize, b: &mut ForceBlock) -> ForceOut {
-        self.particle_any::<true>(i, b)
+    unsafe fn block_avx2(
+        &self,
+        lo: usize,
+        hi: usize,
+        b: &mut ForceBlock,
+        out: impl FnMut(usize, Option<ForceOut>),
+    ) {
+        self.block_any::<true>(lo, hi, b, out)
     }
 
     #[inline(always)]
-    fn particle_any<const AVX: bool>(&self, i: usize, b: &mut ForceBlock) -> ForceOut {
-        let (x, v, h, primary, radius) = (self.x, self.v, self.h, self.primary, self.radius);
-        let (mass, compl, dx0, dim) = (self.mass, self.compl, self.dx0, self.dim);
-        let xi = x[i];
-        let vi = v[i];
-        let hi = h[i];
-        let inv_hi = 1.0 / hi;
-        let pi = primary[i];
-        let mi = mass[i];
-        let own = Own {
-            v: vi,
+    fn block_any<const AVX: bool>(
+        &self,
+        lo: usize,
+        hi: usize,
+        b: &mut ForceBlock,
+        mut out: impl FnMut(usize, Option<ForceOut>),
+    ) {
+        let mut acc = std::mem::take(&mut b.acc);
+        acc.clear();
+        acc.resize(hi - lo, ForceSums::ZERO);
+        // Neighbours below the block, from each particle's side.
+        for i in lo..hi {
+            let list = self.nl.of(i);
+            let below = &list[..list.partition_point(|&j| (j as usize) < lo)];
+            let mut s = ForceSums::ZERO;
+            if !below.is_empty() {
+                let own = self.own(i);
+                let mut none = Scatter {
+                    acc: &mut [],
+                    lo,
+                    hi: 0,
+                };
+                self.run::<AVX>(i, &own, below, &mut s, b, &mut none);
+            }
+            acc[i - lo] = s;
+        }
+        // The sweep: i's upper neighbours, the block's ones for both sides.
+        for i in lo..hi {
+            if !self.active[i] {
+                out(i, None);
+                continue;
+            }
+            let own = self.own(i);
+            let list = self.nl.of(i);
+            let p_lo = list.partition_point(|&j| (j as usize) < lo);
+            let p_up = p_lo + list[p_lo..].partition_point(|&j| (j as usize) <= i);
+            let mut s = acc[i - lo];
+            if !own.uniform {
+                // Contacts with the block's lower particles (their SPH
+                // pairs came from those particles).
+                for &j in &list[p_lo..p_up] {
+                    self.contact_pair(i, j as usize, &mut s);
+                }
+            }
+            let mut sc = Scatter {
+                acc: &mut acc,
+                lo,
+                hi,
+            };
+            self.run::<AVX>(i, &own, &list[p_up..], &mut s, b, &mut sc);
+            out(i, Some(self.finish(i, &own, &s)));
+        }
+        b.acc = acc;
+    }
+
+    /// Particle i's own values.
+    #[inline(always)]
+    fn own(&self, i: usize) -> Own {
+        let hi = self.h[i];
+        Own {
+            v: self.v[i],
             h: hi,
             rho: self.rho[i],
             c: self.c[i],
@@ -525,102 +814,147 @@ impl ForceInputs<'_> {
             sr: self.sr[i],
             ra: self.rart[i],
             art: self.art_on[i],
-            dx0: dx0[i],
-            inv_w_dp: 1.0 / self.kern.w(dx0[i], hi),
+            dx0: self.dx0[i],
+            inv_w_dp: 1.0 / self.kern.w(self.dx0[i], hi),
             uniform: self.uniform[i],
-        };
-        let mut s = ForceSums {
-            acc: [F4::splat(0.0); 4],
-            art: [0.0; 3],
-            con: [0.0; 3],
-            xsph: [0.0; 3],
-            k_sum: 0.0,
-            pairs: 0,
-        };
-        b.g.m = 0;
-        for chunk in self.nl.of(i).chunks(SUB) {
+            m: self.mass[i],
+        }
+    }
+
+    /// Hertz/DMT contact of i with j if j is of another primary and they
+    /// touch.
+    #[inline(always)]
+    fn contact_pair(&self, i: usize, j: usize, s: &mut ForceSums) {
+        let (x, v, primary, radius) = (self.x, self.v, self.primary, self.radius);
+        let (mass, compl, dx0, dim) = (self.mass, self.compl, self.dx0, self.dim);
+        // SAFETY: j < n (see `at`).
+        let (xj, pj) = unsafe { (at(x, j), at(primary, j)) };
+        if pj == primary[i] {
+            return;
+        }
+        let xi = x[i];
+        let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+        let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let rs = radius[i] + radius[j];
+        if r2 >= rs * rs {
+            return;
+        }
+        let (vi, mi) = (v[i], mass[i]);
+        // SAFETY: j < n (see `at`).
+        let (vj, mj) = unsafe { (at(v, j), at(mass, j)) };
+        let vij = [vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]];
+        s.contacts += 1;
+        let r = r2.sqrt();
+        let delta = rs - r;
+        let inv_r = 1.0 / r;
+        let n = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
+        let r_eff = radius[i] * radius[j] / rs;
+        let e_eff = 1.0 / (compl[i] + compl[j]);
+        // In 1D/2D the masses are per unit area/length: give each
+        // particle the thickness of the pair's mean spacing.
+        let t = thickness(0.5 * (dx0[i] + dx0[j]), dim);
+        let m_eff = mi * mj / (mi + mj) * t;
+        let vn = vij[0] * n[0] + vij[1] * n[1] + vij[2] * n[2];
+        let nf = self.law.normal(delta, r_eff, e_eff, m_eff, vn);
+        let fm = nf.force / (mi * t);
+        s.con[0] += fm * n[0];
+        s.con[1] += fm * n[1];
+        s.con[2] += fm * n[2];
+        s.k_sum += nf.stiffness / t;
+    }
+
+    /// Add the pairs of i with the list entries `entries` to its sums `s`
+    /// (SPH pairs with neighbours in the scatter range also to theirs;
+    /// contacts only to i's).
+    #[inline(always)]
+    fn run<const AVX: bool>(
+        &self,
+        i: usize,
+        own: &Own,
+        entries: &[u32],
+        s: &mut ForceSums,
+        b: &mut ForceBlock,
+        sc: &mut Scatter<ForceSums>,
+    ) {
+        if entries.is_empty() {
+            return;
+        }
+        let (x, h, primary) = (self.x, self.h, self.primary);
+        let xi = x[i];
+        let hi = own.h;
+        let inv_hi = 1.0 / hi;
+        let pi = primary[i];
+        start_run(&mut b.g, i, s.rank);
+        let mut lanes = s.acc.to_lanes();
+        let mut kept = 0;
+        for chunk in entries.chunks(SUB) {
             if b.g.m > CAP - SUB {
-                self.flush::<AVX>(b, &own, &mut s, false);
+                self.flush::<AVX>(b, own, (s, &mut lanes), sc, false);
             }
+            let m0 = b.g.m;
             if own.uniform {
                 // All of the same primary: SPH pairs only.
-                let m0 = b.g.m;
                 b.g.filter(chunk, true, (x, h, primary), xi, hi, inv_hi, pi);
-                s.pairs += (b.g.m - m0) as u64;
-                continue;
-            }
-            for &j in chunk {
-                let j = j as usize;
-                // SAFETY: j < n (see `at`).
-                let (xj, pj) = unsafe { (at(x, j), at(primary, j)) };
-                let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                if pj == pi {
+            } else {
+                for &j in chunk {
+                    let j = j as usize;
+                    // SAFETY: j < n (see `at`).
+                    let (xj, pj) = unsafe { (at(x, j), at(primary, j)) };
+                    if pj != pi {
+                        self.contact_pair(i, j, s);
+                        continue;
+                    }
+                    let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+                    let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                     // Pairs beyond the support (W = ∇W = 0: every SPH term
                     // vanishes) are dropped without a branch.
                     // SAFETY: j < n (see `at`).
                     let hj = unsafe { at(h, j) };
                     let hij = 0.5 * (hi + hj);
                     let inside = r2 < 4.0 * hij * hij;
-                    s.pairs += inside as u64;
                     let inv_h = if hj == hi { inv_hi } else { 1.0 / hij };
                     b.g.push(inside, j, d, r2, inv_h);
-                    continue;
                 }
-                let rs = radius[i] + radius[j];
-                if r2 >= rs * rs {
-                    continue;
-                }
-                // SAFETY: j < n (see `at`).
-                let (vj, mj) = unsafe { (at(v, j), at(mass, j)) };
-                let vij = [vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]];
-                s.pairs += 1;
-                let r = r2.sqrt();
-                let delta = rs - r;
-                let inv_r = 1.0 / r;
-                let n = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
-                let r_eff = radius[i] * radius[j] / rs;
-                let e_eff = 1.0 / (compl[i] + compl[j]);
-                // In 1D/2D the masses are per unit area/length: give each
-                // particle the thickness of the pair's mean spacing.
-                let t = thickness(0.5 * (dx0[i] + dx0[j]), dim);
-                let m_eff = mi * mj / (mi + mj) * t;
-                let vn = vij[0] * n[0] + vij[1] * n[1] + vij[2] * n[2];
-                let nf = self.law.normal(delta, r_eff, e_eff, m_eff, vn);
-                let fm = nf.force / (mi * t);
-                s.con[0] += fm * n[0];
-                s.con[1] += fm * n[1];
-                s.con[2] += fm * n[2];
-                s.k_sum += nf.stiffness / t;
             }
+            kept += b.g.m - m0;
         }
-        self.flush::<AVX>(b, &own, &mut s, true);
+        self.flush::<AVX>(b, own, (s, &mut lanes), sc, true);
+        s.acc = Rows::from_lanes(&lanes);
+        s.rank += kept as u32;
+    }
+
+    /// Walls, dt and the totals of particle i from its complete sums.
+    #[inline(always)]
+    fn finish(&self, i: usize, own: &Own, s: &ForceSums) -> ForceOut {
+        let (dx0, dim, mi) = (self.dx0, self.dim, own.m);
+        let (xi, vi, hi) = (self.x[i], own.v, own.h);
+        let mut k_sum = s.k_sum;
         let mut wall = [0.0f64; 3];
         if !self.surfaces.is_empty() {
             let t = thickness(dx0[i], dim);
             let probe = Probe {
                 x: xi,
                 v: vi,
-                radius: radius[i],
+                radius: self.radius[i],
                 mass: mi * t,
-                compliance: compl[i],
+                compliance: self.compl[i],
             };
             for surf in self.surfaces {
                 if let Some((f, k)) = surf.contact(&self.law, &probe) {
                     wall[0] += f[0] / (mi * t);
                     wall[1] += f[1] / (mi * t);
                     wall[2] += f[2] / (mi * t);
-                    s.k_sum += k / t;
+                    k_sum += k / t;
                 }
             }
         }
         let speed = (vi[0] * vi[0] + vi[1] * vi[1] + vi[2] * vi[2]).sqrt();
         let mut dt = self.cfl * hi / (own.c + speed);
-        if s.k_sum > 0.0 {
-            dt = dt.min(self.cfl / (s.k_sum / mi).sqrt());
+        if k_sum > 0.0 {
+            dt = dt.min(self.cfl / (k_sum / mi).sqrt());
         }
         let eps = self.xsph_eps;
-        let acc = [s.acc[0].total(), s.acc[1].total(), s.acc[2].total()];
+        let acc = [s.acc.total(0), s.acc.total(1), s.acc.total(2)];
         ForceOut {
             a: [
                 acc[0] + s.art[0] + s.con[0] + wall[0],
@@ -630,20 +964,30 @@ impl ForceInputs<'_> {
             art: s.art,
             con: s.con,
             wall,
-            heat: s.acc[3].total(),
+            heat: s.acc.total(3),
             xsph: [eps * s.xsph[0], eps * s.xsph[1], eps * s.xsph[2]],
             dt,
-            pairs: s.pairs,
+            pairs: s.rank as u64 + s.contacts as u64,
         }
     }
 
     /// The SPH terms of the buffered pairs:
     /// m_j (σ_i/ρ_i² + σ_j/ρ_j² − Π_ij I)·∇W and the viscous heat, then the
-    /// artificial stress and XSPH where they apply.
+    /// artificial stress and XSPH where they apply; for neighbours in the
+    /// scatter range the same terms of j (m_i for m_j, −∇W for ∇W: every
+    /// sign flip is exact).
     #[inline(always)]
-    fn flush<const AVX: bool>(&self, b: &mut ForceBlock, own: &Own, s: &mut ForceSums, last: bool) {
+    fn flush<const AVX: bool>(
+        &self,
+        b: &mut ForceBlock,
+        own: &Own,
+        (s, lanes): (&mut ForceSums, &mut [F4; 4]),
+        sc: &mut Scatter<ForceSums>,
+        last: bool,
+    ) {
         let n = b.g.take(last);
         let real = b.g.m.min(n);
+        let pads = b.g.pads.min(n);
         b.g.kernel_and_pad(&self.kern, n);
         for k in 0..real {
             let j = b.g.j[k] as usize;
@@ -694,6 +1038,7 @@ impl ForceInputs<'_> {
         let (alpha, beta) = (self.alpha, self.beta);
         let vi = own.v;
         let sri = own.sr;
+        let mi = own.m;
         // The pair terms into lanes (a plain loop over pairs: it vectorises)...
         for k in 0..n {
             let g = &b.g;
@@ -727,31 +1072,66 @@ impl ForceInputs<'_> {
             b.f[2][k] = mg * f[2];
             // v_ij·∇W = gf (v_ij·x_ij) = gf v_r.
             b.f[3][k] = 0.5 * pi_ij * mg * vr;
+            // j's: m_i gf t·(−d), and the heat with m_i.
+            let mgj = mi * g.gf[k];
+            b.fj[0][k] = -(mgj * f[0]);
+            b.fj[1][k] = -(mgj * f[1]);
+            b.fj[2][k] = -(mgj * f[2]);
+            b.fj[3][k] = 0.5 * pi_ij * mgj * vr;
+        }
+        for f in b.f.iter_mut() {
+            f[..pads].fill(0.0);
+        }
+        // The neighbours' terms, each into its next lane.
+        let n_sc = scatter_count(&b.g, pads, real, sc.hi);
+        for k in pads..n_sc {
+            let t = sc.get(b.g.j[k]);
+            let add = [b.fj[0][k], b.fj[1][k], b.fj[2][k], b.fj[3][k]];
+            t.acc.add(t.rank as usize, &add);
+            t.rank += 1;
         }
         // ... then summed in lanes.
-        lane_sums::<AVX, 4, CAP>(&b.f, n, &mut s.acc);
+        lane_sums::<AVX, 4, CAP>(&b.f, n, lanes);
         if self.use_art {
-            self.artificial(b, own, s, real);
+            self.artificial(b, own, s, sc, pads, real, n_sc);
         }
         if self.xsph_eps != 0.0 {
-            for k in 0..real {
+            for k in pads..real {
                 let rho_bar = 0.5 * (own.rho + b.rho[k]);
-                let f = b.m[k] / rho_bar * b.g.w[k];
+                let w = b.g.w[k];
+                let f = b.m[k] / rho_bar * w;
                 s.xsph[0] -= f * (vi[0] - b.vx[k]);
                 s.xsph[1] -= f * (vi[1] - b.vy[k]);
                 s.xsph[2] -= f * (vi[2] - b.vz[k]);
+                if k < n_sc {
+                    let t = sc.get(b.g.j[k]);
+                    let fj = mi / rho_bar * w;
+                    t.xsph[0] -= fj * (b.vx[k] - vi[0]);
+                    t.xsph[1] -= fj * (b.vy[k] - vi[1]);
+                    t.xsph[2] -= fj * (b.vz[k] - vi[2]);
+                }
             }
         }
         b.g.carry(n);
     }
 
     /// Gray–Monaghan–Swift artificial stress m_j f^n (R_i + R_j)·∇W of the
-    /// first `real` buffered pairs where R_i or R_j is not zero (in list
-    /// order: few pairs have it).
+    /// buffered pairs `pads..real` where R_i or R_j is not zero (in list
+    /// order: few pairs have it), and of j for those below `n_sc`.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn artificial(&self, b: &ForceBlock, own: &Own, s: &mut ForceSums, real: usize) {
+    fn artificial(
+        &self,
+        b: &ForceBlock,
+        own: &Own,
+        s: &mut ForceSums,
+        sc: &mut Scatter<ForceSums>,
+        pads: usize,
+        real: usize,
+        n_sc: usize,
+    ) {
         let rai = own.ra;
-        for k in 0..real.min(CAP) {
+        for k in pads..real.min(CAP) {
             let j = b.g.j[k] as usize;
             // Skip the (48-byte) load of R_j when both are zero.
             // SAFETY: j < n (see `at`).
@@ -787,10 +1167,18 @@ impl ForceInputs<'_> {
                 fr.powf(self.n_art)
             };
             let fa = sym_dot(&rs, &b.g.d(k));
-            let sc = b.m[k] * b.g.gf[k] * fnn;
-            s.art[0] += sc * fa[0];
-            s.art[1] += sc * fa[1];
-            s.art[2] += sc * fa[2];
+            let gf = b.g.gf[k];
+            let sc_i = b.m[k] * gf * fnn;
+            s.art[0] += sc_i * fa[0];
+            s.art[1] += sc_i * fa[1];
+            s.art[2] += sc_i * fa[2];
+            if k < n_sc {
+                let t = sc.get(j as u32);
+                let sc_j = own.m * gf * fnn;
+                t.art[0] += -(sc_j * fa[0]);
+                t.art[1] += -(sc_j * fa[1]);
+                t.art[2] += -(sc_j * fa[2]);
+            }
         }
     }
 }

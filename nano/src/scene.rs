@@ -408,6 +408,7 @@ impl SceneBuilder {
             eroded_count: 0,
             pairs: 0,
             profile: std::env::var_os("NANO_PROFILE").is_some(),
+            pair_block: crate::forces::PAIR_BLOCK,
         };
         m.refresh_forces();
         Ok(m)

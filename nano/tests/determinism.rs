@@ -50,17 +50,65 @@ fn scene() -> nano::SphModel {
 }
 
 fn run(threads: usize) -> (nano::ParticleFields, nano::Energy) {
+    run_with(threads, None, 150)
+}
+
+/// `steps` steps with `threads` threads and, if given, particles per block
+/// of the pair passes.
+fn run_with(
+    threads: usize,
+    block: Option<usize>,
+    steps: usize,
+) -> (nano::ParticleFields, nano::Energy) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
     pool.install(|| {
         let mut m = scene();
-        for _ in 0..150 {
+        if let Some(b) = block {
+            m.set_pair_block(b);
+        }
+        for _ in 0..steps {
             m.step().unwrap();
         }
         (m.fields(), m.energy())
     })
+}
+
+/// Every bit of the state that a step produces.
+fn state_bits(f: &nano::ParticleFields, e: &nano::Energy) -> Vec<u64> {
+    let mut v: Vec<u64> = Vec::new();
+    for i in 0..f.positions.len() {
+        v.extend(f.positions[i].iter().map(|c| c.to_bits()));
+        v.extend(f.velocity[i].iter().map(|c| c.to_bits()));
+        v.extend(f.stress[i].iter().map(|c| c.to_bits()));
+        v.push(f.density[i].to_bits());
+        v.push(f.temperature[i].to_bits());
+        v.push(f.smoothing_length[i].to_bits());
+    }
+    v.push(e.total().to_bits());
+    v.push(e.contact.to_bits());
+    v.push(e.artificial.to_bits());
+    v
+}
+
+/// The pair passes evaluate each pair inside a block of particles once;
+/// block size 1 is a plain gather (every pair from both sides). Contacts
+/// between primaries, artificial stress, XSPH and variable h all take part.
+#[test]
+fn pair_blocks_do_not_change_the_bits() {
+    let (f1, e1) = run_with(1, Some(1), 60);
+    let want = state_bits(&f1, &e1);
+    for (block, threads) in [(97, 2), (640, 1), (100_000, 1)] {
+        let (f, e) = run_with(threads, Some(block), 60);
+        let same = state_bits(&f, &e) == want;
+        println!(
+            "{} particles, 60 steps: blocks of {block} ({threads} threads) vs plain gather bitwise identical = {same}",
+            f.positions.len()
+        );
+        assert!(same);
+    }
 }
 
 #[test]
