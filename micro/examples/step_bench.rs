@@ -70,10 +70,16 @@ fn main() {
             model.step().unwrap();
         }
         let (t, c) = (Instant::now(), cpu_seconds());
+        // Per-step wall times: on a loaded machine the fastest steps are the
+        // best estimate of the unloaded speed.
+        let mut each = Vec::with_capacity(steps as usize);
         for _ in 0..steps {
+            let s = Instant::now();
             model.step().unwrap();
+            each.push(s.elapsed().as_secs_f64());
         }
         let wall = t.elapsed().as_secs_f64();
+        each.sort_by(f64::total_cmp);
         let cpu = cpu_seconds() - c;
         let per = 1e9 / (steps as f64 * ne as f64);
         println!(
@@ -81,6 +87,13 @@ fn main() {
             wall * per,
             cpu * per,
             model.energy()
+        );
+        let q = |f: f64| each[((each.len() - 1) as f64 * f) as usize] * 1e9 / ne as f64;
+        println!(
+            "per step (ns/el-cycle): min {:.1}, 10th percentile {:.1}, median {:.1}",
+            q(0.0),
+            q(0.1),
+            q(0.5)
         );
         println!("state fingerprint {:016x}", fingerprint(&model.fields()));
         let ph = match (&hex, &axi) {

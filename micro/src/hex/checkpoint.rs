@@ -83,7 +83,11 @@ impl HexModel {
         );
         b.put_f64(
             "hex.forces",
-            self.forces.iter().flatten().flatten().copied().collect(),
+            self.forces
+                .iter()
+                .flat_map(|f| f.iter().flatten())
+                .copied()
+                .collect(),
         );
         let a = &self.energy;
         b.put_f64(
@@ -150,6 +154,7 @@ impl HexModel {
             s.dt = c[16];
             s.hg_work = c[17];
             s.status = status_from(code)?;
+            s.cache = Default::default();
         }
         let contact = if self.contact.is_active() {
             Some(ContactState {
@@ -208,7 +213,6 @@ impl HexModel {
         self.x_next.copy_from_slice(&self.x);
         self.v_next.copy_from_slice(&self.v);
         self.elems_next.copy_from_slice(&self.elems);
-        self.caches.iter_mut().for_each(|c| *c = Default::default());
         self.forces_next.copy_from_slice(&self.forces);
         self.f_ext.iter_mut().for_each(|f| *f = [0.0; 3]);
         self.contact_clear_all = true;

@@ -343,8 +343,41 @@ pub fn max_face_area(x: &[[f64; 3]; 8]) -> f64 {
     0.5 * a2max.sqrt()
 }
 
-/// Per-element state carried between steps.
+/// One element's nodal forces `[node][component]`, N. Cache-line aligned
+/// (192 B = 3 lines), so that the element phase can write a whole block with
+/// streaming stores, which skip the read-for-ownership of lines it
+/// overwrites anyway.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(64))]
+pub struct ForceBlock(pub [[f64; 3]; 8]);
+
+impl ForceBlock {
+    /// All blocks as one list of nodal vectors (entry `8 e + local node`).
+    pub fn flat(blocks: &[ForceBlock]) -> &[[f64; 3]] {
+        // SAFETY: ForceBlock is repr(C) around 24 doubles with no padding
+        // (192 is a multiple of the alignment), so the blocks are
+        // 8 · len contiguous [f64; 3].
+        unsafe { std::slice::from_raw_parts(blocks.as_ptr().cast(), 8 * blocks.len()) }
+    }
+}
+
+impl std::ops::Deref for ForceBlock {
+    type Target = [[f64; 3]; 8];
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for ForceBlock {
+    fn deref_mut(&mut self) -> &mut Self::Target {
+        &mut self.0
+    }
+}
+
+/// Per-element state carried between steps. Cache-line aligned (3 lines),
+/// so that the element phase writes whole states with streaming stores.
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(64))]
 pub struct ElemState {
     pub pt: PointState,
     /// Current volume, m³.
@@ -358,6 +391,23 @@ pub struct ElemState {
     /// Hourglass work dissipated in the last step, J.
     pub hg_work: f64,
     pub status: Status,
+    /// Derived strength terms of the material update (results do not
+    /// depend on it: a fresh [`PointCache::default`] recomputes them); it
+    /// sits in the line padding, so it costs no memory traffic of its own.
+    pub cache: PointCache,
+}
+
+/// Equal physical state (the cache is left out).
+impl PartialEq for ElemState {
+    fn eq(&self, o: &Self) -> bool {
+        self.pt == o.pt
+            && self.vol == o.vol
+            && self.c == o.c
+            && self.q == o.q
+            && self.dt == o.dt
+            && self.hg_work == o.hg_work
+            && self.status == o.status
+    }
 }
 
 /// Outcome of an element update.
@@ -410,7 +460,7 @@ pub fn update_element(
         v: &vl,
         n: 1,
     };
-    struct One<'a>(&'a mut ElemState, &'a mut [[f64; 3]; 8], PointCache);
+    struct One<'a>(&'a mut ElemState, &'a mut [[f64; 3]; 8]);
     impl BlockOut for One<'_> {
         fn state(&mut self, _: usize) -> &mut ElemState {
             self.0
@@ -418,11 +468,8 @@ pub fn update_element(
         fn force(&mut self, _: usize) -> &mut [[f64; 3]; 8] {
             self.1
         }
-        fn cache(&mut self, _: usize) -> &mut PointCache {
-            &mut self.2
-        }
     }
-    update_block::<1, false>(prm, &inp, dt, &mut One(new, force, PointCache::default()));
+    update_block::<1, false>(prm, &inp, dt, &mut One(new, force));
 }
 
 /// Largest `a_h Σ_I 1/m_I · Δt` the viscous hourglass damping may reach: the
@@ -557,13 +604,11 @@ pub struct BlockInput<'a, const W: usize> {
     pub n: usize,
 }
 
-/// Where [`update_block`] writes lane `k`'s new state and forces, and keeps
-/// its [`PointCache`] (derived state the solver keeps per element; results
-/// do not depend on it).
+/// Where [`update_block`] writes lane `k`'s new state and forces (each once,
+/// whole).
 pub trait BlockOut {
     fn state(&mut self, k: usize) -> &mut ElemState;
     fn force(&mut self, k: usize) -> &mut [[f64; 3]; 8];
-    fn cache(&mut self, k: usize) -> &mut PointCache;
 }
 
 /// [`update_element`] on a block of `W` elements (the first `inp.n` lanes).
@@ -644,14 +689,21 @@ pub fn update_block<const W: usize, const AVX: bool>(
     let mut c_l = [0.0; W];
     let mut ev_l = [0.0; W];
     let mut failed = [false; W];
+    // New states are built here and stored whole at the end (streaming
+    // stores on AVX2): the old state with its cache, fields replaced below.
+    // (Written lane by lane into place: a returned array is copied by a
+    // memcpy call.)
+    let mut new_buf = std::mem::MaybeUninit::<[ElemState; W]>::uninit();
+    let p = new_buf.as_mut_ptr() as *mut ElemState;
+    for k in 0..W {
+        // SAFETY: k < W, within the array.
+        unsafe { p.add(k).write(*inp.old[if k < inp.n { k } else { 0 }]) };
+    }
+    // SAFETY: all W states were written above.
+    let new = unsafe { new_buf.assume_init_mut() };
     for k in 0..inp.n {
         let old = inp.old[k];
-        let st = out.state(k);
-        // Field by field: a whole-struct copy compiles to a memmove call.
-        st.pt = old.pt;
-        st.c = old.c;
-        st.q = old.q;
-        st.dt = old.dt;
+        let st = &mut new[k];
         st.hg_work = 0.0;
         let (vk, dk) = (vol.0[k], det.0[k]);
         if vk.is_nan() || vk <= 0.0 || dk.is_nan() || dk <= 0.0 {
@@ -668,7 +720,6 @@ pub fn update_block<const W: usize, const AVX: bool>(
             } else {
                 vk * dk
             };
-            *out.force(k) = [[0.0; 3]; 8];
             continue;
         }
         let lk = [
@@ -692,8 +743,6 @@ pub fn update_block<const W: usize, const AVX: bool>(
         // The nodes moved over this step under the forces of t^n (with the
         // previous q) and t^{n+1} (with this q): book the mean, as the EOS
         // update does for the pressure, so q's work matches the nodal work.
-        let mut cache = *out.cache(k);
-        let st = out.state(k);
         let (res, c) = update_point_cached(
             mat,
             &mut st.pt,
@@ -705,7 +754,7 @@ pub fn update_block<const W: usize, const AVX: bool>(
                 rho_new,
                 q: 0.5 * (old.q + q),
             },
-            &mut cache,
+            &mut st.cache,
         );
         st.vol = vk;
         st.q = q;
@@ -724,7 +773,6 @@ pub fn update_block<const W: usize, const AVX: bool>(
         ev_l[k] = ev;
         failed[k] = res.failed;
         live[k] = true;
-        *out.cache(k) = cache;
     }
     // Internal forces f_I = −σ B_I with σ = s − (p + q) I.
     let s = &sig6;
@@ -821,39 +869,52 @@ pub fn update_block<const W: usize, const AVX: bool>(
     // Stable dt: l_e / (Q + sqrt(Q² + c²)), l_e = V / A_max.
     let le = vol / max_face_area_lanes(inp.x);
     for k in 0..inp.n {
-        if !live[k] {
-            continue;
-        }
+        let st = &mut new[k];
         let fk = out.force(k);
-        match &rows {
-            Some(rows) => *fk = rows[k],
-            None => {
-                for i in 0..8 {
-                    for r in 0..3 {
-                        fk[i][r] = f[i][r].0[k];
+        if !live[k] {
+            *fk = [[0.0; 3]; 8];
+        } else {
+            match &rows {
+                // SAFETY: `rows` is only set on AVX2 CPUs.
+                #[cfg(target_arch = "x86_64")]
+                Some(rows) => unsafe { avx::stream(fk, &rows[k]) },
+                #[cfg(not(target_arch = "x86_64"))]
+                Some(rows) => *fk = rows[k],
+                None => {
+                    for i in 0..8 {
+                        for r in 0..3 {
+                            fk[i][r] = f[i][r].0[k];
+                        }
                     }
                 }
             }
+            let fsum = fsum.0[k];
+            st.hg_work = hg_work.0[k];
+            let (c, ev, le) = (c_l[k], ev_l[k], le.0[k]);
+            let qd = if ev < 0.0 {
+                prm.q_lin * c + prm.q_quad * le * ev.abs()
+            } else {
+                0.0
+            };
+            st.dt = le / (qd + (qd * qd + c * c).sqrt());
+            // One sum catches any NaN or infinity among the checked values.
+            let probe = st.pt.p + st.pt.e_int + st.pt.s.iter().sum::<f64>() + st.dt + fsum;
+            st.status = if !probe.is_finite() {
+                Status::NonFinite
+            } else if failed[k] {
+                Status::Failed
+            } else {
+                Status::Ok
+            };
         }
-        let fsum = fsum.0[k];
-        let st = out.state(k);
-        st.hg_work = hg_work.0[k];
-        let (c, ev, le) = (c_l[k], ev_l[k], le.0[k]);
-        let qd = if ev < 0.0 {
-            prm.q_lin * c + prm.q_quad * le * ev.abs()
-        } else {
-            0.0
-        };
-        st.dt = le / (qd + (qd * qd + c * c).sqrt());
-        // One sum catches any NaN or infinity among the checked values.
-        let probe = st.pt.p + st.pt.e_int + st.pt.s.iter().sum::<f64>() + st.dt + fsum;
-        st.status = if !probe.is_finite() {
-            Status::NonFinite
-        } else if failed[k] {
-            Status::Failed
-        } else {
-            Status::Ok
-        };
+        let dst = out.state(k);
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: AVX is set only on CPUs with AVX2 (checked at run time).
+            unsafe { avx::stream(dst, st) };
+            continue;
+        }
+        *dst = *st;
     }
 }
 
@@ -894,16 +955,17 @@ pub mod avx {
     /// The CPU must support AVX2.
     #[target_feature(enable = "avx2")]
     #[inline]
-    pub fn gather_lanes<const W: usize>(
+    pub fn gather_lanes<'a, const W: usize>(
         nodes: &[[f64; 3]],
         conn: &[&[u32; 8]; W],
         n: usize,
-    ) -> [[Lanes<W>; 8]; 3] {
+        out: &'a mut MaybeUninit<[[Lanes<W>; 8]; 3]>,
+    ) -> &'a [[Lanes<W>; 8]; 3] {
         assert!(W == 4);
         let el: [&[u32; 8]; 4] = std::array::from_fn(|l| conn[if l < n { l } else { 0 }]);
         let mask = _mm256_setr_epi64x(-1, -1, -1, 0);
-        // Every value is written below (no zero fill first).
-        let mut out = MaybeUninit::<[[Lanes<W>; 8]; 3]>::uninit();
+        // Every value is written below (no zero fill first), in place (a
+        // returned array would be copied out by a memcpy call).
         let dst = out.as_mut_ptr() as *mut f64;
         for i in 0..8 {
             let r: [__m256d; 4] = std::array::from_fn(|l| {
@@ -926,7 +988,42 @@ pub mod avx {
             }
         }
         // SAFETY: all 3 × 8 lanes of 4 doubles were stored above.
-        unsafe { out.assume_init() }
+        unsafe { out.assume_init_ref() }
+    }
+
+    /// `*dst = *src` for a [`ForceBlock`](super::ForceBlock)'s forces or an
+    /// [`ElemState`](super::ElemState) (192 bytes, 64-byte aligned), with
+    /// streaming stores when `dst` is 32-byte aligned: the lines are written
+    /// whole without being read first. The caller fences (`_mm_sfence`)
+    /// before another thread may read `dst`.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub fn stream<T: Copy>(dst: &mut T, src: &T) {
+        const { assert!(std::mem::size_of::<T>() == 192) };
+        let d = dst as *mut T as *mut f64;
+        if !(d as usize).is_multiple_of(32) {
+            *dst = *src;
+            return;
+        }
+        let s = src as *const T as *const f64;
+        for g in 0..6 {
+            // SAFETY: both are 192 bytes; d is 32-byte aligned.
+            unsafe { _mm256_stream_pd(d.add(4 * g), _mm256_loadu_pd(s.add(4 * g))) };
+        }
+    }
+
+    /// Orders this thread's streaming stores before its later stores (the
+    /// signal that hands the data to another thread).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub fn fence() {
+        _mm_sfence();
     }
 
     /// Lane forces `f[node][component]` (W = 4) as one `[[f64; 3]; 8]` per

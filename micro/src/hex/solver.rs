@@ -16,14 +16,14 @@
 //! booked as f·(v^{n−½} + v^{n+½})/2·Δt_avg, which makes the kinetic energy
 //! balance exact for contact, boundaries and constraints.
 
-use materials::point::PointCache;
 use materials::{Material, PointState, Strength};
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 use crate::hex::contact::{Contact, ContactInput, ContactState};
 use crate::hex::element::{
-    gather_lanes, initial_dt, update_block, BlockInput, BlockOut, ElemParams, ElemState, Lanes,
-    Status,
+    gather_lanes, initial_dt, update_block, BlockInput, BlockOut, ElemParams, ElemState,
+    ForceBlock, Lanes, Status,
 };
 use crate::hex::mesh::{face_neighbours, HexMesh};
 use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
@@ -166,12 +166,10 @@ pub struct HexModel {
     vol0: Vec<f64>,
     elems: Vec<ElemState>,
     elems_next: Vec<ElemState>,
-    /// Derived per-element strength terms (see `materials::point::PointCache`).
-    caches: Vec<PointCache>,
     /// Σ_I 1/m_I over each element's nodes (the hourglass cap).
     inv_mass: Vec<f64>,
-    forces: Vec<[[f64; 3]; 8]>,
-    forces_next: Vec<[[f64; 3]; 8]>,
+    forces: Vec<ForceBlock>,
+    forces_next: Vec<ForceBlock>,
     neighbours: Vec<[u32; 6]>,
     live: usize,
     // Nodes.
@@ -402,11 +400,10 @@ impl HexModel {
             mats,
             vol0,
             elems_next: elems.clone(),
-            caches: vec![PointCache::default(); ne],
             inv_mass: Vec::new(),
             elems,
-            forces: vec![[[0.0; 3]; 8]; ne],
-            forces_next: vec![[[0.0; 3]; 8]; ne],
+            forces: vec![ForceBlock::default(); ne],
+            forces_next: vec![ForceBlock::default(); ne],
             neighbours,
             live: ne,
             adj_start,
@@ -596,9 +593,8 @@ impl HexModel {
             + 4
             + 8
             + 2 * std::mem::size_of::<ElemState>()
-            + 2 * std::mem::size_of::<[[f64; 3]; 8]>()
+            + 2 * std::mem::size_of::<ForceBlock>()
             + std::mem::size_of::<[u32; 6]>()
-            + std::mem::size_of::<PointCache>()
             + 8
             + 8 * 4)
             + nn * (6 * 24 + 8 + 4 + 4 + 1 + 4 + 1 + 4)
@@ -634,7 +630,7 @@ impl HexModel {
         let v = &self.v;
         let mass = &self.mass;
         // Element forces as one flat list: `adj` holds 8 e + local node.
-        let forces = self.forces.as_flattened();
+        let forces = ForceBlock::flat(&self.forces);
         let adj = &self.adj;
         let adj_start = &self.adj_start;
         let f_ext = &self.f_ext;
@@ -783,16 +779,15 @@ impl HexModel {
         self.elems_next
             .par_chunks_mut(CHUNK)
             .zip(self.forces_next.par_chunks_mut(CHUNK))
-            .zip(self.caches.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(ci, ((sts, fs), cs))| {
+            .map(|(ci, (sts, fs))| {
                 #[cfg(target_arch = "x86_64")]
                 if avx2 {
                     // SAFETY: the CPU supports AVX2 (checked at run time).
-                    return unsafe { element_chunk_avx2(&ctx, ci * CHUNK, sts, fs, cs) };
+                    return unsafe { element_chunk_avx2(&ctx, ci * CHUNK, sts, fs) };
                 }
                 let _ = avx2;
-                element_chunk::<LANES, false>(&ctx, ci * CHUNK, sts, fs, cs)
+                element_chunk::<LANES, false>(&ctx, ci * CHUNK, sts, fs)
             })
             .collect_into_vec(&mut self.elem_sums);
     }
@@ -817,7 +812,7 @@ impl HexModel {
             next.hg_work = 0.0;
         }
         self.elems_next[e] = next;
-        self.forces_next[e] = [[0.0; 3]; 8];
+        self.forces_next[e] = ForceBlock::default();
         self.live -= 1;
         let mut ke = 0.0;
         for &n in &self.conn[e] {
@@ -1138,10 +1133,12 @@ unsafe fn element_chunk_avx2(
     ctx: &ElemCtx,
     base: usize,
     sts: &mut [ElemState],
-    fs: &mut [[[f64; 3]; 8]],
-    cs: &mut [PointCache],
+    fs: &mut [ForceBlock],
 ) -> ElemSums {
-    element_chunk::<LANES, true>(ctx, base, sts, fs, cs)
+    let sums = element_chunk::<LANES, true>(ctx, base, sts, fs);
+    // The forces went out with streaming stores.
+    crate::hex::element::avx::fence();
+    sums
 }
 
 /// Element phase of one chunk (elements `base..`): live elements in blocks
@@ -1151,8 +1148,7 @@ fn element_chunk<const W: usize, const AVX: bool>(
     ctx: &ElemCtx,
     base: usize,
     sts: &mut [ElemState],
-    fs: &mut [[[f64; 3]; 8]],
-    cs: &mut [PointCache],
+    fs: &mut [ForceBlock],
 ) -> ElemSums {
     let mut sums = ElemSums::EMPTY;
     let mut idx = [0usize; W];
@@ -1161,18 +1157,18 @@ fn element_chunk<const W: usize, const AVX: bool>(
         let e = base + k;
         if ctx.old[e].status == Status::Eroded {
             sts[k] = ctx.old[e];
-            fs[k] = [[0.0; 3]; 8];
+            fs[k] = ForceBlock::default();
             continue;
         }
         idx[n] = k;
         n += 1;
         if n == W {
-            element_block::<W, AVX>(ctx, base, &idx, n, sts, fs, cs, &mut sums);
+            element_block::<W, AVX>(ctx, base, &idx, n, sts, fs, &mut sums);
             n = 0;
         }
     }
     if n > 0 {
-        element_block::<W, AVX>(ctx, base, &idx, n, sts, fs, cs, &mut sums);
+        element_block::<W, AVX>(ctx, base, &idx, n, sts, fs, &mut sums);
     }
     sums
 }
@@ -1186,26 +1182,25 @@ fn element_block<const W: usize, const AVX: bool>(
     idx: &[usize; W],
     n: usize,
     sts: &mut [ElemState],
-    fs: &mut [[[f64; 3]; 8]],
-    cs: &mut [PointCache],
+    fs: &mut [ForceBlock],
     sums: &mut ElemSums,
 ) {
     let lane = |l: usize| base + idx[if l < n { l } else { 0 }];
     let conn: [&[u32; 8]; W] = std::array::from_fn(|l| &ctx.conn[lane(l)]);
+    let (mut xs, mut vs) = (MaybeUninit::uninit(), MaybeUninit::uninit());
     let inp = BlockInput {
         mats: std::array::from_fn(|l| &ctx.mats[ctx.body[lane(l)] as usize]),
         vol0: std::array::from_fn(|l| ctx.vol0[lane(l)]),
         inv_mass: std::array::from_fn(|l| ctx.inv_mass[lane(l)]),
         old: std::array::from_fn(|l| &ctx.old[lane(l)]),
-        x: &gather::<W, AVX>(ctx.x, &conn, n),
-        v: &gather::<W, AVX>(ctx.v, &conn, n),
+        x: gather::<W, AVX>(ctx.x, &conn, n, &mut xs),
+        v: gather::<W, AVX>(ctx.v, &conn, n, &mut vs),
         n,
     };
     struct Out<'a, const W: usize> {
         idx: &'a [usize; W],
         sts: &'a mut [ElemState],
-        fs: &'a mut [[[f64; 3]; 8]],
-        cs: &'a mut [PointCache],
+        fs: &'a mut [ForceBlock],
     }
     impl<const W: usize> BlockOut for Out<'_, W> {
         #[inline(always)]
@@ -1216,12 +1211,8 @@ fn element_block<const W: usize, const AVX: bool>(
         fn force(&mut self, k: usize) -> &mut [[f64; 3]; 8] {
             &mut self.fs[self.idx[k]]
         }
-        #[inline(always)]
-        fn cache(&mut self, k: usize) -> &mut PointCache {
-            &mut self.cs[self.idx[k]]
-        }
     }
-    update_block::<W, AVX>(ctx.prm, &inp, ctx.dt, &mut Out { idx, sts, fs, cs });
+    update_block::<W, AVX>(ctx.prm, &inp, ctx.dt, &mut Out { idx, sts, fs });
     for &k in &idx[..n] {
         let st = &sts[k];
         sums.flagged |= st.status != Status::Ok;
@@ -1231,17 +1222,18 @@ fn element_block<const W: usize, const AVX: bool>(
 
 /// [`gather_lanes`], with AVX shuffles when `AVX` (only set on AVX2 CPUs).
 #[inline(always)]
-fn gather<const W: usize, const AVX: bool>(
+fn gather<'a, const W: usize, const AVX: bool>(
     nodes: &[[f64; 3]],
     conn: &[&[u32; 8]; W],
     n: usize,
-) -> [[Lanes<W>; 8]; 3] {
+    out: &'a mut MaybeUninit<[[Lanes<W>; 8]; 3]>,
+) -> &'a [[Lanes<W>; 8]; 3] {
     #[cfg(target_arch = "x86_64")]
     if AVX && W == 4 {
         // SAFETY: AVX is set only after the run-time AVX2 check.
-        return unsafe { crate::hex::element::avx::gather_lanes(nodes, conn, n) };
+        return unsafe { crate::hex::element::avx::gather_lanes(nodes, conn, n, out) };
     }
-    gather_lanes(nodes, conn, n)
+    out.write(gather_lanes(nodes, conn, n))
 }
 
 /// Solve a 3×3 system by Cramer's rule (well conditioned: I + positive C).
