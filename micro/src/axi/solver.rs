@@ -14,7 +14,7 @@ use super::contact::{detect, resolve, ContactPair, ContactScratch, Surface};
 use super::element::{
     bulk_viscosity, char_length, char_length_lanes, element_dt, geometry, geometry_lanes,
     hourglass_coefficient, hourglass_gamma_lanes, hourglass_velocity_lanes, mass_weights,
-    rates_lanes, stress_forces_lanes, viscosity_length,
+    rates_lanes, stress_forces_lanes, viscosity_length, GeomLanes,
 };
 use super::mesh::{boundary_edges, AxiMesh};
 use crate::hex::element::Lanes;
@@ -114,11 +114,8 @@ struct ElemState {
     pt: PointState,
     /// Volume per radian.
     vol: f64,
-    /// Sound speed at the last update.
+    /// Sound speed at the last update (at its density m/V and energy).
     c: f64,
-    /// Density and energy at which `c` was last evaluated.
-    rho_c: f64,
-    e_c: f64,
 }
 
 /// What the element pass produces for one element.
@@ -307,8 +304,6 @@ impl AxiModel {
                 pt: PointState::new(body.temperature),
                 vol: g.vol,
                 c,
-                rho_c: mat.density,
-                e_c: 0.0,
             });
             emass.push(m);
             vol0.push(g.vol);
@@ -598,28 +593,33 @@ impl AxiModel {
             .enumerate()
             .for_each(|(c, ((xn, vn), part))| {
                 let base = c * CHUNK_N;
+                let r = base..base + xn.len();
                 let mut ke = 0.0;
                 let mut bad = None;
-                for k in 0..xn.len() {
-                    let i = base + k;
-                    let m = mass[i];
-                    let mut u = v[i];
+                let old = x[r.clone()].iter().zip(&v[r.clone()]);
+                let force = f_int[r.clone()].iter().zip(&f_ext[r.clone()]);
+                let node = mass[r.clone()].iter().zip(&fix[r]);
+                let new = xn.iter_mut().zip(vn.iter_mut());
+                for (k, ((((xo, vo), (fi, fe)), (&m, &fx)), (xk, vk))) in
+                    old.zip(force).zip(node).zip(new).enumerate()
+                {
+                    let mut u = *vo;
                     if m > 0.0 {
                         let inv = dt_avg / m;
-                        u[0] += (f_int[i][0] + f_ext[i][0]) * inv;
-                        u[1] += (f_int[i][1] + f_ext[i][1]) * inv;
+                        u[0] += (fi[0] + fe[0]) * inv;
+                        u[1] += (fi[1] + fe[1]) * inv;
                     }
-                    if fix[i] & FIX_R != 0 {
+                    if fx & FIX_R != 0 {
                         u[0] = 0.0;
                     }
-                    if fix[i] & FIX_Z != 0 {
+                    if fx & FIX_Z != 0 {
                         u[1] = 0.0;
                     }
-                    vn[k] = u;
-                    xn[k] = [x[i][0] + dt * u[0], x[i][1] + dt * u[1]];
+                    *vk = u;
+                    *xk = [xo[0] + dt * u[0], xo[1] + dt * u[1]];
                     ke += 0.5 * m * (u[0] * u[0] + u[1] * u[1]);
-                    if bad.is_none() && !(xn[k][0].is_finite() && xn[k][1].is_finite()) {
-                        bad = Some(i);
+                    if bad.is_none() && !(xk[0].is_finite() && xk[1].is_finite()) {
+                        bad = Some(base + k);
                     }
                 }
                 *part = NodePartial {
@@ -710,22 +710,24 @@ impl AxiModel {
                     return;
                 }
                 let _ = avx2;
-                *part = axi_chunk::<AXI_LANES>(&ctx, &mut chunk);
+                *part = axi_chunk::<AXI_LANES, false>(&ctx, &mut chunk);
             });
     }
 
     fn gather(&mut self) {
-        let (start, entry, eforce) = (&self.csr_start, &self.csr_entry, &self.eforce);
+        let (start, entry) = (&self.csr_start, &self.csr_entry);
+        // Entry 4 e + a is element e's force on its corner a.
+        let eforce = self.eforce.as_flattened();
         self.f_int
             .par_chunks_mut(CHUNK_N)
             .enumerate()
             .for_each(|(c, f)| {
                 let base = c * CHUNK_N;
-                for (k, fk) in f.iter_mut().enumerate() {
-                    let i = base + k;
+                let bounds = start[base..base + f.len() + 1].windows(2);
+                for (fk, w) in f.iter_mut().zip(bounds) {
                     let mut s = [0.0; 2];
-                    for &en in &entry[start[i] as usize..start[i + 1] as usize] {
-                        let fe = eforce[(en >> 2) as usize][(en & 3) as usize];
+                    for &en in &entry[w[0] as usize..w[1] as usize] {
+                        let fe = eforce[en as usize];
                         s[0] += fe[0];
                         s[1] += fe[1];
                     }
@@ -796,92 +798,298 @@ struct AxiChunk<'a> {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn axi_chunk_avx2(ctx: &AxiElemCtx, ch: &mut AxiChunk) -> ElemPartial {
-    axi_chunk::<AXI_LANES>(ctx, ch)
+    axi_chunk::<AXI_LANES, true>(ctx, ch)
 }
 
-/// The element pass over one chunk: live elements in blocks of `W`, sums in
-/// element order.
+/// Blocks per batch of the element pass (see [`axi_chunk`]).
+const BATCH_BLOCKS: usize = 8;
+
+/// The element pass over one chunk: live elements in blocks of `W`, a batch
+/// of [`BATCH_BLOCKS`] blocks at a time through three passes: geometry and
+/// kinematics on lanes, the material updates one after another, forces and
+/// dt on lanes. Each update is a long chain of dependent operations; run
+/// back to back, consecutive updates overlap in the CPU. Sums in element
+/// order.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn axi_chunk<const W: usize>(ctx: &AxiElemCtx, ch: &mut AxiChunk) -> ElemPartial {
+fn axi_chunk<const W: usize, const AVX: bool>(ctx: &AxiElemCtx, ch: &mut AxiChunk) -> ElemPartial {
     let mut acc = ElemPartial::default();
-    let mut idx = [0usize; W];
-    let mut n = 0;
-    for k in 0..ch.stn.len() {
-        let e = ch.base + k;
-        if ctx.eroded[e] {
-            ch.stn[k] = ctx.st[e];
-            ch.out[k] = ElemOut {
-                dt: f64::INFINITY,
-                ..Default::default()
-            };
-            ch.fout[k] = [[0.0; 2]; 4];
-            continue;
+    let mut batch = [BlockPrep::<W>::EMPTY; BATCH_BLOCKS];
+    let len = ch.stn.len();
+    let mut k = 0;
+    loop {
+        // Collect up to a batch of live elements.
+        let mut nb = 0;
+        let mut idx = [0usize; W];
+        let mut n = 0;
+        while k < len && nb < BATCH_BLOCKS {
+            let e = ch.base + k;
+            if ctx.eroded[e] {
+                ch.stn[k] = ctx.st[e];
+                ch.out[k] = ElemOut {
+                    dt: f64::INFINITY,
+                    ..Default::default()
+                };
+                ch.fout[k] = [[0.0; 2]; 4];
+            } else {
+                idx[n] = k;
+                n += 1;
+                if n == W {
+                    prepare_block::<W, AVX>(ctx, ch.base, &idx, n, &mut batch[nb]);
+                    nb += 1;
+                    n = 0;
+                }
+            }
+            k += 1;
         }
-        idx[n] = k;
-        n += 1;
-        if n == W {
-            element_block(ctx, ch, &idx, n, &mut acc);
-            n = 0;
+        if n > 0 {
+            // Only at the end of the chunk (a full batch stops the loop with n = 0).
+            prepare_block::<W, AVX>(ctx, ch.base, &idx, n, &mut batch[nb]);
+            nb += 1;
         }
-    }
-    if n > 0 {
-        element_block(ctx, ch, &idx, n, &mut acc);
+        if nb == 0 {
+            break;
+        }
+        for b in &mut batch[..nb] {
+            update_block(ctx, ch, b);
+        }
+        for b in &batch[..nb] {
+            finish_block(ctx, ch, b, &mut acc);
+        }
     }
     acc
 }
 
-/// Elements `base + idx[..n]`: rates at the mid-step geometry, material
-/// update, forces and dt at the end geometry with the mid-step velocities.
-/// Geometry and forces run on `W` lanes (each lane bitwise the lone-element
-/// arithmetic); the material update runs lane by lane.
+/// A block of the element pass between its passes.
+#[derive(Clone, Copy)]
+struct BlockPrep<const W: usize> {
+    /// Chunk-local element indices; lanes past `n` repeat lane 0.
+    idx: [usize; W],
+    n: usize,
+    /// End-of-step geometry.
+    gn: GeomLanes<W>,
+    /// Mid-step area.
+    area_mid: Lanes<W>,
+    gam: [Lanes<W>; 4],
+    qh: [Lanes<W>; 2],
+    le: Lanes<W>,
+    vol_rate: Lanes<W>,
+    /// Σ γ_a²/m_a over the nodes with mass.
+    hg_rate: Lanes<W>,
+    /// Material input: `[D_rr, D_zz, D_θθ, D_rz]`, W_rz, densities, q.
+    d: [Lanes<W>; 4],
+    w_rz: Lanes<W>,
+    rho_old: Lanes<W>,
+    rho_new: Lanes<W>,
+    q: Lanes<W>,
+    // Filled by the material pass.
+    sig: [Lanes<W>; 4],
+    c: Lanes<W>,
+    failed: [bool; W],
+    live: [bool; W],
+}
+
+impl<const W: usize> BlockPrep<W> {
+    const EMPTY: Self = {
+        let z = Lanes([0.0; W]);
+        BlockPrep {
+            idx: [0; W],
+            n: 0,
+            gn: GeomLanes {
+                area: z,
+                rbar: z,
+                vol: z,
+                dvol: [[z; 2]; 4],
+                br: [z; 4],
+                bz: [z; 4],
+            },
+            area_mid: z,
+            gam: [z; 4],
+            qh: [z; 2],
+            le: z,
+            vol_rate: z,
+            hg_rate: z,
+            d: [z; 4],
+            w_rz: z,
+            rho_old: z,
+            rho_new: z,
+            q: z,
+            sig: [z; 4],
+            c: z,
+            failed: [false; W],
+            live: [false; W],
+        }
+    };
+}
+
+/// Node coordinates at the start and end of the step and mid-step
+/// velocities of a block's corners, `[corner]` lanes.
+struct NodeLanes<const W: usize> {
+    ro: [Lanes<W>; 4],
+    zo: [Lanes<W>; 4],
+    re: [Lanes<W>; 4],
+    ze: [Lanes<W>; 4],
+    vr: [Lanes<W>; 4],
+    vz: [Lanes<W>; 4],
+}
+
+/// Fill `out` from the node arrays (AVX shuffles when `AVX`, only set on
+/// AVX2 CPUs, and `W` = 4).
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn element_block<const W: usize>(
+fn gather_nodes<const W: usize, const AVX: bool>(
     ctx: &AxiElemCtx,
-    ch: &mut AxiChunk,
-    idx: &[usize; W],
-    n: usize,
-    acc: &mut ElemPartial,
+    conn: &[&[u32; 4]; W],
+    out: &mut NodeLanes<W>,
 ) {
-    let p = ctx.p;
-    let dt = ctx.dt;
-    let elem = |l: usize| ch.base + idx[if l < n { l } else { 0 }];
-    let zero = Lanes::<W>::splat(0.0);
-    let (mut re, mut ze, mut rm, mut zm, mut vr, mut vz) = (
-        [zero; 4], [zero; 4], [zero; 4], [zero; 4], [zero; 4], [zero; 4],
-    );
+    #[cfg(target_arch = "x86_64")]
+    if AVX && W == 4 {
+        // SAFETY: AVX is set only after the run-time AVX2 check.
+        unsafe { avx::gather_nodes(ctx, conn, out) };
+        return;
+    }
     for l in 0..W {
-        let q = &ctx.elems[elem(l)];
         for a in 0..4 {
-            let i = q[a] as usize;
+            let i = conn[l][a] as usize;
             let (xo, xe, ve) = (ctx.x[i], ctx.xn[i], ctx.vn[i]);
-            re[a].0[l] = xe[0];
-            ze[a].0[l] = xe[1];
-            rm[a].0[l] = 0.5 * (xo[0] + xe[0]);
-            zm[a].0[l] = 0.5 * (xo[1] + xe[1]);
-            vr[a].0[l] = ve[0];
-            vz[a].0[l] = ve[1];
+            out.ro[a].0[l] = xo[0];
+            out.zo[a].0[l] = xo[1];
+            out.re[a].0[l] = xe[0];
+            out.ze[a].0[l] = xe[1];
+            out.vr[a].0[l] = ve[0];
+            out.vz[a].0[l] = ve[1];
         }
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use super::{AxiElemCtx, Lanes, NodeLanes};
+    use std::arch::x86_64::*;
+
+    /// [`super::gather_nodes`] for `W` = 4: each node's (r, z) is one
+    /// 16-byte load; lanes 0 and 2 share a register, 1 and 3 another, and
+    /// one unpack each gives the r and the z lanes in order.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn gather_nodes<const W: usize>(
+        ctx: &AxiElemCtx,
+        conn: &[&[u32; 4]; W],
+        out: &mut NodeLanes<W>,
+    ) {
+        assert!(W == 4);
+        let split = |nodes: &[[f64; 2]], a: usize, r: &mut Lanes<W>, z: &mut Lanes<W>| {
+            let p: [&[f64; 2]; 4] = std::array::from_fn(|l| &nodes[conn[l][a] as usize]);
+            // SAFETY: each p[l] is valid for 2 doubles, each lane set for 4.
+            unsafe {
+                let even = _mm256_loadu2_m128d(p[2].as_ptr(), p[0].as_ptr());
+                let odd = _mm256_loadu2_m128d(p[3].as_ptr(), p[1].as_ptr());
+                _mm256_storeu_pd(r.0.as_mut_ptr(), _mm256_unpacklo_pd(even, odd));
+                _mm256_storeu_pd(z.0.as_mut_ptr(), _mm256_unpackhi_pd(even, odd));
+            }
+        };
+        for a in 0..4 {
+            split(ctx.x, a, &mut out.ro[a], &mut out.zo[a]);
+            split(ctx.xn, a, &mut out.re[a], &mut out.ze[a]);
+            split(ctx.vn, a, &mut out.vr[a], &mut out.vz[a]);
+        }
+    }
+}
+
+/// Geometry (mid-step and end), rates, hourglass vectors, densities and the
+/// bulk viscosity of elements `base + idx[..n]`, on lanes (each lane
+/// bitwise the lone-element arithmetic).
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn prepare_block<const W: usize, const AVX: bool>(
+    ctx: &AxiElemCtx,
+    base: usize,
+    idx: &[usize; W],
+    n: usize,
+    b: &mut BlockPrep<W>,
+) {
+    let p = ctx.p;
+    let elem = |l: usize| base + idx[if l < n { l } else { 0 }];
+    let conn: [&[u32; 4]; W] = std::array::from_fn(|l| &ctx.elems[elem(l)]);
+    let zero = Lanes::<W>::splat(0.0);
+    let mut nodes = NodeLanes {
+        ro: [zero; 4],
+        zo: [zero; 4],
+        re: [zero; 4],
+        ze: [zero; 4],
+        vr: [zero; 4],
+        vz: [zero; 4],
+    };
+    gather_nodes::<W, AVX>(ctx, &conn, &mut nodes);
+    let NodeLanes {
+        ro,
+        zo,
+        re,
+        ze,
+        vr,
+        vz,
+    } = nodes;
+    let rm: [Lanes<W>; 4] = std::array::from_fn(|a| 0.5 * (ro[a] + re[a]));
+    let zm: [Lanes<W>; 4] = std::array::from_fn(|a| 0.5 * (zo[a] + ze[a]));
     let gm = geometry_lanes(&rm, &zm);
     let gn = geometry_lanes(&re, &ze);
     let (d, w_rz) = rates_lanes(&gm, &vr, &vz);
     let vol_rate = d[0] + d[1] + d[2];
     let gam = hourglass_gamma_lanes(&gn, &re, &ze);
-    let qh = hourglass_velocity_lanes(&gam, &vr, &vz);
     let le = char_length_lanes(&re, &ze, gn.area);
-    // Material update lane by lane; stress and hourglass coefficient back
-    // into lanes.
-    let mut live = [false; W];
-    let mut sig = [zero; 4];
-    let mut ah_l = zero;
-    let mut c_l = [0.0; W];
-    let mut failed = [false; W];
+    b.idx = std::array::from_fn(|l| idx[if l < n { l } else { 0 }]);
+    b.n = n;
+    b.qh = hourglass_velocity_lanes(&gam, &vr, &vz);
     for l in 0..n {
-        let (k, e) = (idx[l], ch.base + idx[l]);
+        let e = base + idx[l];
         let old = &ctx.st[e];
-        if !(gn.area.0[l] > 0.0 && gn.rbar.0[l] > 0.0 && gm.area.0[l] > 0.0) {
+        b.rho_old.0[l] = ctx.emass[e] / old.vol;
+        let rho_new = ctx.emass[e] / gn.vol.0[l];
+        b.rho_new.0[l] = rho_new;
+        // √A, or for a sliver a few thicknesses (see `viscosity_length`).
+        let l_q = viscosity_length(gn.area.0[l], le.0[l]);
+        b.q.0[l] = bulk_viscosity(
+            p.bulk_q_linear,
+            p.bulk_q_quadratic,
+            rho_new,
+            old.c,
+            l_q,
+            vol_rate.0[l],
+        );
+        // The decay rate of the hourglass modes per unit a_h (see `finish_block`).
+        let mut rate = -0.0;
+        for a in 0..4 {
+            let m = ctx.mass[conn[l][a] as usize];
+            if m > 0.0 {
+                rate += gam[a].0[l] * gam[a].0[l] / m;
+            }
+        }
+        b.hg_rate.0[l] = rate;
+    }
+    b.gn = gn;
+    b.area_mid = gm.area;
+    b.gam = gam;
+    b.le = le;
+    b.vol_rate = vol_rate;
+    b.d = d;
+    b.w_rz = w_rz;
+}
+
+/// The material updates of a block, lane by lane: new states, stresses
+/// with the viscosity, sound speeds. An inverted element is flagged and
+/// keeps its state.
+#[inline(always)]
+fn update_block<const W: usize>(ctx: &AxiElemCtx, ch: &mut AxiChunk, b: &mut BlockPrep<W>) {
+    let (gn, dt) = (&b.gn, ctx.dt);
+    for l in 0..b.n {
+        let k = b.idx[l];
+        let e = ch.base + k;
+        let old = &ctx.st[e];
+        b.live[l] = false;
+        if !(gn.area.0[l] > 0.0 && gn.rbar.0[l] > 0.0 && b.area_mid.0[l] > 0.0) {
             ch.out[k] = ElemOut {
                 dt: f64::INFINITY,
                 hg_power: 0.0,
@@ -898,86 +1106,95 @@ fn element_block<const W: usize>(
             };
             continue;
         }
-        let dl = [d[0].0[l], d[1].0[l], d[2].0[l], d[3].0[l], 0.0, 0.0];
-        let spin = [w_rz.0[l], 0.0, 0.0];
-        let rho_old = ctx.emass[e] / old.vol;
-        let rho_new = ctx.emass[e] / gn.vol.0[l];
-        // √A, or for a sliver a few thicknesses (see `viscosity_length`).
-        let l_q = viscosity_length(gn.area.0[l], le.0[l]);
-        let q = bulk_viscosity(
-            p.bulk_q_linear,
-            p.bulk_q_quadratic,
-            rho_new,
-            old.c,
-            l_q,
-            vol_rate.0[l],
-        );
-        let st = &mut ch.stn[k];
-        st.pt = old.pt;
+        let q = b.q.0[l];
+        let rho_new = b.rho_new.0[l];
+        // The update works on local copies (registers, not the output
+        // record it would otherwise re-read right after writing).
+        let mut pt = old.pt;
+        let mut cache = ch.cache[k];
         // The cached update needs no powf on the elastic path and returns the
         // sound speed from the EOS evaluation it made anyway.
         let (outcome, c) = update_point_cached(
             &ctx.bodies[ctx.elem_body[e] as usize].material,
-            &mut st.pt,
+            &mut pt,
             &PointInput {
-                d: dl,
-                spin,
+                d: [b.d[0].0[l], b.d[1].0[l], b.d[2].0[l], b.d[3].0[l], 0.0, 0.0],
+                spin: [b.w_rz.0[l], 0.0, 0.0],
                 dt,
-                rho_old,
+                rho_old: b.rho_old.0[l],
                 rho_new,
                 q,
             },
-            &mut ch.cache[k],
+            &mut cache,
         );
-        // The sound speed comes with the update: no need to hold a stale one.
-        st.vol = gn.vol.0[l];
-        st.c = c;
-        st.rho_c = rho_new;
-        st.e_c = st.pt.e_int;
-        let s = st.pt.stress();
-        sig[0].0[l] = s[0] - q;
-        sig[1].0[l] = s[1] - q;
-        sig[2].0[l] = s[2] - q;
-        sig[3].0[l] = s[3];
-        let mut ah = hourglass_coefficient(p.hourglass, rho_new, c, gn.area.0[l], gn.rbar.0[l]);
+        ch.cache[k] = cache;
+        ch.stn[k] = ElemState {
+            pt,
+            vol: gn.vol.0[l],
+            // The sound speed comes with the update: no need to hold a stale one.
+            c,
+        };
+        let s = pt.stress();
+        b.sig[0].0[l] = s[0] - q;
+        b.sig[1].0[l] = s[1] - q;
+        b.sig[2].0[l] = s[2] - q;
+        b.sig[3].0[l] = s[3];
+        b.c.0[l] = c;
+        b.failed[l] = outcome.failed;
+        b.live[l] = true;
+    }
+}
+
+/// Forces (stress and hourglass), dt, the finiteness probe and the sums of
+/// a block.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn finish_block<const W: usize>(
+    ctx: &AxiElemCtx,
+    ch: &mut AxiChunk,
+    b: &BlockPrep<W>,
+    acc: &mut ElemPartial,
+) {
+    let (p, dt, gn) = (ctx.p, ctx.dt, &b.gn);
+    let mut ah_l = Lanes::<W>::splat(0.0);
+    for l in 0..b.n {
+        let mut ah = hourglass_coefficient(
+            p.hourglass,
+            b.rho_new.0[l],
+            b.c.0[l],
+            gn.area.0[l],
+            gn.rbar.0[l],
+        );
         // The viscous hourglass force is explicit: its mode decays at the rate
         // a_h Σ γ_a²/m_a, and central differences are stable only while that
         // rate times dt stays below 2. A distorted element (large γ) or a light
         // corner node can push it past, and the mode then grows each step. Hold
         // the damping at the explicit limit (with a margin) instead.
-        let nodes = &ctx.elems[e];
-        let mut rate = -0.0;
-        for a in 0..4 {
-            let m = ctx.mass[nodes[a] as usize];
-            if m > 0.0 {
-                rate += gam[a].0[l] * gam[a].0[l] / m;
-            }
-        }
+        let rate = b.hg_rate.0[l];
         if ah * rate * dt > HG_RATE_LIMIT {
             ah = HG_RATE_LIMIT / (rate * dt);
         }
         ah_l.0[l] = ah;
-        c_l[l] = c;
-        failed[l] = outcome.failed;
-        live[l] = true;
     }
-    let mut f = stress_forces_lanes(&gn, &sig);
+    let (gam, qh) = (&b.gam, &b.qh);
+    let mut f = stress_forces_lanes(gn, &b.sig);
     for a in 0..4 {
         let g = ah_l * gam[a];
         f[a][0] = f[a][0] - g * qh[0];
         f[a][1] = f[a][1] - g * qh[1];
     }
     let hg_power = ah_l * (qh[0] * qh[0] + qh[1] * qh[1]);
-    for l in 0..n {
-        let (k, e) = (idx[l], ch.base + idx[l]);
-        if live[l] {
+    for l in 0..b.n {
+        let k = b.idx[l];
+        let e = ch.base + k;
+        if b.live[l] {
             let mut o = ElemOut {
                 dt: element_dt(
                     p.bulk_q_linear,
                     p.bulk_q_quadratic,
-                    c_l[l],
-                    le.0[l],
-                    vol_rate.0[l],
+                    b.c.0[l],
+                    b.le.0[l],
+                    b.vol_rate.0[l],
                 ),
                 hg_power: hg_power.0[l],
                 flag: 0,
@@ -998,7 +1215,7 @@ fn element_block<const W: usize>(
                 o.dt = f64::INFINITY;
                 o.hg_power = 0.0;
                 *fk = [[0.0; 2]; 4];
-            } else if failed[l] && p.erosion {
+            } else if b.failed[l] && p.erosion {
                 o.flag = FLAG_FAILED;
             }
             ch.out[k] = o;
@@ -1229,9 +1446,11 @@ impl FeModel for AxiModel {
         b.put_f64("axi.f_int", flat(&self.f_int));
         b.put_f64("axi.mass", self.mass.clone());
         let mut el = Vec::with_capacity(ELEM_STATE_LEN * self.st.len());
-        for s in &self.st {
+        for (s, &m) in self.st.iter().zip(&self.emass) {
             el.extend_from_slice(&s.pt.to_values());
-            el.extend_from_slice(&[s.vol, s.c, s.rho_c, s.e_c]);
+            // The last two are the (ρ, E) of `c`, kept for the format (they
+            // are not read back: the model no longer stores them).
+            el.extend_from_slice(&[s.vol, s.c, m / s.vol, s.pt.e_int]);
         }
         b.put_f64("axi.elements", el);
         let a = &self.account;
@@ -1276,8 +1495,6 @@ impl FeModel for AxiModel {
             s.pt = PointState::from_values(c);
             s.vol = c[13];
             s.c = c[14];
-            s.rho_c = c[15];
-            s.e_c = c[16];
         }
         self.x = x;
         self.v = v;
