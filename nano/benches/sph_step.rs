@@ -4,7 +4,9 @@
 //!
 //! `cargo bench -p nano --bench sph_step`; environment: `NANO_BENCH_N`
 //! (particles, 100000), `NANO_BENCH_THREADS` (comma list, "1,2"),
-//! `NANO_BENCH_STEPS` (timed steps, 20), `NANO_BENCH_WARMUP` (5).
+//! `NANO_BENCH_STEPS` (timed steps, 20), `NANO_BENCH_WARMUP` (5),
+//! `NANO_BENCH_BLOCK` (particles per block of the pair passes; the default
+//! if unset; the state does not depend on it).
 //!
 //! The machine may be shared, so besides wall time the process CPU time per
 //! particle-step is printed; for a load-independent count run the binary
@@ -65,6 +67,12 @@ fn main() {
             .expect("thread pool");
         pool.install(|| {
             let mut m = nano::bench_model(n_req);
+            if let Some(b) = std::env::var("NANO_BENCH_BLOCK")
+                .ok()
+                .and_then(|s| s.parse().ok())
+            {
+                m.set_pair_block(b);
+            }
             for _ in 0..warmup {
                 m.step().expect("warm-up step");
             }

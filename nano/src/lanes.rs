@@ -17,6 +17,13 @@ impl F4 {
         let s: &[f64; LANES] = a[k..k + LANES].try_into().expect("four lanes");
         F4(*s)
     }
+
+    /// (l0 + l1) + (l2 + l3): the fixed order in which lanes are combined.
+    #[inline(always)]
+    pub fn total(self) -> f64 {
+        let l = self.0;
+        (l[0] + l[1]) + (l[2] + l[3])
+    }
 }
 
 // Written out lane by lane: straight-line code the SLP vectoriser packs.
@@ -85,7 +92,7 @@ impl<const C: usize> Rows<C> {
         r
     }
 
-    /// Component c's lanes combined in the fixed order (l0 + l1) + (l2 + l3).
+    /// Component c's lanes combined as [`F4::total`] does.
     #[inline(always)]
     pub fn total(&self, c: usize) -> f64 {
         let r = &self.0;

@@ -24,6 +24,8 @@ pub struct NeighbourList {
     /// CSR offsets: neighbours of i are `list[start[i]..start[i+1]]`.
     pub start: Vec<u32>,
     pub list: Vec<u32>,
+    /// Per particle: where its neighbours above it begin in `list`.
+    pub upper: Vec<u32>,
     /// Cutoff the list was built for (without skin).
     pub cutoff: f64,
     pub skin: f64,
@@ -90,7 +92,14 @@ impl NeighbourList {
     }
 
     pub fn heap_bytes(&self) -> usize {
-        4 * (self.start.capacity() + self.list.capacity()) + 24 * self.x_build.capacity()
+        4 * (self.start.capacity() + self.list.capacity() + self.upper.capacity())
+            + 24 * self.x_build.capacity()
+    }
+
+    /// The neighbours of i above it (the tail of its list).
+    #[inline]
+    pub fn upper_of(&self, i: usize) -> &[u32] {
+        &self.list[self.upper[i] as usize..self.start[i + 1] as usize]
     }
 
     /// Mean list length.
@@ -234,12 +243,13 @@ impl NeighbourList {
             (Some(_), Some(&r0)) => Some(pair_lim2(r0, r0)),
             (Some(_), None) => None,
         };
-        let chunks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+        let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
             .map(|ch| {
                 let lo = ch * CHUNK;
                 let hi = (lo + CHUNK).min(n);
                 let mut counts = Vec::with_capacity(hi - lo);
+                let mut below = Vec::with_capacity(hi - lo);
                 let mut list = Vec::with_capacity((hi - lo) * 64);
                 let mut seen = [usize::MAX; 27];
                 // Candidates of one particle, kept without a branch.
@@ -247,6 +257,7 @@ impl NeighbourList {
                 for i in lo..hi {
                     if !live(i) {
                         counts.push(0);
+                        below.push(0);
                         continue;
                     }
                     let xi = x[i];
@@ -278,19 +289,23 @@ impl NeighbourList {
                     cand[..m].sort_unstable();
                     list.extend_from_slice(&cand[..m]);
                     counts.push(m as u32);
+                    below.push(cand[..m].partition_point(|&j| (j as usize) < i) as u32);
                 }
-                (counts, list)
+                (counts, below, list)
             })
             .collect();
         self.start.clear();
         self.start.reserve(n + 1);
         self.start.push(0);
         self.list.clear();
-        let total: usize = chunks.iter().map(|c| c.1.len()).sum();
+        self.upper.clear();
+        self.upper.reserve(n);
+        let total: usize = chunks.iter().map(|c| c.2.len()).sum();
         self.list.reserve_exact(total);
         let mut acc = 0u32;
-        for (counts, list) in &chunks {
-            for c in counts {
+        for (counts, below, list) in &chunks {
+            for (c, b) in counts.iter().zip(below) {
+                self.upper.push(acc + b);
                 acc += c;
                 self.start.push(acc);
             }

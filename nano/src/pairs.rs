@@ -248,12 +248,8 @@ pub(crate) struct RateBlock {
     vy: [f64; CAP],
     vz: [f64; CAP],
     m: [f64; CAP],
-    /// Pair terms of i: the 9 of m_j (v_j − v_i) ⊗ ∇W, then m_j W.
+    /// Pair terms: the 9 of m_j (v_j − v_i) ⊗ ∇W, then m_j W.
     f: [[f64; CAP]; 10],
-    /// The same terms of the neighbour j (m_i in place of m_j).
-    fj: [[f64; CAP]; 10],
-    /// Running sums of the particles of the block.
-    acc: Vec<RateAcc>,
 }
 
 impl RateBlock {
@@ -265,8 +261,6 @@ impl RateBlock {
             vz: [0.0; CAP],
             m: [0.0; CAP],
             f: [[0.0; CAP]; 10],
-            fj: [[0.0; CAP]; 10],
-            acc: Vec::new(),
         }
     }
 }
@@ -279,39 +273,34 @@ pub(crate) struct Rates {
     pub rho: f64,
 }
 
-/// Running lane sums of pass A of one particle (the 9 of L row-major, then
-/// ρ) and how many pairs went into them: its next pair goes to lane
-/// `rank % LANES`.
-#[derive(Clone, Copy)]
-pub(crate) struct RateAcc {
-    l: Rows<10>,
-    rank: u32,
-}
-
-impl RateAcc {
-    const ZERO: RateAcc = RateAcc {
-        l: Rows::ZERO,
-        rank: 0,
-    };
-}
-
-/// Where a batch's pair terms for the neighbours go: the running sums of
-/// the block's particles `lo..`, for neighbours j < `hi` (none when hi = 0).
-struct Scatter<'s, A> {
-    acc: &'s mut [A],
+/// Where a batch's pair terms for the neighbours go in pass B: the running
+/// sums of the block's particles `lo..`, for neighbours j < `hi` (none when
+/// hi = 0). The lane sums and the pair counts are kept apart from the rarely
+/// touched sums, so that adding a pair touches little memory.
+struct Scatter<'s> {
+    rows: &'s mut [Rows<4>],
+    rank: &'s mut [u32],
+    seq: &'s mut [Seq],
     lo: usize,
     hi: usize,
 }
 
-impl<A> Scatter<'_, A> {
-    /// The running sums of neighbour j (lo <= j < hi).
+impl Scatter<'_> {
+    /// The index of neighbour j (lo <= j < hi) in the block's arrays.
     #[inline(always)]
-    fn get(&mut self, j: u32) -> &mut A {
+    fn at(&self, j: u32) -> usize {
         let k = j as usize - self.lo;
-        debug_assert!(k < self.acc.len());
-        // SAFETY: only pairs of a particle i ≥ lo with its upper neighbours
-        // j < hi are scattered (`scatter_count`), and acc holds hi − lo.
-        unsafe { self.acc.get_unchecked_mut(k) }
+        assert!(k < self.rank.len() && k < self.rows.len() && k < self.seq.len());
+        k
+    }
+
+    /// Add a pair's lane terms to neighbour j's sums, in its next lane.
+    #[inline(always)]
+    fn add(&mut self, j: u32, t: &[f64; 4]) {
+        let k = self.at(j);
+        let r = self.rank[k];
+        self.rows[k].add(r as usize, t);
+        self.rank[k] = r + 1;
     }
 }
 
@@ -353,16 +342,8 @@ fn start_run(g: &mut Geom, i: usize, rank: u32) {
 
 impl RateInputs<'_> {
     /// Pass A of the particles `lo..hi`, in order: `out(i, sums)` (None for
-    /// an eroded particle).
-    ///
-    /// Each pair of the block is evaluated once, by its lower index, which
-    /// adds its terms to both particles' running lane sums; pairs with a
-    /// particle outside the block are evaluated from each side. Particle j's
-    /// list reads, in ascending order, neighbours below the block (added
-    /// first, before the sweep), those of the block below j (added by them
-    /// in the sweep, in ascending order), then its own upper ones: every
-    /// term goes to the lane and in the order of one pass over j's list, so
-    /// the sums are bitwise those of a gather, for any block size.
+    /// an eroded particle). A plain gather over each list: the 10 sums of a
+    /// pair would cost more to add to the neighbour than to evaluate again.
     pub fn block(
         &self,
         lo: usize,
@@ -398,66 +379,29 @@ impl RateInputs<'_> {
         b: &mut RateBlock,
         mut out: impl FnMut(usize, Option<Rates>),
     ) {
-        let mut acc = std::mem::take(&mut b.acc);
-        acc.clear();
-        acc.resize(hi - lo, RateAcc::ZERO);
-        // Neighbours below the block, from each particle's side.
-        for i in lo..hi {
-            let list = self.nl.of(i);
-            let below = &list[..list.partition_point(|&j| (j as usize) < lo)];
-            let mut s = RateAcc::ZERO;
-            let mut none = Scatter {
-                acc: &mut [],
-                lo,
-                hi: 0,
-            };
-            self.run::<AVX>(i, below, &mut s, b, &mut none);
-            acc[i - lo] = s;
-        }
-        // The sweep: i's upper neighbours, the block's ones for both sides.
         for i in lo..hi {
             if !self.active[i] {
                 out(i, None);
                 continue;
             }
-            let list = self.nl.of(i);
-            let upper = &list[list.partition_point(|&j| (j as usize) <= i)..];
-            let mut s = acc[i - lo];
-            let mut sc = Scatter {
-                acc: &mut acc,
-                lo,
-                hi,
-            };
-            self.run::<AVX>(i, upper, &mut s, b, &mut sc);
+            let s = self.gather::<AVX>(i, b);
             let mut l = [[0.0; 3]; 3];
             for (a, row) in l.iter_mut().enumerate() {
                 for (c, e) in row.iter_mut().enumerate() {
-                    *e = s.l.total(3 * a + c);
+                    *e = s[3 * a + c].total();
                 }
             }
             let rates = Rates {
                 l,
-                rho: self.mass[i] * self.kern.w(0.0, self.h[i]) + s.l.total(9),
+                rho: self.mass[i] * self.kern.w(0.0, self.h[i]) + s[9].total(),
             };
             out(i, Some(rates));
         }
-        b.acc = acc;
     }
 
-    /// Add the pairs of i with the list entries `entries` to its sums `s`
-    /// (and, for neighbours in the scatter range, to theirs).
+    /// The lane sums of i over its list (the 9 of L row-major, then ρ).
     #[inline(always)]
-    fn run<const AVX: bool>(
-        &self,
-        i: usize,
-        entries: &[u32],
-        s: &mut RateAcc,
-        b: &mut RateBlock,
-        sc: &mut Scatter<RateAcc>,
-    ) {
-        if entries.is_empty() {
-            return;
-        }
+    fn gather<const AVX: bool>(&self, i: usize, b: &mut RateBlock) -> [F4; 10] {
         let xi = self.x[i];
         let vi = self.v[i];
         let hi = self.h[i];
@@ -465,35 +409,29 @@ impl RateInputs<'_> {
         let pi = self.primary[i];
         let uniform = self.uniform[i];
         let arrays = (self.x, self.h, self.primary);
-        start_run(&mut b.g, i, s.rank);
-        let mut lanes = s.l.to_lanes();
-        let mut kept = 0;
-        for chunk in entries.chunks(SUB) {
+        let mut lanes = [F4([0.0; LANES]); 10];
+        b.g.m = 0;
+        b.g.pads = 0;
+        for chunk in self.nl.of(i).chunks(SUB) {
             if b.g.m > CAP - SUB {
-                self.flush::<AVX>(i, b, vi, &mut lanes, sc, false);
+                self.flush::<AVX>(b, vi, &mut lanes, false);
             }
-            let m0 = b.g.m;
             b.g.filter(chunk, uniform, arrays, xi, hi, inv_hi, pi);
-            kept += b.g.m - m0;
         }
-        self.flush::<AVX>(i, b, vi, &mut lanes, sc, true);
-        s.l = Rows::from_lanes(&lanes);
-        s.rank += kept as u32;
+        self.flush::<AVX>(b, vi, &mut lanes, true);
+        lanes
     }
 
     #[inline(always)]
     fn flush<const AVX: bool>(
         &self,
-        i: usize,
         b: &mut RateBlock,
         vi: [f64; 3],
         lanes: &mut [F4; 10],
-        sc: &mut Scatter<RateAcc>,
         last: bool,
     ) {
         let n = b.g.take(last);
         let real = b.g.m.min(n);
-        let pads = b.g.pads.min(n);
         b.g.kernel_and_pad(&self.kern, n);
         for k in 0..real {
             let j = b.g.j[k] as usize;
@@ -510,8 +448,6 @@ impl RateInputs<'_> {
             b.vz[k] = vi[2];
             b.m[k] = 0.0;
         }
-        let n_sc = scatter_count(&b.g, pads, real, sc.hi);
-        let mi = self.mass[i];
         // The pair terms into lanes (a plain loop over pairs: it vectorises)...
         for k in 0..n {
             let g = &b.g;
@@ -519,42 +455,16 @@ impl RateInputs<'_> {
             b.f[9][k] = mj * g.w[k];
             // m_j (v_j − v_i) ⊗ ∇W with ∇W = gf·d.
             let mg = mj * g.gf[k];
-            let dv = [b.vx[k] - vi[0], b.vy[k] - vi[1], b.vz[k] - vi[2]];
-            let mdv = [mg * dv[0], mg * dv[1], mg * dv[2]];
+            let mdv = [
+                mg * (b.vx[k] - vi[0]),
+                mg * (b.vy[k] - vi[1]),
+                mg * (b.vz[k] - vi[2]),
+            ];
             let d = g.d(k);
             for (a, &mdva) in mdv.iter().enumerate() {
                 for (c, &dc) in d.iter().enumerate() {
                     b.f[3 * a + c][k] = mdva * dc;
                 }
-            }
-        }
-        for f in b.f.iter_mut() {
-            f[..pads].fill(0.0);
-        }
-        if n_sc > pads {
-            // j's terms: m_i (v_i − v_j) ⊗ ∇_j W = m_i (v_j − v_i) ⊗ ∇_i W
-            // (both signs flip exactly), and m_i W.
-            for k in 0..n {
-                let g = &b.g;
-                b.fj[9][k] = mi * g.w[k];
-                let mg = mi * g.gf[k];
-                let dv = [b.vx[k] - vi[0], b.vy[k] - vi[1], b.vz[k] - vi[2]];
-                let mdv = [mg * dv[0], mg * dv[1], mg * dv[2]];
-                let d = g.d(k);
-                for (a, &mdva) in mdv.iter().enumerate() {
-                    for (c, &dc) in d.iter().enumerate() {
-                        b.fj[3 * a + c][k] = mdva * dc;
-                    }
-                }
-            }
-            for k in pads..n_sc {
-                let t = sc.get(b.g.j[k]);
-                let mut add = [0.0; 10];
-                for (e, fc) in add.iter_mut().zip(&b.fj) {
-                    *e = fc[k];
-                }
-                t.l.add(t.rank as usize, &add);
-                t.rank += 1;
             }
         }
         // ... then summed in lanes.
@@ -613,8 +523,11 @@ pub(crate) struct ForceBlock {
     f: [[f64; CAP]; 4],
     /// The same terms of the neighbour j.
     fj: [[f64; CAP]; 4],
-    /// Running sums of the particles of the block.
-    acc: Vec<ForceSums>,
+    /// Running sums of the particles of the block: lanes, pair counts and
+    /// the list-order sums.
+    rows: Vec<Rows<4>>,
+    rank: Vec<u32>,
+    seq: Vec<Seq>,
 }
 
 impl ForceBlock {
@@ -633,7 +546,9 @@ impl ForceBlock {
             s: [z; 6],
             f: [z; 4],
             fj: [z; 4],
-            acc: Vec::new(),
+            rows: Vec::new(),
+            rank: Vec::new(),
+            seq: Vec::new(),
         }
     }
 }
@@ -677,15 +592,10 @@ struct Own {
 /// Running sums of pass B of one particle: the SPH momentum and heat in
 /// lanes (its next pair goes to lane `rank % LANES`), the rest in list order.
 #[derive(Clone, Copy)]
-pub(crate) struct ForceSums {
+struct ForceSums {
     /// The SPH acceleration (3) and heat.
     acc: Rows<4>,
-    art: [f64; 3],
-    con: [f64; 3],
-    xsph: [f64; 3],
-    k_sum: f64,
-    /// Contacts so far.
-    contacts: u32,
+    seq: Seq,
     /// SPH pairs so far.
     rank: u32,
 }
@@ -693,12 +603,29 @@ pub(crate) struct ForceSums {
 impl ForceSums {
     const ZERO: ForceSums = ForceSums {
         acc: Rows::ZERO,
+        seq: Seq::ZERO,
+        rank: 0,
+    };
+}
+
+/// The sums of pass B added pair by pair in list order.
+#[derive(Clone, Copy)]
+pub(crate) struct Seq {
+    art: [f64; 3],
+    con: [f64; 3],
+    xsph: [f64; 3],
+    k_sum: f64,
+    /// Contacts so far.
+    contacts: u32,
+}
+
+impl Seq {
+    const ZERO: Seq = Seq {
         art: [0.0; 3],
         con: [0.0; 3],
         xsph: [0.0; 3],
         k_sum: 0.0,
         contacts: 0,
-        rank: 0,
     };
 }
 
@@ -753,24 +680,39 @@ impl ForceInputs<'_> {
         b: &mut ForceBlock,
         mut out: impl FnMut(usize, Option<ForceOut>),
     ) {
-        let mut acc = std::mem::take(&mut b.acc);
-        acc.clear();
-        acc.resize(hi - lo, ForceSums::ZERO);
+        let len = hi - lo;
+        let (mut rows, mut rank, mut seq) = (
+            std::mem::take(&mut b.rows),
+            std::mem::take(&mut b.rank),
+            std::mem::take(&mut b.seq),
+        );
+        rows.clear();
+        rows.resize(len, Rows::ZERO);
+        rank.clear();
+        rank.resize(len, 0);
+        seq.clear();
+        seq.resize(len, Seq::ZERO);
         // Neighbours below the block, from each particle's side.
         for i in lo..hi {
             let list = self.nl.of(i);
-            let below = &list[..list.partition_point(|&j| (j as usize) < lo)];
-            let mut s = ForceSums::ZERO;
-            if !below.is_empty() {
-                let own = self.own(i);
-                let mut none = Scatter {
-                    acc: &mut [],
-                    lo,
-                    hi: 0,
-                };
-                self.run::<AVX>(i, &own, below, &mut s, b, &mut none);
+            let n_below = list.iter().take_while(|&&j| (j as usize) < lo).count();
+            if n_below == 0 {
+                continue;
             }
-            acc[i - lo] = s;
+            let own = self.own(i);
+            let mut s = ForceSums::ZERO;
+            let mut none = Scatter {
+                rows: &mut [],
+                rank: &mut [],
+                seq: &mut [],
+                lo,
+                hi: 0,
+            };
+            self.run::<AVX>(i, &own, &list[..n_below], &mut s, b, &mut none);
+            let k = i - lo;
+            rows[k] = s.acc;
+            rank[k] = s.rank;
+            seq[k] = s.seq;
         }
         // The sweep: i's upper neighbours, the block's ones for both sides.
         for i in lo..hi {
@@ -779,26 +721,32 @@ impl ForceInputs<'_> {
                 continue;
             }
             let own = self.own(i);
-            let list = self.nl.of(i);
-            let p_lo = list.partition_point(|&j| (j as usize) < lo);
-            let p_up = p_lo + list[p_lo..].partition_point(|&j| (j as usize) <= i);
-            let mut s = acc[i - lo];
+            let k = i - lo;
+            let mut s = ForceSums {
+                acc: rows[k],
+                seq: seq[k],
+                rank: rank[k],
+            };
             if !own.uniform {
                 // Contacts with the block's lower particles (their SPH
                 // pairs came from those particles).
-                for &j in &list[p_lo..p_up] {
-                    self.contact_pair(i, j as usize, &mut s);
+                let list = self.nl.of(i);
+                let lower = &list[..list.len() - self.nl.upper_of(i).len()];
+                for &j in lower.iter().filter(|&&j| (j as usize) >= lo) {
+                    self.contact_pair(i, j as usize, &mut s.seq);
                 }
             }
             let mut sc = Scatter {
-                acc: &mut acc,
+                rows: &mut rows,
+                rank: &mut rank,
+                seq: &mut seq,
                 lo,
                 hi,
             };
-            self.run::<AVX>(i, &own, &list[p_up..], &mut s, b, &mut sc);
+            self.run::<AVX>(i, &own, self.nl.upper_of(i), &mut s, b, &mut sc);
             out(i, Some(self.finish(i, &own, &s)));
         }
-        b.acc = acc;
+        (b.rows, b.rank, b.seq) = (rows, rank, seq);
     }
 
     /// Particle i's own values.
@@ -824,7 +772,7 @@ impl ForceInputs<'_> {
     /// Hertz/DMT contact of i with j if j is of another primary and they
     /// touch.
     #[inline(always)]
-    fn contact_pair(&self, i: usize, j: usize, s: &mut ForceSums) {
+    fn contact_pair(&self, i: usize, j: usize, s: &mut Seq) {
         let (x, v, primary, radius) = (self.x, self.v, self.primary, self.radius);
         let (mass, compl, dx0, dim) = (self.mass, self.compl, self.dx0, self.dim);
         // SAFETY: j < n (see `at`).
@@ -874,7 +822,7 @@ impl ForceInputs<'_> {
         entries: &[u32],
         s: &mut ForceSums,
         b: &mut ForceBlock,
-        sc: &mut Scatter<ForceSums>,
+        sc: &mut Scatter,
     ) {
         if entries.is_empty() {
             return;
@@ -901,7 +849,7 @@ impl ForceInputs<'_> {
                     // SAFETY: j < n (see `at`).
                     let (xj, pj) = unsafe { (at(x, j), at(primary, j)) };
                     if pj != pi {
-                        self.contact_pair(i, j, s);
+                        self.contact_pair(i, j, &mut s.seq);
                         continue;
                     }
                     let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
@@ -928,7 +876,7 @@ impl ForceInputs<'_> {
     fn finish(&self, i: usize, own: &Own, s: &ForceSums) -> ForceOut {
         let (dx0, dim, mi) = (self.dx0, self.dim, own.m);
         let (xi, vi, hi) = (self.x[i], own.v, own.h);
-        let mut k_sum = s.k_sum;
+        let (mut k_sum, q) = (s.seq.k_sum, &s.seq);
         let mut wall = [0.0f64; 3];
         if !self.surfaces.is_empty() {
             let t = thickness(dx0[i], dim);
@@ -957,17 +905,17 @@ impl ForceInputs<'_> {
         let acc = [s.acc.total(0), s.acc.total(1), s.acc.total(2)];
         ForceOut {
             a: [
-                acc[0] + s.art[0] + s.con[0] + wall[0],
-                acc[1] + s.art[1] + s.con[1] + wall[1],
-                acc[2] + s.art[2] + s.con[2] + wall[2],
+                acc[0] + q.art[0] + q.con[0] + wall[0],
+                acc[1] + q.art[1] + q.con[1] + wall[1],
+                acc[2] + q.art[2] + q.con[2] + wall[2],
             ],
-            art: s.art,
-            con: s.con,
+            art: q.art,
+            con: q.con,
             wall,
             heat: s.acc.total(3),
-            xsph: [eps * s.xsph[0], eps * s.xsph[1], eps * s.xsph[2]],
+            xsph: [eps * q.xsph[0], eps * q.xsph[1], eps * q.xsph[2]],
             dt,
-            pairs: s.rank as u64 + s.contacts as u64,
+            pairs: s.rank as u64 + q.contacts as u64,
         }
     }
 
@@ -982,7 +930,7 @@ impl ForceInputs<'_> {
         b: &mut ForceBlock,
         own: &Own,
         (s, lanes): (&mut ForceSums, &mut [F4; 4]),
-        sc: &mut Scatter<ForceSums>,
+        sc: &mut Scatter,
         last: bool,
     ) {
         let n = b.g.take(last);
@@ -1085,10 +1033,8 @@ impl ForceInputs<'_> {
         // The neighbours' terms, each into its next lane.
         let n_sc = scatter_count(&b.g, pads, real, sc.hi);
         for k in pads..n_sc {
-            let t = sc.get(b.g.j[k]);
             let add = [b.fj[0][k], b.fj[1][k], b.fj[2][k], b.fj[3][k]];
-            t.acc.add(t.rank as usize, &add);
-            t.rank += 1;
+            sc.add(b.g.j[k], &add);
         }
         // ... then summed in lanes.
         lane_sums::<AVX, 4, CAP>(&b.f, n, lanes);
@@ -1100,11 +1046,11 @@ impl ForceInputs<'_> {
                 let rho_bar = 0.5 * (own.rho + b.rho[k]);
                 let w = b.g.w[k];
                 let f = b.m[k] / rho_bar * w;
-                s.xsph[0] -= f * (vi[0] - b.vx[k]);
-                s.xsph[1] -= f * (vi[1] - b.vy[k]);
-                s.xsph[2] -= f * (vi[2] - b.vz[k]);
+                s.seq.xsph[0] -= f * (vi[0] - b.vx[k]);
+                s.seq.xsph[1] -= f * (vi[1] - b.vy[k]);
+                s.seq.xsph[2] -= f * (vi[2] - b.vz[k]);
                 if k < n_sc {
-                    let t = sc.get(b.g.j[k]);
+                    let t = &mut sc.seq[sc.at(b.g.j[k])];
                     let fj = mi / rho_bar * w;
                     t.xsph[0] -= fj * (b.vx[k] - vi[0]);
                     t.xsph[1] -= fj * (b.vy[k] - vi[1]);
@@ -1125,7 +1071,7 @@ impl ForceInputs<'_> {
         b: &ForceBlock,
         own: &Own,
         s: &mut ForceSums,
-        sc: &mut Scatter<ForceSums>,
+        sc: &mut Scatter,
         pads: usize,
         real: usize,
         n_sc: usize,
@@ -1169,11 +1115,11 @@ impl ForceInputs<'_> {
             let fa = sym_dot(&rs, &b.g.d(k));
             let gf = b.g.gf[k];
             let sc_i = b.m[k] * gf * fnn;
-            s.art[0] += sc_i * fa[0];
-            s.art[1] += sc_i * fa[1];
-            s.art[2] += sc_i * fa[2];
+            s.seq.art[0] += sc_i * fa[0];
+            s.seq.art[1] += sc_i * fa[1];
+            s.seq.art[2] += sc_i * fa[2];
             if k < n_sc {
-                let t = sc.get(j as u32);
+                let t = &mut sc.seq[sc.at(j as u32)];
                 let sc_j = own.m * gf * fnn;
                 t.art[0] += -(sc_j * fa[0]);
                 t.art[1] += -(sc_j * fa[1]);
