@@ -278,6 +278,37 @@ fn coupled_momentum_is_conserved() {
     assert!(sent > 0.0 && rel <= 1e-12);
 }
 
+/// The CI-scale case past the 7.3 ns where it used to stop: the
+/// handshake elements (energy weight 0) exert no force, so their own dt,
+/// crushed by the child's material, no longer limits the FE step (it used
+/// to fall to 0.09 of the first step by 6.5 ns and collapse at 7.25 ns);
+/// and the FE contact work no longer includes the window load's kick (the
+/// energy error at 12 ns was 7.7e-3, first order in dt).
+#[test]
+fn handshake_elements_do_not_limit_the_fe_step() {
+    let lc = small_case(&["end_time=\"12 ns\""]);
+    let t_end = lc.case.end_time.0 * (1.0 - 1e-12);
+    let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
+    let dt0 = st.h.window();
+    let (mut dt_min, mut t_min) = (f64::INFINITY, 0.0);
+    while st.h.parent.time() < t_end {
+        let w = st.h.window();
+        if w < dt_min {
+            (dt_min, t_min) = (w, st.h.parent.time());
+        }
+        st.h.step().unwrap();
+    }
+    let a = st.account();
+    let err = (a.total() - a.initial).abs() / a.initial;
+    println!(
+        "fe_sph_small to 12 ns: {} windows, first FE step {dt0:.3e} s, smallest {dt_min:.3e} s at t = {t_min:.3e} s (ratio {:.3}, tol >= 0.5); energy error {err:.3e} (tol 2e-3)",
+        st.h.windows(),
+        dt_min / dt0
+    );
+    assert!(dt_min >= 0.5 * dt0);
+    assert!(err <= 2e-3);
+}
+
 /// Sub-cycle ratios 1, 4 and 16 (R equal SPH sub-steps per window; the
 /// windows are the same for all R, min(FE dt, SPH dt), so that only the
 /// sub-cycling changes) give the same interface metrics.

@@ -6,6 +6,11 @@
 //! in the handshake region (or beyond, inside the sub-domain) get weight 0:
 //! the sharp limit of the bridging-domain ramp. Mass and stiffness are then
 //! counted once. The ramp itself is exercised by the 1D reference models.
+//!
+//! Elements of weight 0 exert no force, so they limit nothing: the FE
+//! step's stable dt (and its collapse check) is taken over the weighted
+//! elements only. One that the child's material crushes inside out still
+//! ends the run (named, as an inverted element of the handshake body).
 
 use micro::hex::HexModel;
 use micro::model::FeModel;
@@ -35,6 +40,12 @@ pub struct HexParent {
     /// Elements of weight 0 and their temperatures before a step.
     shell: Vec<u32>,
     shell_t: Vec<f64>,
+    /// What the step booked as contact work beyond the contact forces'
+    /// work, J (see `advance`), and the velocity the window load added
+    /// before the step (zero at other nodes), with a zero field.
+    contact_fix: f64,
+    kick_v: Vec<[f64; 3]>,
+    zero_v: Vec<[f64; 3]>,
 }
 
 impl HexParent {
@@ -57,6 +68,9 @@ impl HexParent {
             heat_in_shell: 0.0,
             shell: Vec::new(),
             shell_t: Vec::new(),
+            contact_fix: 0.0,
+            kick_v: vec![[0.0; 3]; nn],
+            zero_v: vec![[0.0; 3]; nn],
             own_mass: model.node_mass().to_vec(),
             model,
             weight: vec![1.0; ne],
@@ -96,6 +110,7 @@ impl HexParent {
         self.set_shell();
         self.reset_mass();
         self.model.coupling_scale_forces(&self.weight);
+        self.model.coupling_weighted_dt(&self.weight);
     }
 
     /// The energy account of the FE share of a coupled model: kinetic
@@ -121,6 +136,7 @@ impl HexParent {
             kinetic,
             internal: internal + self.heat_in_shell,
             hourglass: self.hourglass,
+            contact: e.contact + self.contact_fix,
             ..e
         }
     }
@@ -255,15 +271,43 @@ impl Participant for HexParent {
                 self.scratch.push(self.load[3 * k + a] * dt / m);
             }
         }
+        let v = self.model.velocities();
+        for &n in &self.load_nodes {
+            self.kick_v[n as usize] = v[n as usize];
+        }
         self.model
             .coupling_add_velocity(&self.load_nodes, &self.scratch);
+        let v = self.model.velocities();
+        for &n in &self.load_nodes {
+            let (k, v) = (&mut self.kick_v[n as usize], v[n as usize]);
+            *k = [v[0] - k[0], v[1] - k[1], v[2] - k[2]];
+        }
         self.model.coupling_clip_dt(dt);
+        let dt_avg = self.model.coupling_next_dt_avg();
         let t0 = self.model.time();
         let st = self.model.element_states();
         self.shell_t.clear();
         self.shell_t
             .extend(self.shell.iter().map(|&e| st[e as usize].pt.temp));
-        self.model.step().map_err(|e| CouplingError::Step {
+        let stepped = self.model.step();
+        if stepped.is_ok() {
+            // The step books its contact work with the mean of the
+            // velocities before and after it, and "before" includes the
+            // window load's kick: a force acting through the step, not the
+            // nodes' velocity. A node held between the load and a contact
+            // force (the substrate under the sub-domain, pressed by the SPH
+            // and by the FE particle) then books F·(load·dt/m)·dt/2 of
+            // contact work a step with nothing moving: a loss in the
+            // account, first order in dt (fe_sph_small at 12 ns: 7.7e-3,
+            // 3.8e-3 at half the dt). The kick's share is taken out here.
+            self.contact_fix +=
+                self.model
+                    .coupling_contact_work(&self.kick_v, &self.zero_v, dt_avg);
+        }
+        for &n in &self.load_nodes {
+            self.kick_v[n as usize] = [0.0; 3];
+        }
+        stepped.map_err(|e| CouplingError::Step {
             who: "FE parent".into(),
             time: t0,
             cause: e.to_string(),
@@ -271,6 +315,7 @@ impl Participant for HexParent {
         self.model
             .coupling_set_temperatures(&self.shell, &self.shell_t);
         self.model.coupling_scale_forces(&self.weight);
+        self.model.coupling_weighted_dt(&self.weight);
         self.hourglass += self
             .model
             .element_states()
@@ -307,6 +352,7 @@ impl Parent for HexParent {
         self.set_shell();
         self.reset_mass();
         self.model.coupling_scale_forces(&self.weight);
+        self.model.coupling_weighted_dt(&self.weight);
     }
 
     fn stencils(&self, points: &[[f64; 3]]) -> Vec<Option<Stencil>> {
@@ -424,6 +470,10 @@ impl HexParent {
             &format!("{prefix}coupling.heat"),
             vec![self.heat_in, self.heat_in_shell],
         );
+        b.put_f64(
+            &format!("{prefix}coupling.contact_fix"),
+            vec![self.contact_fix],
+        );
         Ok(())
     }
 
@@ -432,6 +482,7 @@ impl HexParent {
     pub fn restore_state(&mut self, prefix: &str, b: &micro::StateBlob) -> Result<(), String> {
         let hg = b.f64(&format!("{prefix}coupling.hourglass"), 1)?[0];
         let heat = b.f64(&format!("{prefix}coupling.heat"), 2)?.to_vec();
+        let fix = b.f64(&format!("{prefix}coupling.contact_fix"), 1)?[0];
         let mut m = micro::StateBlob::default();
         for (n, v) in &b.f64s {
             if let Some(k) = n.strip_prefix(prefix) {
@@ -447,6 +498,7 @@ impl HexParent {
         }
         self.model.restore_state(&m)?;
         self.hourglass = hg;
+        self.contact_fix = fix;
         self.heat_in = heat[0];
         self.heat_in_shell = heat[1];
         Ok(())

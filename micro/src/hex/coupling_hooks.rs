@@ -12,6 +12,55 @@ impl HexModel {
         }
     }
 
+    /// The next step's stable dt over the live elements of non-zero energy
+    /// weight only (call after every step, and once after setting the
+    /// weights). An element of weight 0 exerts no force (see
+    /// [`coupling_scale_forces`](Self::coupling_scale_forces)), so its own
+    /// wave speed and size limit nothing: the material it overlaps belongs
+    /// to a coupled model that keeps its own stable step. Left to the
+    /// solver, such an element, crushed by motion it does not resist,
+    /// would control the step and end the run on a dt collapse. Before the
+    /// first step the collapse reference (the first step) is set the same
+    /// way. Nothing changes when the solver's controlling element already
+    /// has a weight (the common case: one lookup).
+    pub fn coupling_weighted_dt(&mut self, weight: &[f64]) {
+        if weight[self.dt_elem] != 0.0 || self.live == 0 {
+            return;
+        }
+        let (mut dt, mut elem) = (f64::INFINITY, self.dt_elem);
+        for (e, st) in self.elems.iter().enumerate() {
+            if weight[e] != 0.0 && st.status != Status::Eroded && st.dt < dt {
+                dt = st.dt;
+                elem = e;
+            }
+        }
+        if !dt.is_finite() {
+            return;
+        }
+        self.dt_next = self.params.dt_safety * dt;
+        self.dt_elem = elem;
+        if self.steps == 0 {
+            self.dt0 = self.dt_next;
+        }
+    }
+
+    /// The interval the next step's nodal forces act over (its `dt_avg`,
+    /// the mean of the last and the next step), s.
+    pub fn coupling_next_dt_avg(&self) -> f64 {
+        if self.steps == 0 {
+            0.5 * self.dt_next
+        } else {
+            0.5 * (self.dt_prev + self.dt_next)
+        }
+    }
+
+    /// Work of the last step's contact forces over `dt_avg` with the mean
+    /// of the node velocities `v_a` and `v_b` (the formula the step books
+    /// its contact work with), J.
+    pub fn coupling_contact_work(&self, v_a: &[[f64; 3]], v_b: &[[f64; 3]], dt_avg: f64) -> f64 {
+        self.contact.work(v_a, v_b, dt_avg)
+    }
+
     /// Scale the element forces that the next step will use by the
     /// per-element energy weight (bridging domain). Call after every step.
     pub fn coupling_scale_forces(&mut self, weight: &[f64]) {
