@@ -8,6 +8,7 @@
 //! verified before any HDF5 call: fuzzing found that libhdf5 1.10 can crash
 //! (a memcpy in H5Dread) on a corrupt file, so corrupt bytes must never reach it.
 
+use crate::output::h5::read_all;
 use crate::run::LoopState;
 use micro::StateBlob;
 use std::path::{Path, PathBuf};
@@ -176,7 +177,6 @@ pub fn read(path: &Path) -> Result<Checkpoint, String> {
     verify_sum(path).map_err(e)?;
     let f = hdf5::File::open(path).map_err(|x| e(x.to_string()))?;
     let len = crate::output::h5::file_len(path).map_err(|x| e(x.to_string()))?;
-    use crate::output::h5::read_all;
     let complete: u8 = f
         .attr("complete")
         .and_then(|a| a.read_scalar())

@@ -24,10 +24,15 @@ fn merged(base: &[String], refine: Vec<String>) -> Vec<String> {
 }
 
 /// The FE particle and substrate of an impact at refinement `factor`.
+/// A count scaled by the refinement factor, at least 1.
+fn scaled_count(n: usize, factor: f64) -> usize {
+    ((n as f64 * factor).round() as usize).max(1)
+}
+
 fn impact_sets(case: &Case, factor: f64) -> Vec<String> {
     let mut s = Vec::new();
     if let Some(p) = &case.particle {
-        let n = ((p.elements_across as f64 * factor).round() as usize).max(1);
+        let n = scaled_count(p.elements_across, factor);
         s.push(format!("particle.elements_across={n}"));
     }
     if let Some(sub) = &case.substrate {
@@ -41,7 +46,7 @@ fn impact_sets(case: &Case, factor: f64) -> Vec<String> {
 
 /// `--set` overrides that put a case at refinement `factor` (1 = as written).
 pub fn refinement_sets(case: &Case, factor: f64) -> Vec<String> {
-    let scale = |n: usize| ((n as f64 * factor).round() as usize).max(1);
+    let scale = |n: usize| scaled_count(n, factor);
     let mut s = Vec::new();
     match case.kind {
         Kind::Impact => s.extend(impact_sets(case, factor)),
@@ -93,11 +98,7 @@ pub fn refinement_sets(case: &Case, factor: f64) -> Vec<String> {
 
 /// The SPH spacing (m) of each `[[coupling.subdomains]]`, in order.
 pub(crate) fn subdomain_spacings(case: &Case) -> Vec<f64> {
-    let input = case
-        .coupling
-        .clone()
-        .and_then(|t| t.try_into::<crate::scene_coupled::CouplingInput>().ok());
-    input.map_or_else(Vec::new, |c| {
+    crate::scene_coupled::lenient_input(case).map_or_else(Vec::new, |c| {
         c.subdomains.iter().map(|sd| sd.spacing.0).collect()
     })
 }

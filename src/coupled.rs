@@ -54,6 +54,7 @@ use coupling::{Hierarchy, Participant, SubdomainRecording};
 use micro::{EnergyAccount, StateBlob};
 
 use crate::case::{CaseError, LoadedCase};
+use crate::output::h5::{file_len, read_all};
 use crate::metrics::{MetricKind, MetricsTracker};
 use crate::run::{BuiltScene, Ended, RunError};
 use crate::scene::Assembled;
@@ -818,9 +819,9 @@ pub struct HandshakeReader {
     pub windows: u64,
     next: usize,
     prev: coupling::WindowData,
+    /// The file's size in bytes: the bound on every array read from it.
+    file_len: u64,
 }
-
-use crate::output::h5::{file_len, read_all};
 
 impl HandshakeReader {
     pub fn open(path: &Path, k: usize) -> Result<Self, String> {
@@ -884,6 +885,7 @@ impl HandshakeReader {
             windows,
             next: 0,
             prev,
+            file_len: len,
         })
     }
 
@@ -896,7 +898,7 @@ impl HandshakeReader {
         let path = self.path.display().to_string();
         let f = |e: hdf5::Error| format!("{path}: windows/{sname}: {e}");
         let g = self.group.group(&sname).map_err(f)?;
-        let len = file_len(&self.path).map_err(f)?;
+        let len = self.file_len;
         let first: u64 = g.attr("first").and_then(|a| a.read_scalar()).map_err(f)?;
         let dt = g
             .dataset("dt")

@@ -570,15 +570,19 @@ use crate::scene::Assembled;
 use std::collections::BTreeMap;
 
 /// Element + particle count estimate (memory check).
+/// The `[coupling]` table parsed without validation, or `None` when it is
+/// absent or does not parse (estimates and studies before `validate`).
+pub(crate) fn lenient_input(case: &Case) -> Option<CouplingInput> {
+    case.coupling
+        .clone()
+        .and_then(|t| CouplingInput::deserialize(toml::Value::Table(t)).ok())
+}
+
 pub fn estimate_size(case: &Case) -> usize {
     let mut fe = case.clone();
     fe.kind = Kind::Impact;
     let n_fe = crate::scene::estimate_elements(&fe);
-    let n_sph: f64 = case
-        .coupling
-        .clone()
-        .and_then(|t| CouplingInput::deserialize(toml::Value::Table(t)).ok())
-        .map_or(0.0, |c| c.subdomains.iter().map(particles).sum());
+    let n_sph: f64 = lenient_input(case).map_or(0.0, |c| c.subdomains.iter().map(particles).sum());
     n_fe + (n_sph * BYTES_PER_PARTICLE / crate::validate::BYTES_PER_ELEMENT) as usize
 }
 
