@@ -54,8 +54,8 @@ use coupling::{Hierarchy, Participant, SubdomainRecording};
 use micro::{EnergyAccount, StateBlob};
 
 use crate::case::{CaseError, LoadedCase};
-use crate::output::h5::{file_len, read_all};
 use crate::metrics::{MetricKind, MetricsTracker};
+use crate::output::h5::{file_len, read_all};
 use crate::run::{BuiltScene, Ended, RunError};
 use crate::scene::Assembled;
 use crate::sim::{Simulation, Snapshot};
