@@ -703,14 +703,16 @@ impl AxiModel {
                     fout,
                     cache,
                 };
-                #[cfg(target_arch = "x86_64")]
-                if avx2 {
-                    // SAFETY: the CPU supports AVX2 (checked at run time).
-                    *part = unsafe { axi_chunk_avx2(&ctx, &mut chunk) };
-                    return;
-                }
-                let _ = avx2;
-                *part = axi_chunk::<AXI_LANES, false>(&ctx, &mut chunk);
+                BATCH.with_borrow_mut(|batch| {
+                    #[cfg(target_arch = "x86_64")]
+                    if avx2 {
+                        // SAFETY: the CPU supports AVX2 (checked at run time).
+                        *part = unsafe { axi_chunk_avx2(&ctx, &mut chunk, batch) };
+                        return;
+                    }
+                    let _ = avx2;
+                    *part = axi_chunk::<AXI_LANES, false>(&ctx, &mut chunk, batch);
+                });
             });
     }
 
@@ -797,12 +799,23 @@ struct AxiChunk<'a> {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn axi_chunk_avx2(ctx: &AxiElemCtx, ch: &mut AxiChunk) -> ElemPartial {
-    axi_chunk::<AXI_LANES, true>(ctx, ch)
+unsafe fn axi_chunk_avx2(
+    ctx: &AxiElemCtx,
+    ch: &mut AxiChunk,
+    batch: &mut [BlockPrep<AXI_LANES>; BATCH_BLOCKS],
+) -> ElemPartial {
+    axi_chunk::<AXI_LANES, true>(ctx, ch, batch)
 }
 
 /// Blocks per batch of the element pass (see [`axi_chunk`]).
 const BATCH_BLOCKS: usize = 8;
+
+thread_local! {
+    /// Each worker thread's batch (set up once per thread, not per chunk;
+    /// every value a pass reads was written for its block first).
+    static BATCH: std::cell::RefCell<[BlockPrep<AXI_LANES>; BATCH_BLOCKS]> =
+        const { std::cell::RefCell::new([BlockPrep::EMPTY; BATCH_BLOCKS]) };
+}
 
 /// The element pass over one chunk: live elements in blocks of `W`, a batch
 /// of [`BATCH_BLOCKS`] blocks at a time through three passes: geometry and
@@ -812,9 +825,12 @@ const BATCH_BLOCKS: usize = 8;
 /// order.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn axi_chunk<const W: usize, const AVX: bool>(ctx: &AxiElemCtx, ch: &mut AxiChunk) -> ElemPartial {
+fn axi_chunk<const W: usize, const AVX: bool>(
+    ctx: &AxiElemCtx,
+    ch: &mut AxiChunk,
+    batch: &mut [BlockPrep<W>; BATCH_BLOCKS],
+) -> ElemPartial {
     let mut acc = ElemPartial::default();
-    let mut batch = [BlockPrep::<W>::EMPTY; BATCH_BLOCKS];
     let len = ch.stn.len();
     let mut k = 0;
     loop {
