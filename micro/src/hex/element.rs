@@ -361,6 +361,69 @@ impl ForceBlock {
     }
 }
 
+/// A fixed number of zero [`ForceBlock`]s on cache-line boundaries. The
+/// memory comes zeroed from the system (calloc), so pages not yet written
+/// cost nothing, as for `vec![0.0; n]`; a 64-byte aligned allocation would
+/// be zeroed by hand, touching every page at model build.
+pub struct ForceVec {
+    blocks: std::ptr::NonNull<ForceBlock>,
+    len: usize,
+    raw: *mut u8,
+    layout: std::alloc::Layout,
+}
+
+// SAFETY: ForceVec owns its blocks (plain doubles) as a Vec would.
+unsafe impl Send for ForceVec {}
+// SAFETY: shared access only reads.
+unsafe impl Sync for ForceVec {}
+
+impl ForceVec {
+    pub fn zeros(n: usize) -> Self {
+        // One block more than needed at 16-byte alignment: the first 64-byte
+        // boundary is at most 48 bytes in.
+        let size = (n + 1) * std::mem::size_of::<ForceBlock>();
+        let layout = std::alloc::Layout::from_size_align(size, 16).expect("force array size");
+        // SAFETY: the layout has non-zero size.
+        let raw = unsafe { std::alloc::alloc_zeroed(layout) };
+        if raw.is_null() {
+            std::alloc::handle_alloc_error(layout);
+        }
+        let off = raw.align_offset(64);
+        assert!(off <= 48);
+        // SAFETY: raw + off + 192 n is within the allocation (off ≤ 48 <
+        // 192); all-zero bytes are valid ForceBlocks.
+        let blocks = unsafe { std::ptr::NonNull::new_unchecked(raw.add(off).cast()) };
+        ForceVec {
+            blocks,
+            len: n,
+            raw,
+            layout,
+        }
+    }
+}
+
+impl Drop for ForceVec {
+    fn drop(&mut self) {
+        // SAFETY: allocated in `zeros` with this layout.
+        unsafe { std::alloc::dealloc(self.raw, self.layout) };
+    }
+}
+
+impl std::ops::Deref for ForceVec {
+    type Target = [ForceBlock];
+    fn deref(&self) -> &[ForceBlock] {
+        // SAFETY: `len` initialised blocks at an aligned address (see `zeros`).
+        unsafe { std::slice::from_raw_parts(self.blocks.as_ptr(), self.len) }
+    }
+}
+
+impl std::ops::DerefMut for ForceVec {
+    fn deref_mut(&mut self) -> &mut [ForceBlock] {
+        // SAFETY: as in `deref`, and `&mut self` is exclusive.
+        unsafe { std::slice::from_raw_parts_mut(self.blocks.as_ptr(), self.len) }
+    }
+}
+
 impl std::ops::Deref for ForceBlock {
     type Target = [[f64; 3]; 8];
     fn deref(&self) -> &Self::Target {
@@ -462,8 +525,8 @@ pub fn update_element(
     };
     struct One<'a>(&'a mut ElemState, &'a mut [[f64; 3]; 8]);
     impl BlockOut for One<'_> {
-        fn state(&mut self, _: usize) -> &mut ElemState {
-            self.0
+        fn state(&mut self, _: usize, st: &ElemState) {
+            *self.0 = *st;
         }
         fn force(&mut self, _: usize) -> &mut [[f64; 3]; 8] {
             self.1
@@ -604,10 +667,11 @@ pub struct BlockInput<'a, const W: usize> {
     pub n: usize,
 }
 
-/// Where [`update_block`] writes lane `k`'s new state and forces (each once,
-/// whole).
+/// Where [`update_block`] puts lane `k`'s new state and forces (each once,
+/// whole, lanes in order).
 pub trait BlockOut {
-    fn state(&mut self, k: usize) -> &mut ElemState;
+    /// Lane `k`'s new state; its forces are already written.
+    fn state(&mut self, k: usize, st: &ElemState);
     fn force(&mut self, k: usize) -> &mut [[f64; 3]; 8];
 }
 
@@ -907,14 +971,7 @@ pub fn update_block<const W: usize, const AVX: bool>(
                 Status::Ok
             };
         }
-        let dst = out.state(k);
-        #[cfg(target_arch = "x86_64")]
-        if AVX {
-            // SAFETY: AVX is set only on CPUs with AVX2 (checked at run time).
-            unsafe { avx::stream(dst, st) };
-            continue;
-        }
-        *dst = *st;
+        out.state(k, st);
     }
 }
 
@@ -952,10 +1009,11 @@ pub mod avx {
     /// four nodes are transposed into lanes by unpack/permute.
     ///
     /// # Safety
-    /// The CPU must support AVX2.
+    /// The CPU must support AVX2, and every node index of the lanes in use
+    /// (`conn[..n]`, and `conn[0]`) must be below `nodes.len()` (not checked).
     #[target_feature(enable = "avx2")]
     #[inline]
-    pub fn gather_lanes<'a, const W: usize>(
+    pub unsafe fn gather_lanes<'a, const W: usize>(
         nodes: &[[f64; 3]],
         conn: &[&[u32; 8]; W],
         n: usize,
@@ -969,9 +1027,12 @@ pub mod avx {
         let dst = out.as_mut_ptr() as *mut f64;
         for i in 0..8 {
             let r: [__m256d; 4] = std::array::from_fn(|l| {
-                let p = &nodes[el[l][i] as usize];
-                // SAFETY: p is valid for 3 doubles; lane 3 is masked off.
-                unsafe { _mm256_maskload_pd(p.as_ptr(), mask) }
+                // SAFETY: the index is in bounds (the caller's contract), so
+                // p is valid for 3 doubles; lane 3 is masked off.
+                unsafe {
+                    let p = nodes.get_unchecked(el[l][i] as usize);
+                    _mm256_maskload_pd(p.as_ptr(), mask)
+                }
             });
             let t0 = _mm256_unpacklo_pd(r[0], r[1]); // x0 x1 z0 z1
             let t1 = _mm256_unpackhi_pd(r[0], r[1]); // y0 y1 -  -
@@ -1232,6 +1293,17 @@ mod tests {
             let want: f64 = (0..4).map(|al| HG_BASE[al][i] * q[al].0[0]).sum();
             assert_eq!(e[i].0[0], want, "expand {i}");
         }
+    }
+
+    #[test]
+    fn force_blocks_are_zero_and_line_aligned() {
+        let f = ForceVec::zeros(5);
+        assert_eq!(f.len(), 5);
+        assert!(f.iter().all(|b| *b == ForceBlock::default()));
+        assert_eq!(f.as_ptr() as usize % 64, 0);
+        assert_eq!(std::mem::size_of::<ElemState>() % 64, 0);
+        assert_eq!(ForceBlock::flat(&f).len(), 40);
+        println!("5 zeroed force blocks, 64-byte aligned (tol: exact)");
     }
 
     #[test]

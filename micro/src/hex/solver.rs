@@ -23,7 +23,7 @@ use std::mem::MaybeUninit;
 use crate::hex::contact::{Contact, ContactInput, ContactState};
 use crate::hex::element::{
     gather_lanes, initial_dt, update_block, BlockInput, BlockOut, ElemParams, ElemState,
-    ForceBlock, Lanes, Status,
+    ForceBlock, ForceVec, Lanes, Status,
 };
 use crate::hex::mesh::{face_neighbours, HexMesh};
 use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
@@ -168,8 +168,8 @@ pub struct HexModel {
     elems_next: Vec<ElemState>,
     /// Σ_I 1/m_I over each element's nodes (the hourglass cap).
     inv_mass: Vec<f64>,
-    forces: Vec<ForceBlock>,
-    forces_next: Vec<ForceBlock>,
+    forces: ForceVec,
+    forces_next: ForceVec,
     neighbours: Vec<[u32; 6]>,
     live: usize,
     // Nodes.
@@ -237,6 +237,14 @@ impl HexModel {
             .find(|&&b| b as usize >= spec.bodies.len())
         {
             return Err(format!("body id {b} but only {} bodies", spec.bodies.len()));
+        }
+        // The element kernel's gathers rely on this (unchecked indexing).
+        if let Some(e) = mesh
+            .elems
+            .iter()
+            .position(|el| el.iter().any(|&n| n as usize >= nn))
+        {
+            return Err(format!("element {e} names a node beyond the {nn} nodes"));
         }
         mesh.check_jacobians()?;
         let mats: Vec<Material> = spec.bodies.iter().map(|b| b.material.clone()).collect();
@@ -402,8 +410,8 @@ impl HexModel {
             elems_next: elems.clone(),
             inv_mass: Vec::new(),
             elems,
-            forces: vec![ForceBlock::default(); ne],
-            forces_next: vec![ForceBlock::default(); ne],
+            forces: ForceVec::zeros(ne),
+            forces_next: ForceVec::zeros(ne),
             neighbours,
             live: ne,
             adj_start,
@@ -673,7 +681,10 @@ impl HexModel {
                     // 24-byte read elsewhere.
                     let mut f = if node_contact[k] { f_ext[k] } else { [0.0; 3] };
                     for &idx in &adj[starts[k] as usize..starts[k + 1] as usize] {
-                        let fe = &forces[idx as usize];
+                        debug_assert!((idx as usize) < forces.len());
+                        // SAFETY: `adj` holds 8 e + l for the model's elements
+                        // e (built once in `new`), within the 8 · ne entries.
+                        let fe = unsafe { forces.get_unchecked(idx as usize) };
                         f[0] += fe[0];
                         f[1] += fe[1];
                         f[2] += fe[2];
@@ -1197,27 +1208,49 @@ fn element_block<const W: usize, const AVX: bool>(
         v: gather::<W, AVX>(ctx.v, &conn, n, &mut vs),
         n,
     };
-    struct Out<'a, const W: usize> {
+    struct Out<'a, const W: usize, const AVX: bool> {
         idx: &'a [usize; W],
+        base: usize,
+        vol0: &'a [f64],
         sts: &'a mut [ElemState],
         fs: &'a mut [ForceBlock],
+        sums: &'a mut ElemSums,
     }
-    impl<const W: usize> BlockOut for Out<'_, W> {
+    impl<const W: usize, const AVX: bool> BlockOut for Out<'_, W, AVX> {
         #[inline(always)]
-        fn state(&mut self, k: usize) -> &mut ElemState {
-            &mut self.sts[self.idx[k]]
+        fn state(&mut self, k: usize, st: &ElemState) {
+            let dst = &mut self.sts[self.idx[k]];
+            #[cfg(target_arch = "x86_64")]
+            if AVX {
+                // SAFETY: AVX is set only after the run-time AVX2 check.
+                unsafe { crate::hex::element::avx::stream(dst, st) };
+            } else {
+                *dst = *st;
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            {
+                *dst = *st;
+            }
+            // The sums from the value in hand: the stored line is on its
+            // way to memory.
+            let e = self.base + self.idx[k];
+            self.sums.flagged |= st.status != Status::Ok;
+            self.sums.add(e, st, self.vol0[e]);
         }
         #[inline(always)]
         fn force(&mut self, k: usize) -> &mut [[f64; 3]; 8] {
             &mut self.fs[self.idx[k]]
         }
     }
-    update_block::<W, AVX>(ctx.prm, &inp, ctx.dt, &mut Out { idx, sts, fs });
-    for &k in &idx[..n] {
-        let st = &sts[k];
-        sums.flagged |= st.status != Status::Ok;
-        sums.add(base + k, st, ctx.vol0[base + k]);
-    }
+    let mut out = Out::<W, AVX> {
+        idx,
+        base,
+        vol0: ctx.vol0,
+        sts,
+        fs,
+        sums,
+    };
+    update_block::<W, AVX>(ctx.prm, &inp, ctx.dt, &mut out);
 }
 
 /// [`gather_lanes`], with AVX shuffles when `AVX` (only set on AVX2 CPUs).
@@ -1230,7 +1263,9 @@ fn gather<'a, const W: usize, const AVX: bool>(
 ) -> &'a [[Lanes<W>; 8]; 3] {
     #[cfg(target_arch = "x86_64")]
     if AVX && W == 4 {
-        // SAFETY: AVX is set only after the run-time AVX2 check.
+        // SAFETY: AVX is set only after the run-time AVX2 check, and every
+        // node index of the connectivity is below the node count (checked in
+        // `HexModel::new`; x and v always hold every node).
         return unsafe { crate::hex::element::avx::gather_lanes(nodes, conn, n, out) };
     }
     out.write(gather_lanes(nodes, conn, n))
