@@ -37,39 +37,77 @@ pub struct EosAt {
     pub dg: f64,
 }
 
-impl MieGruneisen {
-    /// `(f, g)` with `p = f + g E`.
-    #[inline]
-    pub fn coefficients(&self, rho: f64) -> (f64, f64) {
-        let a = self.at(rho);
-        (a.f, a.g)
+/// A [`MieGruneisen`] with the constants of every evaluation computed once
+/// (at model setup): the same operations on the same numbers, so the results
+/// are bitwise those of [`MieGruneisen::at`] (which goes through it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MgPrepared {
+    rho0: f64,
+    inv_rho0: f64,
+    /// ρ0 c0².
+    k0: f64,
+    gamma0: f64,
+    a: f64,
+    dg: f64,
+    alpha: f64,
+    beta: f64,
+    two_alpha: f64,
+    three_beta: f64,
+    s1m1: f64,
+    s2: f64,
+    s3: f64,
+    /// S2 = S3 = 0: the denominator is linear in μ.
+    linear_den: bool,
+    /// Floor of the tangent bulk modulus, 0.1 ρ0 c0².
+    k_floor: f64,
+}
+
+impl MgPrepared {
+    pub fn new(mg: &MieGruneisen) -> Self {
+        let alpha = 1.0 - 0.5 * mg.gamma0;
+        let beta = 0.5 * mg.a;
+        let inv_rho0 = 1.0 / mg.rho0;
+        MgPrepared {
+            rho0: mg.rho0,
+            inv_rho0,
+            k0: mg.rho0 * mg.c0 * mg.c0,
+            gamma0: mg.gamma0,
+            a: mg.a,
+            dg: mg.a * inv_rho0,
+            alpha,
+            beta,
+            two_alpha: 2.0 * alpha,
+            three_beta: 3.0 * beta,
+            s1m1: mg.s1 - 1.0,
+            s2: mg.s2,
+            s3: mg.s3,
+            linear_den: mg.s2 == 0.0 && mg.s3 == 0.0,
+            k_floor: 0.1 * mg.rho0 * mg.c0 * mg.c0,
+        }
     }
 
-    /// `f`, `g` and their analytic density derivatives in one pass (the
-    /// solvers need both every step: the pressure and the sound speed).
-    #[inline]
-    pub fn at(&self, rho: f64) -> EosAt {
-        let inv_rho0 = 1.0 / self.rho0;
+    /// `f`, `g` and their analytic density derivatives ([`MieGruneisen::at`]).
+    #[inline(always)]
+    pub fn eval(&self, rho: f64) -> EosAt {
+        let inv_rho0 = self.inv_rho0;
         let mu = rho * inv_rho0 - 1.0;
-        let k0 = self.rho0 * self.c0 * self.c0;
+        let k0 = self.k0;
         let g = self.gamma0 + self.a * mu;
-        let dg = self.a * inv_rho0;
+        let dg = self.dg;
         if mu > 0.0 {
-            let alpha = 1.0 - 0.5 * self.gamma0;
-            let beta = 0.5 * self.a;
-            let num = k0 * mu * (1.0 + alpha * mu - beta * mu * mu);
-            let dnum = k0 * (1.0 + mu * (2.0 * alpha - 3.0 * beta * mu));
+            let num = k0 * mu * (1.0 + self.alpha * mu - self.beta * mu * mu);
+            let dnum = k0 * (1.0 + mu * (self.two_alpha - self.three_beta * mu));
             // LS-DYNA writes the S3 term over (μ+1)²; the seed prints (μ+1).
             // Every set here has S2 = S3 = 0, so the two readings agree.
-            let (den, dden) = if self.s2 == 0.0 && self.s3 == 0.0 {
-                (1.0 - (self.s1 - 1.0) * mu, -(self.s1 - 1.0))
+            let (den, dden) = if self.linear_den {
+                (1.0 - self.s1m1 * mu, -self.s1m1)
             } else {
                 let m1 = 1.0 / (mu + 1.0);
                 (
-                    1.0 - (self.s1 - 1.0) * mu
+                    1.0 - self.s1m1 * mu
                         - self.s2 * mu * mu * m1
                         - self.s3 * mu * mu * mu * m1 * m1,
-                    -(self.s1 - 1.0)
+                    -self.s1m1
                         - self.s2 * mu * (mu + 2.0) * m1 * m1
                         - self.s3 * mu * mu * (mu + 3.0) * m1 * m1 * m1,
                 )
@@ -90,6 +128,74 @@ impl MieGruneisen {
                 dg,
             }
         }
+    }
+
+    /// [`Eos::tangent_bulk_inv`].
+    #[inline(always)]
+    pub fn tangent_bulk_inv(&self, rho: f64, inv_rho: f64, e: f64, at: &EosAt) -> f64 {
+        // Along an isentrope dE = p ρ0/ρ² dρ (E per initial volume).
+        let p = at.f + at.g * e;
+        let dpdrho = at.df + at.dg * e + at.g * p * self.rho0 * inv_rho * inv_rho;
+        (rho * dpdrho).max(self.k_floor)
+    }
+}
+
+/// An [`Eos`] prepared once (see [`MgPrepared`]); bitwise the same results.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PreparedEos {
+    Linear { rho0: f64, bulk: f64, df: f64 },
+    MieGruneisen(MgPrepared),
+}
+
+impl PreparedEos {
+    pub fn new(eos: &Eos) -> Self {
+        match *eos {
+            Eos::Linear { rho0, bulk } => PreparedEos::Linear {
+                rho0,
+                bulk,
+                df: bulk / rho0,
+            },
+            Eos::MieGruneisen(mg) => PreparedEos::MieGruneisen(MgPrepared::new(&mg)),
+        }
+    }
+
+    /// [`Eos::at`].
+    #[inline(always)]
+    pub fn eval(&self, rho: f64) -> EosAt {
+        match self {
+            PreparedEos::Linear { rho0, bulk, df } => EosAt {
+                f: bulk * (rho / rho0 - 1.0),
+                g: 0.0,
+                df: *df,
+                dg: 0.0,
+            },
+            PreparedEos::MieGruneisen(mg) => mg.eval(rho),
+        }
+    }
+
+    /// [`Eos::tangent_bulk_inv`].
+    #[inline(always)]
+    pub fn tangent_bulk_inv(&self, rho: f64, inv_rho: f64, e: f64, at: &EosAt) -> f64 {
+        match self {
+            PreparedEos::Linear { rho0, bulk, .. } => bulk * rho / rho0,
+            PreparedEos::MieGruneisen(mg) => mg.tangent_bulk_inv(rho, inv_rho, e, at),
+        }
+    }
+}
+
+impl MieGruneisen {
+    /// `(f, g)` with `p = f + g E`.
+    #[inline]
+    pub fn coefficients(&self, rho: f64) -> (f64, f64) {
+        let a = self.at(rho);
+        (a.f, a.g)
+    }
+
+    /// `f`, `g` and their analytic density derivatives in one pass (the
+    /// solvers need both every step: the pressure and the sound speed).
+    #[inline]
+    pub fn at(&self, rho: f64) -> EosAt {
+        MgPrepared::new(self).eval(rho)
     }
 
     /// Hugoniot state for particle velocity `up`: (ρ, E per initial volume, p = ρ0 us up).
@@ -118,15 +224,7 @@ impl Eos {
     /// `f`, `g` and their density derivatives.
     #[inline]
     pub fn at(&self, rho: f64) -> EosAt {
-        match self {
-            Eos::Linear { rho0, bulk } => EosAt {
-                f: bulk * (rho / rho0 - 1.0),
-                g: 0.0,
-                df: bulk / rho0,
-                dg: 0.0,
-            },
-            Eos::MieGruneisen(mg) => mg.at(rho),
-        }
+        PreparedEos::new(self).eval(rho)
     }
 
     /// Pressure at density ρ and internal energy per initial volume E.
@@ -151,15 +249,7 @@ impl Eos {
     /// the path from E).
     #[inline]
     pub fn tangent_bulk_inv(&self, rho: f64, inv_rho: f64, e: f64, at: &EosAt) -> f64 {
-        match self {
-            Eos::Linear { rho0, bulk } => bulk * rho / rho0,
-            Eos::MieGruneisen(mg) => {
-                // Along an isentrope dE = p ρ0/ρ² dρ (E per initial volume).
-                let p = at.f + at.g * e;
-                let dpdrho = at.df + at.dg * e + at.g * p * mg.rho0 * inv_rho * inv_rho;
-                (rho * dpdrho).max(0.1 * mg.rho0 * mg.c0 * mg.c0)
-            }
-        }
+        PreparedEos::new(self).tangent_bulk_inv(rho, inv_rho, e, at)
     }
 }
 

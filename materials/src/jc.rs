@@ -116,32 +116,83 @@ pub fn radial_return_with(
     thermal: f64,
     dt: f64,
 ) -> ReturnMap {
-    if thermal <= 0.0 {
-        // Melted: no deviatoric strength at all.
-        return ReturnMap {
+    let q2 = 1.5 * crate::tensor::ddot(s_trial, s_trial);
+    match return_scale(jc, shear_modulus, q2, eps_p, hard0, thermal, dt) {
+        ReturnScale::Melted => ReturnMap {
             s: [0.0; 6],
             d_eps_p: 0.0,
             yield_stress: 0.0,
-        };
+        },
+        ReturnScale::Elastic { yield_stress } => ReturnMap {
+            s: *s_trial,
+            d_eps_p: 0.0,
+            yield_stress,
+        },
+        ReturnScale::Plastic {
+            scale,
+            d_eps_p,
+            yield_stress,
+        } => ReturnMap {
+            s: crate::tensor::scale(s_trial, scale),
+            d_eps_p,
+            yield_stress,
+        },
+    }
+}
+
+/// The outcome of a radial return for a trial deviator of any storage (the
+/// full tensor or its axisymmetric components), given its `q2` = 3/2 s:s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ReturnScale {
+    /// Melted: no deviatoric strength at all (the deviator is zero).
+    Melted,
+    /// On or inside the surface: the trial deviator stands.
+    Elastic { yield_stress: f64 },
+    /// The returned deviator is the trial one times `scale`.
+    Plastic {
+        scale: f64,
+        d_eps_p: f64,
+        yield_stress: f64,
+    },
+}
+
+/// The scalar part of [`radial_return_with`]: the elastic exits inline, the
+/// plastic iteration out of line (most points are elastic in most steps).
+#[inline(always)]
+pub fn return_scale(
+    jc: &JohnsonCook,
+    shear_modulus: f64,
+    q2: f64,
+    eps_p: f64,
+    hard0: f64,
+    thermal: f64,
+    dt: f64,
+) -> ReturnScale {
+    if thermal <= 0.0 {
+        return ReturnScale::Melted;
     }
     let sy0 = hard0 * thermal;
     // Elastic test on squares: no square root on the common elastic path.
-    let q2 = 1.5 * crate::tensor::ddot(s_trial, s_trial);
     if q2 <= sy0 * sy0 {
-        return ReturnMap {
-            s: *s_trial,
-            d_eps_p: 0.0,
-            yield_stress: sy0,
-        };
+        return ReturnScale::Elastic { yield_stress: sy0 };
     }
+    plastic_return(jc, shear_modulus, q2, eps_p, sy0, thermal, dt)
+}
+
+#[inline(never)]
+fn plastic_return(
+    jc: &JohnsonCook,
+    shear_modulus: f64,
+    q2: f64,
+    eps_p: f64,
+    sy0: f64,
+    thermal: f64,
+    dt: f64,
+) -> ReturnScale {
     let q_trial = q2.sqrt();
     if q_trial <= sy0 {
         // Within rounding of the surface.
-        return ReturnMap {
-            s: *s_trial,
-            d_eps_p: 0.0,
-            yield_stress: sy0,
-        };
+        return ReturnScale::Elastic { yield_stress: sy0 };
     }
     let g3 = 3.0 * shear_modulus;
     let rate_ref = if dt > 0.0 {
@@ -192,8 +243,8 @@ pub fn radial_return_with(
     }
     let q_new = q_trial - g3 * dp;
     let scale = if q_trial > 0.0 { q_new / q_trial } else { 0.0 };
-    ReturnMap {
-        s: crate::tensor::scale(s_trial, scale),
+    ReturnScale::Plastic {
+        scale,
         d_eps_p: dp,
         yield_stress: sy,
     }

@@ -2,8 +2,9 @@
 //! the FE hex, the axisymmetric quad and SPH all call, so the physics lives
 //! in one place.
 
-use crate::damage::triaxiality;
-use crate::jc::radial_return_with;
+use crate::damage::{triaxiality, JcDamage};
+use crate::eos::PreparedEos;
+use crate::jc::{return_scale, ReturnScale};
 use crate::library::{Material, Strength};
 use crate::tensor::{add, ddot, deviator, jaumann_rotate, scale, von_mises, Sym6};
 use crate::thermal::plastic_heating;
@@ -141,6 +142,143 @@ impl Default for PointCache {
     }
 }
 
+/// The constants of a material's point update, computed once (at model
+/// setup) instead of in every call: the same operations on the same numbers,
+/// so [`update_point_prepared`] is bitwise [`update_point_cached`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreparedMaterial {
+    rho0: f64,
+    shear: f64,
+    /// 2G.
+    two_shear: f64,
+    strength: Strength,
+    damage: Option<JcDamage>,
+    eos: PreparedEos,
+    pressure_cutoff: f64,
+    taylor_quinney: f64,
+    specific_heat: f64,
+    /// Floor of the bulk modulus in the sound speed, K · 1e-3.
+    bulk_floor: f64,
+    /// 4G/3 of the sound speed (0 without strength).
+    four_thirds_shear: f64,
+}
+
+impl PreparedMaterial {
+    pub fn new(mat: &Material) -> Self {
+        let g = mat.elastic.shear;
+        let gs = match mat.strength {
+            Strength::Hydrodynamic => 0.0,
+            _ => g,
+        };
+        PreparedMaterial {
+            rho0: mat.density,
+            shear: g,
+            two_shear: 2.0 * g,
+            strength: mat.strength,
+            damage: mat.damage,
+            eos: PreparedEos::new(&mat.eos),
+            pressure_cutoff: mat.pressure_cutoff,
+            taylor_quinney: mat.taylor_quinney,
+            specific_heat: mat.specific_heat,
+            bulk_floor: mat.elastic.bulk * 1e-3,
+            four_thirds_shear: 4.0 * gs / 3.0,
+        }
+    }
+}
+
+/// How a deviatoric tensor is stored: the full [`Sym6`], or the four
+/// non-zero components `[rr, zz, θθ, rz]` of an axisymmetric point (the zθ
+/// and θr shears are zero there, and the only spin is W_rz). Both forms do
+/// the same operations on the non-zero components, so an axisymmetric point
+/// gets bitwise the results of the full form with zeros in the other slots.
+pub trait StressForm: Copy {
+    /// The independent spin components.
+    type Spin: Copy;
+    fn zero() -> Self;
+    fn deviator(&self) -> Self;
+    /// Jaumann co-rotation over `dt` (see [`jaumann_rotate`]).
+    fn rotate(&self, w: &Self::Spin, dt: f64) -> Self;
+    fn add(&self, o: &Self) -> Self;
+    fn scale(&self, k: f64) -> Self;
+    /// Double contraction (shear terms twice).
+    fn ddot(&self, o: &Self) -> f64;
+}
+
+impl StressForm for Sym6 {
+    type Spin = [f64; 3];
+    #[inline(always)]
+    fn zero() -> Self {
+        [0.0; 6]
+    }
+    #[inline(always)]
+    fn deviator(&self) -> Self {
+        deviator(self)
+    }
+    #[inline(always)]
+    fn rotate(&self, w: &[f64; 3], dt: f64) -> Self {
+        jaumann_rotate(self, w, dt)
+    }
+    #[inline(always)]
+    fn add(&self, o: &Self) -> Self {
+        add(self, o)
+    }
+    #[inline(always)]
+    fn scale(&self, k: f64) -> Self {
+        scale(self, k)
+    }
+    #[inline(always)]
+    fn ddot(&self, o: &Self) -> f64 {
+        ddot(self, o)
+    }
+}
+
+/// Axisymmetric deviator `[rr, zz, θθ, rz]` (Sym6 slots 0–3 with r, z, θ as
+/// x, y, z).
+pub type Axi4 = [f64; 4];
+
+impl StressForm for Axi4 {
+    /// W_rz.
+    type Spin = f64;
+    #[inline(always)]
+    fn zero() -> Self {
+        [0.0; 4]
+    }
+    #[inline(always)]
+    fn deviator(&self) -> Self {
+        let m = (self[0] + self[1] + self[2]) * (1.0 / 3.0);
+        [self[0] - m, self[1] - m, self[2] - m, self[3]]
+    }
+    #[inline(always)]
+    fn rotate(&self, w: &f64, dt: f64) -> Self {
+        // `jaumann_rotate` with W_yz = W_zx = 0, term by term in its order.
+        let a = w * dt;
+        let [srr, szz, stt, srz] = *self;
+        [
+            srr + 2.0 * (a * srz),
+            szz + 2.0 * (-a * srz),
+            stt,
+            srz + a * szz + -a * srr,
+        ]
+    }
+    #[inline(always)]
+    fn add(&self, o: &Self) -> Self {
+        [
+            self[0] + o[0],
+            self[1] + o[1],
+            self[2] + o[2],
+            self[3] + o[3],
+        ]
+    }
+    #[inline(always)]
+    fn scale(&self, k: f64) -> Self {
+        [self[0] * k, self[1] * k, self[2] * k, self[3] * k]
+    }
+    #[inline(always)]
+    fn ddot(&self, o: &Self) -> f64 {
+        self[0] * o[0] + self[1] * o[1] + self[2] * o[2] + 2.0 * (self[3] * o[3])
+    }
+}
+
 /// Advance a point by one step.
 ///
 /// Deviatoric stress: Jaumann co-rotation, elastic trial, JC radial return.
@@ -148,7 +286,17 @@ impl Default for PointCache {
 /// exactly because the EOS is linear in E; then the spall cutoff.
 /// Heating: Taylor–Quinney from the plastic increment.
 pub fn update_point(mat: &Material, st: &mut PointState, inp: &PointInput) -> PointOutcome {
-    update::<false>(mat, st, inp, &mut PointCache::default()).0
+    let pm = PreparedMaterial::new(mat);
+    let mut s = st.s;
+    let r = update::<_, false>(
+        &pm,
+        st,
+        &mut s,
+        &Kinematics::of(inp),
+        &mut PointCache::default(),
+    );
+    st.s = s;
+    r.0
 }
 
 /// [`update_point`] with a solver-held [`PointCache`], also returning the
@@ -161,30 +309,107 @@ pub fn update_point_cached(
     inp: &PointInput,
     cache: &mut PointCache,
 ) -> (PointOutcome, f64) {
-    update::<true>(mat, st, inp, cache)
+    update_point_prepared(&PreparedMaterial::new(mat), st, inp, cache)
 }
 
-#[inline(always)]
-fn update<const SOUND_SPEED: bool>(
-    mat: &Material,
+/// [`update_point_cached`] with the material's constants prepared once.
+#[inline]
+pub fn update_point_prepared(
+    pm: &PreparedMaterial,
     st: &mut PointState,
     inp: &PointInput,
     cache: &mut PointCache,
 ) -> (PointOutcome, f64) {
-    let rho0 = mat.density;
-    let d_dev = deviator(&inp.d);
-    let g = mat.elastic.shear;
-    let s_old = st.s;
+    let mut s = st.s;
+    let r = update::<_, true>(pm, st, &mut s, &Kinematics::of(inp), cache);
+    st.s = s;
+    r
+}
+
+/// Kinematics of one step at an axisymmetric point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxiInput {
+    /// Rate of deformation `[D_rr, D_zz, D_θθ, D_rz]`, 1/s.
+    pub d: Axi4,
+    /// Spin W_rz = ½(∂v_r/∂z − ∂v_z/∂r), 1/s.
+    pub w_rz: f64,
+    pub dt: f64,
+    pub rho_old: f64,
+    pub rho_new: f64,
+    /// Artificial viscosity pressure, Pa (see [`PointInput::q`]).
+    pub q: f64,
+}
+
+/// The update of an axisymmetric point (`st.s[4]` = `st.s[5]` = 0, which
+/// stay 0) on its four non-zero components: bitwise [`update_point_prepared`]
+/// with `d = [D_rr, D_zz, D_θθ, D_rz, 0, 0]` and `spin = [W_rz, 0, 0]`.
+#[inline]
+pub fn update_point_axi(
+    pm: &PreparedMaterial,
+    st: &mut PointState,
+    inp: &AxiInput,
+    cache: &mut PointCache,
+) -> (PointOutcome, f64) {
+    let mut s = [st.s[0], st.s[1], st.s[2], st.s[3]];
+    let kin = Kinematics {
+        d: inp.d,
+        spin: inp.w_rz,
+        dt: inp.dt,
+        rho_old: inp.rho_old,
+        rho_new: inp.rho_new,
+        q: inp.q,
+    };
+    let r = update::<_, true>(pm, st, &mut s, &kin, cache);
+    st.s[..4].copy_from_slice(&s);
+    r
+}
+
+struct Kinematics<T: StressForm> {
+    d: T,
+    spin: T::Spin,
+    dt: f64,
+    rho_old: f64,
+    rho_new: f64,
+    q: f64,
+}
+
+impl Kinematics<Sym6> {
+    #[inline(always)]
+    fn of(inp: &PointInput) -> Self {
+        Kinematics {
+            d: inp.d,
+            spin: inp.spin,
+            dt: inp.dt,
+            rho_old: inp.rho_old,
+            rho_new: inp.rho_new,
+            q: inp.q,
+        }
+    }
+}
+
+/// The point update on deviator `s` (the state's own `s` is not touched);
+/// the sound speed only if `SOUND_SPEED` (0 otherwise).
+#[inline(always)]
+fn update<T: StressForm, const SOUND_SPEED: bool>(
+    pm: &PreparedMaterial,
+    st: &mut PointState,
+    s: &mut T,
+    inp: &Kinematics<T>,
+    cache: &mut PointCache,
+) -> (PointOutcome, f64) {
+    let rho0 = pm.rho0;
+    let d_dev = inp.d.deviator();
+    let s_old = *s;
     let mut d_eps_p = 0.0;
-    let s_new = match &mat.strength {
-        Strength::Hydrodynamic => [0.0; 6],
+    let s_new = match &pm.strength {
+        Strength::Hydrodynamic => T::zero(),
         Strength::Elastic => {
-            let rot = jaumann_rotate(&s_old, &inp.spin, inp.dt);
-            add(&rot, &scale(&d_dev, 2.0 * g * inp.dt))
+            let rot = s_old.rotate(&inp.spin, inp.dt);
+            rot.add(&d_dev.scale(pm.two_shear * inp.dt))
         }
         Strength::JohnsonCook(jc) => {
-            let rot = jaumann_rotate(&s_old, &inp.spin, inp.dt);
-            let trial = add(&rot, &scale(&d_dev, 2.0 * g * inp.dt));
+            let rot = s_old.rotate(&inp.spin, inp.dt);
+            let trial = rot.add(&d_dev.scale(pm.two_shear * inp.dt));
             if cache.temp != st.temp {
                 cache.temp = st.temp;
                 cache.thermal = jc.thermal_factor(st.temp);
@@ -193,41 +418,57 @@ fn update<const SOUND_SPEED: bool>(
                 cache.eps_p = st.eps_p;
                 cache.hardening = jc.static_hardening(st.eps_p);
             }
-            let r = radial_return_with(
+            let q2 = 1.5 * trial.ddot(&trial);
+            match return_scale(
                 jc,
-                g,
-                &trial,
+                pm.shear,
+                q2,
                 st.eps_p,
                 cache.hardening,
                 cache.thermal,
                 inp.dt,
-            );
-            d_eps_p = r.d_eps_p;
-            st.yield_stress = r.yield_stress;
-            r.s
+            ) {
+                ReturnScale::Melted => {
+                    st.yield_stress = 0.0;
+                    T::zero()
+                }
+                ReturnScale::Elastic { yield_stress } => {
+                    st.yield_stress = yield_stress;
+                    trial
+                }
+                ReturnScale::Plastic {
+                    scale,
+                    d_eps_p: dp,
+                    yield_stress,
+                } => {
+                    d_eps_p = dp;
+                    st.yield_stress = yield_stress;
+                    trial.scale(scale)
+                }
+            }
         }
     };
     // Energy per initial volume: work rates are per current volume, so scale by V/V0.
     let v_ratio_mid = rho0 / (0.5 * (inp.rho_old + inp.rho_new));
-    let s_mid = scale(&add(&s_old, &s_new), 0.5);
-    let w_dev = inp.dt * ddot(&s_mid, &d_dev) * v_ratio_mid;
+    let s_mid = s_old.add(&s_new).scale(0.5);
+    let w_dev = inp.dt * s_mid.ddot(&d_dev) * v_ratio_mid;
     let dv = rho0 / inp.rho_new - rho0 / inp.rho_old;
-    let eos = mat.eos.at(inp.rho_new);
+    let eos = pm.eos.eval(inp.rho_new);
     let (f1, g1) = (eos.f, eos.g);
     // The denominator is known before the work terms: invert it off the
     // critical path.
     let inv_e = 1.0 / (1.0 + 0.5 * g1 * dv);
     let mut e1 = (st.e_int + w_dev - (0.5 * st.p + 0.5 * f1 + inp.q) * dv) * inv_e;
     let mut p1 = f1 + g1 * e1;
-    if p1 < mat.pressure_cutoff {
+    if p1 < pm.pressure_cutoff {
         // Spalled: the stress that acts (and does work) is the cutoff, so the
         // energy update must use it too, or expansion creates energy.
-        p1 = mat.pressure_cutoff;
+        p1 = pm.pressure_cutoff;
         e1 = st.e_int + w_dev - (0.5 * st.p + 0.5 * p1 + inp.q) * dv;
     }
     st.e_int = e1;
     st.p = p1;
-    st.s = s_new;
+    *s = s_new;
 
     st.eps_p += d_eps_p;
     st.eps_dot_p = if d_eps_p > 0.0 && inp.dt > 0.0 {
@@ -235,26 +476,26 @@ fn update<const SOUND_SPEED: bool>(
     } else {
         0.0
     };
-    if d_eps_p > 0.0 {
-        st.temp += plastic_heating(
-            mat.taylor_quinney,
-            st.yield_stress,
-            d_eps_p,
-            inp.rho_new,
-            mat.specific_heat,
-        );
-    }
     let mut melted = false;
-    if let Strength::JohnsonCook(jc) = &mat.strength {
+    if let Strength::JohnsonCook(jc) = &pm.strength {
+        if d_eps_p > 0.0 {
+            st.temp += plastic_heating(
+                pm.taylor_quinney,
+                st.yield_stress,
+                d_eps_p,
+                inp.rho_new,
+                pm.specific_heat,
+            );
+        }
         // Melt removes strength only where temperature matters to it.
         if jc.thermal_softening && st.temp >= jc.t_melt {
-            st.s = [0.0; 6];
+            *s = T::zero();
             melted = true;
         }
         // Damage grows only with plastic flow (the increment is 0 otherwise).
         if d_eps_p > 0.0 {
-            if let Some(dmg) = &mat.damage {
-                let eta = triaxiality(st.p, von_mises(&st.s));
+            if let Some(dmg) = &pm.damage {
+                let eta = triaxiality(st.p, (1.5 * s.ddot(s)).sqrt());
                 let star = st.eps_dot_p / jc.eps_dot0;
                 st.damage += dmg.increment(d_eps_p, eta, star, jc.homologous_temperature(st.temp));
             }
@@ -262,16 +503,12 @@ fn update<const SOUND_SPEED: bool>(
     }
     let c = if SOUND_SPEED {
         // Material::wave_speed, written with the EOS evaluation above.
-        let gs = match mat.strength {
-            Strength::Hydrodynamic => 0.0,
-            _ => g,
-        };
         let inv_rho = 1.0 / inp.rho_new;
-        let k = mat
+        let k = pm
             .eos
             .tangent_bulk_inv(inp.rho_new, inv_rho, st.e_int, &eos)
-            .max(mat.elastic.bulk * 1e-3);
-        ((k + 4.0 * gs / 3.0) * inv_rho).sqrt()
+            .max(pm.bulk_floor);
+        ((k + pm.four_thirds_shear) * inv_rho).sqrt()
     } else {
         0.0
     };
@@ -429,6 +666,86 @@ mod tests {
              sound speed vs wave_speed: worst rel diff {worst_c:.1e} (tol 1e-14)"
         );
         assert!(worst_c < 1e-14);
+    }
+
+    /// The axisymmetric entry point is bitwise the full-tensor update with
+    /// zero zθ, θr shears and only W_rz, over a path that loads elastically,
+    /// flows, unloads, heats to melt (Fe with softening) and spalls.
+    #[test]
+    fn axi_update_is_bitwise_full_update() {
+        let lib = lib();
+        let mut checked = 0;
+        let mut plastic = 0;
+        let mut melted = 0;
+        for name in ["paper.fe", "paper.al2024", "literature.ofhc_cu"] {
+            for strength in [None, Some(Strength::Elastic), Some(Strength::Hydrodynamic)] {
+                let mut mat = lib.get(name).unwrap().clone().with_thermal_softening(true);
+                if let Some(s) = strength {
+                    mat = mat.with_strength(s);
+                }
+                let pm = PreparedMaterial::new(&mat);
+                // Above melt: no strength, the melted branch.
+                let hot = mat.melt_temperature().map_or(500.0, |t| t + 1.0);
+                for t0 in [500.0, hot] {
+                    let (mut a, mut b) = (PointState::new(t0), PointState::new(t0));
+                    let (mut ca, mut cb) = (PointCache::default(), PointCache::default());
+                    let (dt, mut rho) = (1e-10, mat.density);
+                    for k in 0..900 {
+                        let r = match k / 100 {
+                            0 | 1 => 2e7,
+                            2 => -2e7,
+                            3 => 1e3,
+                            4 | 5 => -6e7,
+                            _ => 2e8,
+                        };
+                        let rho_new = rho * (1.0 + 0.3 * r * dt);
+                        let d = [-r, 0.4 * r, 0.3 * r, 0.2 * r];
+                        let w = 0.1 * r;
+                        let (oa, c_a) = update_point_cached(
+                            &mat,
+                            &mut a,
+                            &PointInput {
+                                d: [d[0], d[1], d[2], d[3], 0.0, 0.0],
+                                spin: [w, 0.0, 0.0],
+                                dt,
+                                rho_old: rho,
+                                rho_new,
+                                q: 1e6,
+                            },
+                            &mut ca,
+                        );
+                        let (ob, c_b) = update_point_axi(
+                            &pm,
+                            &mut b,
+                            &AxiInput {
+                                d,
+                                w_rz: w,
+                                dt,
+                                rho_old: rho,
+                                rho_new,
+                                q: 1e6,
+                            },
+                            &mut cb,
+                        );
+                        assert_eq!(oa, ob, "{name} step {k}");
+                        assert_eq!(
+                            a.to_values().map(f64::to_bits),
+                            b.to_values().map(f64::to_bits),
+                            "{name} step {k}"
+                        );
+                        assert_eq!(c_a.to_bits(), c_b.to_bits());
+                        plastic += (oa.d_eps_p > 0.0) as usize;
+                        melted += oa.melted as usize;
+                        rho = rho_new;
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        println!(
+            "axi update_point: {checked} steps ({plastic} plastic, {melted} melted) bitwise equal to the full update (tol 0)"
+        );
+        assert!(plastic > 100 && melted > 0);
     }
 
     /// Energy: a closed elastic cycle returns to zero internal energy.

@@ -19,8 +19,8 @@ use super::element::{
 use super::mesh::{boundary_edges, AxiMesh};
 use crate::hex::element::Lanes;
 use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
-use materials::point::{update_point_cached, PointCache};
-use materials::{Material, PointInput, PointState, Strength};
+use materials::point::{update_point_axi, AxiInput, PointCache, PreparedMaterial};
+use materials::{Material, PointState, Strength};
 use rayon::prelude::*;
 
 const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
@@ -168,6 +168,8 @@ pub struct AxiModel {
     elems: Vec<[u32; 4]>,
     elem_body: Vec<u32>,
     bodies: Vec<BodySpec>,
+    /// Each body's material with its update constants computed once.
+    prepared: Vec<PreparedMaterial>,
     node_body: Vec<u32>,
     csr_start: Vec<u32>,
     /// Entries `4 e + local` of the elements around each node, in element order.
@@ -443,6 +445,10 @@ impl AxiModel {
             account,
             eroded_mass: 0.0,
             phase_time: [0.0; 4],
+            prepared: bodies
+                .iter()
+                .map(|b| PreparedMaterial::new(&b.material))
+                .collect(),
             elems,
             elem_body,
             bodies,
@@ -682,7 +688,7 @@ impl AxiModel {
             eroded: &self.eroded,
             vol0: &self.vol0,
             elem_body: &self.elem_body,
-            bodies: &self.bodies,
+            prepared: &self.prepared,
             p: &self.params,
             mass: &self.mass,
             dt,
@@ -782,7 +788,7 @@ struct AxiElemCtx<'a> {
     eroded: &'a [bool],
     vol0: &'a [f64],
     elem_body: &'a [u32],
-    bodies: &'a [BodySpec],
+    prepared: &'a [PreparedMaterial],
     p: &'a Params,
     mass: &'a [f64],
     dt: f64,
@@ -1130,12 +1136,12 @@ fn update_block<const W: usize>(ctx: &AxiElemCtx, ch: &mut AxiChunk, b: &mut Blo
         let mut cache = ch.cache[k];
         // The cached update needs no powf on the elastic path and returns the
         // sound speed from the EOS evaluation it made anyway.
-        let (outcome, c) = update_point_cached(
-            &ctx.bodies[ctx.elem_body[e] as usize].material,
+        let (outcome, c) = update_point_axi(
+            &ctx.prepared[ctx.elem_body[e] as usize],
             &mut pt,
-            &PointInput {
-                d: [b.d[0].0[l], b.d[1].0[l], b.d[2].0[l], b.d[3].0[l], 0.0, 0.0],
-                spin: [b.w_rz.0[l], 0.0, 0.0],
+            &AxiInput {
+                d: [b.d[0].0[l], b.d[1].0[l], b.d[2].0[l], b.d[3].0[l]],
+                w_rz: b.w_rz.0[l],
                 dt,
                 rho_old: b.rho_old.0[l],
                 rho_new,
