@@ -31,6 +31,20 @@ fn cpu_seconds() -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
+/// Resident memory now (VmRSS), bytes (Linux /proc; 0 elsewhere): the
+/// growth over building the model is what `splat bench` reports per particle.
+fn rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}
+
 /// FNV-1a over the bits of the state a step produces.
 fn fingerprint(m: &nano::SphModel) -> u64 {
     let f = m.fields();
@@ -66,7 +80,9 @@ fn main() {
             .build()
             .expect("thread pool");
         pool.install(|| {
+            let rss0 = rss_bytes();
             let mut m = nano::bench_model(n_req);
+            let rss = rss_bytes().saturating_sub(rss0) as f64 / m.len() as f64;
             if let Some(b) = std::env::var("NANO_BENCH_BLOCK")
                 .ok()
                 .and_then(|s| s.parse().ok())
@@ -85,7 +101,7 @@ fn main() {
             let cpu = cpu_seconds() - c0;
             let ps = (m.len() * steps.max(1)) as f64;
             println!(
-                "sph_step: {} particles, {t} threads, {steps} steps ({} list builds), {:.1} neighbours in support, {:.1} per list: wall {:.0} ns, CPU {:.0} ns (CPU/threads {:.0}) per particle-step; {:.0} B/particle; state {:016x}",
+                "sph_step: {} particles, {t} threads, {steps} steps ({} list builds), {:.1} neighbours in support, {:.1} per list: wall {:.0} ns, CPU {:.0} ns (CPU/threads {:.0}) per particle-step; {:.0} B/particle ({rss:.0} B resident growth over the build); state {:016x}",
                 m.len(),
                 m.neighbour_builds() - builds0,
                 m.neighbours_mean(),

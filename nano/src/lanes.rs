@@ -149,6 +149,53 @@ unsafe fn lane_sums_avx<const C: usize, const N: usize>(
     }
 }
 
+/// Lanes l < 4 of component c: `a[idx[l]][c]`, for every c < S.
+///
+/// # Safety
+/// Every `idx[l] < a.len()`, and with `AVX` the caller runs with AVX2
+/// enabled (and `S * a.len()` fits in an i32).
+#[inline(always)]
+pub(crate) unsafe fn gather<const AVX: bool, const S: usize>(
+    a: &[[f64; S]],
+    idx: &[u32; LANES],
+) -> [F4; S] {
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        return gather_avx2(a, idx);
+    }
+    let mut out = [F4([0.0; LANES]); S];
+    for (l, &j) in idx.iter().enumerate() {
+        debug_assert!((j as usize) < a.len());
+        let r = a.get_unchecked(j as usize);
+        for c in 0..S {
+            out[c].0[l] = r[c];
+        }
+    }
+    out
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn gather_avx2<const S: usize>(a: &[[f64; S]], idx: &[u32; LANES]) -> [F4; S] {
+    use std::arch::x86_64::*;
+    debug_assert!(idx.iter().all(|&j| (j as usize) < a.len()));
+    let jv = _mm_loadu_si128(idx.as_ptr() as *const __m128i);
+    let js = match S {
+        1 => jv,
+        2 => _mm_slli_epi32::<1>(jv),
+        3 => _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv),
+        _ => _mm_mullo_epi32(jv, _mm_set1_epi32(S as i32)),
+    };
+    let base = a.as_ptr() as *const f64;
+    let mut out = [F4([0.0; LANES]); S];
+    for (c, o) in out.iter_mut().enumerate() {
+        let g = _mm256_i32gather_pd::<8>(base.add(c), js);
+        _mm256_storeu_pd(o.0.as_mut_ptr(), g);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -185,6 +232,19 @@ mod tests {
             for (l, &e) in ac.0.iter().enumerate() {
                 assert_eq!(e.to_bits(), want(c, l).to_bits());
             }
+        }
+        // Gathers: portable and AVX2 agree.
+        let rows: Vec<[f64; 3]> = (0..9)
+            .map(|k| [k as f64, 0.5 * k as f64, -(k as f64)])
+            .collect();
+        let idx = [7u32, 0, 3, 8];
+        // SAFETY: indices < 9.
+        let g = unsafe { gather::<false, 3>(&rows, &idx) };
+        assert_eq!(g[1], F4([3.5, 0.0, 1.5, 4.0]));
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 is present; indices < 9.
+            assert_eq!(unsafe { gather_avx2::<3>(&rows, &idx) }, g);
         }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx") {

@@ -34,7 +34,7 @@
 
 use crate::contact::{ContactLaw, ContactSurface, Probe};
 use crate::kernel::CubicSpline;
-use crate::lanes::{lane_sums, Rows, F4, LANES};
+use crate::lanes::{gather, lane_sums, Rows, F4, LANES};
 use crate::neighbours::NeighbourList;
 use materials::Sym6;
 
@@ -143,21 +143,34 @@ impl Geom {
         n.min(CAP)
     }
 
-    /// Kernel of the first `min(m, n)` pairs; pads m..n with zero kernel,
-    /// zero separation and r² = 1 (their terms are exact zeros).
+    /// Kernel of the first `min(m, n)` pairs; pads m..n (n a multiple of
+    /// `LANES`, so the kernel runs in whole lane groups) as pairs with
+    /// particle `pad_j` (i itself) at zero separation with zero kernel
+    /// (their terms are zeros, which leave every sum as it is: a sum that
+    /// starts at +0 is never −0).
     #[inline(always)]
-    fn kernel_and_pad(&mut self, kern: &CubicSpline, n: usize) {
+    fn kernel_and_pad(&mut self, kern: &CubicSpline, n: usize, pad_j: usize) {
         let real = self.m.min(n);
-        kern.eval_block_inline(real, &self.r2, &self.inv_h, &mut self.w, &mut self.gf);
-        for k in real..n {
-            self.j[k] = 0;
+        for k in real..n.min(CAP) {
+            self.j[k] = pad_j as u32;
             self.dx[k] = 0.0;
             self.dy[k] = 0.0;
             self.dz[k] = 0.0;
             self.r2[k] = 1.0;
+            self.inv_h[k] = 1.0;
+        }
+        kern.eval_block_inline(n, &self.r2, &self.inv_h, &mut self.w, &mut self.gf);
+        // The run's leading pads (see `start_run`) also add exact zeros.
+        for k in (0..self.pads.min(real)).chain(real..n.min(CAP)) {
             self.w[k] = 0.0;
             self.gf[k] = 0.0;
         }
+    }
+
+    /// Lane group k..k + 4 of the neighbour indices.
+    #[inline(always)]
+    fn j4(&self, k: usize) -> &[u32; LANES] {
+        self.j[k..k + LANES].try_into().expect("four lanes")
     }
 
     /// After a flush of the first `done` pairs (a whole number of lane
@@ -184,9 +197,11 @@ impl Geom {
 
     /// Filter the entries of `chunk` of the same primary as i (`pi`), all of
     /// them when i is `uniform` (its whole list shares its primary and h).
+    /// With `AVX` (AVX2 present) the uniform filter runs four entries at a
+    /// time (see `filter_uniform_avx2`); the buffer gets the same pairs.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    fn filter(
+    fn filter<const AVX: bool>(
         &mut self,
         chunk: &[u32],
         uniform: bool,
@@ -199,6 +214,13 @@ impl Geom {
         if uniform {
             // h̄ = ½(h_i + h_i) = h_i exactly.
             let four_h2 = 4.0 * hi * hi;
+            #[cfg(target_arch = "x86_64")]
+            if AVX {
+                // SAFETY: AVX2 is enabled in the caller (`AVX`); the entries
+                // are < n = x.len() (see `at`).
+                unsafe { self.filter_uniform_avx2(chunk, x, xi, four_h2, inv_hi) };
+                return;
+            }
             for &j in chunk {
                 let j = j as usize;
                 // SAFETY: j < n (see `at`).
@@ -227,6 +249,104 @@ impl Geom {
     }
 }
 
+/// `KEEP64[m]`: the 32-bit lane indices that move the f64 lanes set in the
+/// 4-bit mask m to the front, in order (for a permute of a 256-bit vector).
+#[cfg(target_arch = "x86_64")]
+const KEEP64: [[i32; 8]; 16] = keep_tables().0;
+/// `KEEP32[m]`: the same for four u32 lanes (first four entries).
+#[cfg(target_arch = "x86_64")]
+const KEEP32: [[i32; 8]; 16] = keep_tables().1;
+
+const fn keep_tables() -> ([[i32; 8]; 16], [[i32; 8]; 16]) {
+    let (mut t64, mut t32) = ([[0i32; 8]; 16], [[0i32; 8]; 16]);
+    let mut m = 0;
+    while m < 16 {
+        let (mut o, mut s): (usize, i32) = (0, 0);
+        while s < 4 {
+            if m & (1 << s) != 0 {
+                t64[m][2 * o] = 2 * s;
+                t64[m][2 * o + 1] = 2 * s + 1;
+                t32[m][o] = s;
+                o += 1;
+            }
+            s += 1;
+        }
+        m += 1;
+    }
+    (t64, t32)
+}
+
+impl Geom {
+    /// The uniform filter four list entries at a time: x_j gathered, r² and
+    /// the support test in lanes (the scalar operations in the scalar order,
+    /// so the same bits), the kept lanes moved to the front and stored at m
+    /// whole (the slots past the kept ones are overwritten later or never
+    /// read). The caller keeps m <= CAP − SUB and `chunk.len()` <= SUB.
+    ///
+    /// # Safety
+    /// AVX2 is present, and every entry of `chunk` is < `x.len()`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn filter_uniform_avx2(
+        &mut self,
+        chunk: &[u32],
+        x: &[[f64; 3]],
+        xi: [f64; 3],
+        four_h2: f64,
+        inv_hi: f64,
+    ) {
+        use std::arch::x86_64::*;
+        debug_assert!(3 * x.len() < i32::MAX as usize);
+        let base = x.as_ptr() as *const f64;
+        let (xi0, xi1, xi2) = (
+            _mm256_set1_pd(xi[0]),
+            _mm256_set1_pd(xi[1]),
+            _mm256_set1_pd(xi[2]),
+        );
+        let (lim, ih) = (_mm256_set1_pd(four_h2), _mm256_set1_pd(inv_hi));
+        let mut groups = chunk.chunks_exact(LANES);
+        for q in &mut groups {
+            let m = self.m;
+            // Room for four whole lanes (the caller's bound; checked, as the
+            // stores below are unchecked).
+            assert!(m + LANES <= CAP);
+            let jv = _mm_loadu_si128(q.as_ptr() as *const __m128i);
+            let j3 = _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv);
+            let d0 = _mm256_sub_pd(xi0, _mm256_i32gather_pd::<8>(base, j3));
+            let d1 = _mm256_sub_pd(xi1, _mm256_i32gather_pd::<8>(base.add(1), j3));
+            let d2 = _mm256_sub_pd(xi2, _mm256_i32gather_pd::<8>(base.add(2), j3));
+            let r2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
+                _mm256_mul_pd(d2, d2),
+            );
+            let keep = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, lim)) as usize & 15;
+            let p64 = _mm256_loadu_si256(KEEP64[keep].as_ptr() as *const __m256i);
+            let p32 = _mm256_loadu_si256(KEEP32[keep].as_ptr() as *const __m256i);
+            let front =
+                |v: __m256d| _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(v), p64));
+            _mm256_storeu_pd(self.dx.as_mut_ptr().add(m), front(d0));
+            _mm256_storeu_pd(self.dy.as_mut_ptr().add(m), front(d1));
+            _mm256_storeu_pd(self.dz.as_mut_ptr().add(m), front(d2));
+            _mm256_storeu_pd(self.r2.as_mut_ptr().add(m), front(r2));
+            _mm256_storeu_pd(self.inv_h.as_mut_ptr().add(m), ih);
+            let jf = _mm256_permutevar8x32_epi32(_mm256_castsi128_si256(jv), p32);
+            _mm_storeu_si128(
+                self.j.as_mut_ptr().add(m) as *mut __m128i,
+                _mm256_castsi256_si128(jf),
+            );
+            self.m = m + keep.count_ones() as usize;
+        }
+        for &j in groups.remainder() {
+            let j = j as usize;
+            let xj = at(x, j);
+            let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            self.push(r2 < four_h2, j, d, r2, inv_hi);
+        }
+    }
+}
+
 /// Inputs of pass A's gather: the velocity gradient and density sums.
 pub(crate) struct RateInputs<'a> {
     pub kern: CubicSpline,
@@ -244,24 +364,11 @@ pub(crate) struct RateInputs<'a> {
 /// Scratch of one task of pass A.
 pub(crate) struct RateBlock {
     g: Geom,
-    vx: [f64; CAP],
-    vy: [f64; CAP],
-    vz: [f64; CAP],
-    m: [f64; CAP],
-    /// Pair terms: the 9 of m_j (v_j − v_i) ⊗ ∇W, then m_j W.
-    f: [[f64; CAP]; 10],
 }
 
 impl RateBlock {
     pub fn new() -> Self {
-        RateBlock {
-            g: Geom::new(),
-            vx: [0.0; CAP],
-            vy: [0.0; CAP],
-            vz: [0.0; CAP],
-            m: [0.0; CAP],
-            f: [[0.0; CAP]; 10],
-        }
+        RateBlock { g: Geom::new() }
     }
 }
 
@@ -414,62 +521,124 @@ impl RateInputs<'_> {
         b.g.pads = 0;
         for chunk in self.nl.of(i).chunks(SUB) {
             if b.g.m > CAP - SUB {
-                self.flush::<AVX>(b, vi, &mut lanes, false);
+                self.flush::<AVX>(i, b, vi, &mut lanes, false);
             }
-            b.g.filter(chunk, uniform, arrays, xi, hi, inv_hi, pi);
+            b.g.filter::<AVX>(chunk, uniform, arrays, xi, hi, inv_hi, pi);
         }
-        self.flush::<AVX>(b, vi, &mut lanes, true);
+        self.flush::<AVX>(i, b, vi, &mut lanes, true);
         lanes
     }
 
     #[inline(always)]
     fn flush<const AVX: bool>(
         &self,
+        i: usize,
         b: &mut RateBlock,
         vi: [f64; 3],
         lanes: &mut [F4; 10],
         last: bool,
     ) {
         let n = b.g.take(last);
-        let real = b.g.m.min(n);
-        b.g.kernel_and_pad(&self.kern, n);
-        for k in 0..real {
-            let j = b.g.j[k] as usize;
-            // SAFETY: j < n (see `at`).
-            let (vj, mj) = unsafe { (at(self.v, j), at(self.mass, j)) };
-            b.vx[k] = vj[0];
-            b.vy[k] = vj[1];
-            b.vz[k] = vj[2];
-            b.m[k] = mj;
+        b.g.kernel_and_pad(&self.kern, n, i);
+        // Pair by pair in lane groups, each group's terms added to the lanes
+        // (pair k to lane k mod 4, as one pass over the list puts it).
+        let g = &b.g;
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: AVX2 is on (`AVX`); j < n (see `at`).
+            unsafe { rate_terms_avx2(g, n, self.v, self.mass, vi, lanes) };
+            b.g.carry(n);
+            return;
         }
-        for k in real..n {
-            b.vx[k] = vi[0];
-            b.vy[k] = vi[1];
-            b.vz[k] = vi[2];
-            b.m[k] = 0.0;
-        }
-        // The pair terms into lanes (a plain loop over pairs: it vectorises)...
-        for k in 0..n {
-            let g = &b.g;
-            let mj = b.m[k];
-            b.f[9][k] = mj * g.w[k];
+        let mass: &[[f64; 1]] = self.mass_rows();
+        let vi4 = [F4([vi[0]; LANES]), F4([vi[1]; LANES]), F4([vi[2]; LANES])];
+        for k in (0..n.min(CAP)).step_by(LANES) {
+            let j4 = g.j4(k);
+            // SAFETY: j < n (see `at`); AVX2 is on with `AVX`.
+            let (vj, [mj]) = unsafe { (gather::<AVX, 3>(self.v, j4), gather::<AVX, 1>(mass, j4)) };
+            lanes[9] += mj * F4::load(&g.w, k);
             // m_j (v_j − v_i) ⊗ ∇W with ∇W = gf·d.
-            let mg = mj * g.gf[k];
+            let mg = mj * F4::load(&g.gf, k);
             let mdv = [
-                mg * (b.vx[k] - vi[0]),
-                mg * (b.vy[k] - vi[1]),
-                mg * (b.vz[k] - vi[2]),
+                mg * (vj[0] - vi4[0]),
+                mg * (vj[1] - vi4[1]),
+                mg * (vj[2] - vi4[2]),
             ];
-            let d = g.d(k);
+            let d = [F4::load(&g.dx, k), F4::load(&g.dy, k), F4::load(&g.dz, k)];
             for (a, &mdva) in mdv.iter().enumerate() {
                 for (c, &dc) in d.iter().enumerate() {
-                    b.f[3 * a + c][k] = mdva * dc;
+                    lanes[3 * a + c] += mdva * dc;
                 }
             }
         }
-        // ... then summed in lanes.
-        lane_sums::<AVX, 10, CAP>(&b.f, n, lanes);
         b.g.carry(n);
+    }
+
+    /// The masses as one-component rows (for `gather`).
+    #[inline(always)]
+    fn mass_rows(&self) -> &[[f64; 1]] {
+        // SAFETY: [f64; 1] has the layout of f64.
+        unsafe {
+            std::slice::from_raw_parts(self.mass.as_ptr() as *const [f64; 1], self.mass.len())
+        }
+    }
+}
+
+/// Pass A's pair terms of the buffered lane groups `..n` added to the lanes
+/// in AVX2 registers: the portable loop of `RateInputs::flush` written out
+/// (the same operations in the same order, so the same bits).
+///
+/// # Safety
+/// AVX2 is present; the buffered j are < `v.len()` = `mass.len()`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn rate_terms_avx2(
+    g: &Geom,
+    n: usize,
+    v: &[[f64; 3]],
+    mass: &[f64],
+    vi: [f64; 3],
+    lanes: &mut [F4; 10],
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(3 * v.len() < i32::MAX as usize && mass.len() == v.len());
+    let mut acc = [_mm256_setzero_pd(); 10];
+    for (a, l) in acc.iter_mut().zip(lanes.iter()) {
+        *a = _mm256_loadu_pd(l.0.as_ptr());
+    }
+    let (vb, mb) = (v.as_ptr() as *const f64, mass.as_ptr());
+    let vi4 = [
+        _mm256_set1_pd(vi[0]),
+        _mm256_set1_pd(vi[1]),
+        _mm256_set1_pd(vi[2]),
+    ];
+    let n = n.min(CAP) / LANES * LANES;
+    let mut k = 0;
+    while k < n {
+        let jv = _mm_loadu_si128(g.j.as_ptr().add(k) as *const __m128i);
+        let j3 = _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv);
+        let mj = _mm256_i32gather_pd::<8>(mb, jv);
+        let w = _mm256_loadu_pd(g.w.as_ptr().add(k));
+        let gf = _mm256_loadu_pd(g.gf.as_ptr().add(k));
+        acc[9] = _mm256_add_pd(acc[9], _mm256_mul_pd(mj, w));
+        let mg = _mm256_mul_pd(mj, gf);
+        let d = [
+            _mm256_loadu_pd(g.dx.as_ptr().add(k)),
+            _mm256_loadu_pd(g.dy.as_ptr().add(k)),
+            _mm256_loadu_pd(g.dz.as_ptr().add(k)),
+        ];
+        for a in 0..3 {
+            let vja = _mm256_i32gather_pd::<8>(vb.add(a), j3);
+            let mdv = _mm256_mul_pd(mg, _mm256_sub_pd(vja, vi4[a]));
+            for c in 0..3 {
+                acc[3 * a + c] = _mm256_add_pd(acc[3 * a + c], _mm256_mul_pd(mdv, d[c]));
+            }
+        }
+        k += LANES;
+    }
+    for (a, l) in acc.iter().zip(lanes.iter_mut()) {
+        _mm256_storeu_pd(l.0.as_mut_ptr(), *a);
     }
 }
 
@@ -574,6 +743,8 @@ pub(crate) struct ForceOut {
 
 /// Particle i's own values used by every pair.
 struct Own {
+    /// Its index.
+    i: usize,
     v: [f64; 3],
     h: f64,
     rho: f64,
@@ -754,6 +925,7 @@ impl ForceInputs<'_> {
     fn own(&self, i: usize) -> Own {
         let hi = self.h[i];
         Own {
+            i,
             v: self.v[i],
             h: hi,
             rho: self.rho[i],
@@ -842,7 +1014,7 @@ impl ForceInputs<'_> {
             let m0 = b.g.m;
             if own.uniform {
                 // All of the same primary: SPH pairs only.
-                b.g.filter(chunk, true, (x, h, primary), xi, hi, inv_hi, pi);
+                b.g.filter::<AVX>(chunk, true, (x, h, primary), xi, hi, inv_hi, pi);
             } else {
                 for &j in chunk {
                     let j = j as usize;
@@ -936,7 +1108,62 @@ impl ForceInputs<'_> {
         let n = b.g.take(last);
         let real = b.g.m.min(n);
         let pads = b.g.pads.min(n);
-        b.g.kernel_and_pad(&self.kern, n);
+        b.g.kernel_and_pad(&self.kern, n, own.i);
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: AVX2 is on (`AVX`); j < n (see `at`).
+            unsafe { self.terms_avx2(b, own, n, lanes) };
+        } else {
+            self.terms_any(b, own, n, pads, real, lanes);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.terms_any(b, own, n, pads, real, lanes);
+        // The neighbours' terms, each into its next lane.
+        let n_sc = scatter_count(&b.g, pads, real, sc.hi);
+        for k in pads..n_sc {
+            let add = [b.fj[0][k], b.fj[1][k], b.fj[2][k], b.fj[3][k]];
+            sc.add(b.g.j[k], &add);
+        }
+        if self.use_art {
+            self.artificial(b, own, s, sc, pads, real, n_sc);
+        }
+        if self.xsph_eps != 0.0 {
+            let (vi, mi) = (own.v, own.m);
+            for k in pads..real {
+                let j = b.g.j[k] as usize;
+                // SAFETY: j < n (see `at`).
+                let (vj, rhoj, mj) = unsafe { (at(self.v, j), at(self.rho, j), at(self.mass, j)) };
+                let rho_bar = 0.5 * (own.rho + rhoj);
+                let w = b.g.w[k];
+                let f = mj / rho_bar * w;
+                s.seq.xsph[0] -= f * (vi[0] - vj[0]);
+                s.seq.xsph[1] -= f * (vi[1] - vj[1]);
+                s.seq.xsph[2] -= f * (vi[2] - vj[2]);
+                if k < n_sc {
+                    let t = &mut sc.seq[sc.at(b.g.j[k])];
+                    let fj = mi / rho_bar * w;
+                    t.xsph[0] -= fj * (vj[0] - vi[0]);
+                    t.xsph[1] -= fj * (vj[1] - vi[1]);
+                    t.xsph[2] -= fj * (vj[2] - vi[2]);
+                }
+            }
+        }
+        b.g.carry(n);
+    }
+
+    /// The SPH pair terms of the buffered lane groups `..n` (portable): the
+    /// neighbours' data gathered into lanes, the terms of i summed into
+    /// `lanes`, those of j left in `b.fj` (and m_j, h_j in `b.m`, `b.h`).
+    #[inline(always)]
+    fn terms_any(
+        &self,
+        b: &mut ForceBlock,
+        own: &Own,
+        n: usize,
+        pads: usize,
+        real: usize,
+        lanes: &mut [F4; 4],
+    ) {
         for k in 0..real {
             let j = b.g.j[k] as usize;
             // SAFETY: j < n (see `at`).
@@ -1030,35 +1257,124 @@ impl ForceInputs<'_> {
         for f in b.f.iter_mut() {
             f[..pads].fill(0.0);
         }
-        // The neighbours' terms, each into its next lane.
-        let n_sc = scatter_count(&b.g, pads, real, sc.hi);
-        for k in pads..n_sc {
-            let add = [b.fj[0][k], b.fj[1][k], b.fj[2][k], b.fj[3][k]];
-            sc.add(b.g.j[k], &add);
-        }
         // ... then summed in lanes.
-        lane_sums::<AVX, 4, CAP>(&b.f, n, lanes);
-        if self.use_art {
-            self.artificial(b, own, s, sc, pads, real, n_sc);
+        lane_sums::<false, 4, CAP>(&b.f, n, lanes);
+    }
+
+    /// As [`terms_any`](Self::terms_any) in AVX2 registers, a lane group at
+    /// a time (the same operations in the same order, so the same bits; the
+    /// pads' terms are zeros as there).
+    ///
+    /// # Safety
+    /// AVX2 is present; the buffered j are < n (see `at`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn terms_avx2(&self, b: &mut ForceBlock, own: &Own, n: usize, lanes: &mut [F4; 4]) {
+        use std::arch::x86_64::*;
+        debug_assert!(6 * self.sr.len() < i32::MAX as usize);
+        let set = _mm256_set1_pd;
+        let (add, sub, mul, div) = (
+            |a, b| _mm256_add_pd(a, b),
+            |a, b| _mm256_sub_pd(a, b),
+            |a, b| _mm256_mul_pd(a, b),
+            |a, b| _mm256_div_pd(a, b),
+        );
+        let mut acc = [_mm256_setzero_pd(); 4];
+        for (a, l) in acc.iter_mut().zip(lanes.iter()) {
+            *a = _mm256_loadu_pd(l.0.as_ptr());
         }
-        if self.xsph_eps != 0.0 {
-            for k in pads..real {
-                let rho_bar = 0.5 * (own.rho + b.rho[k]);
-                let w = b.g.w[k];
-                let f = b.m[k] / rho_bar * w;
-                s.seq.xsph[0] -= f * (vi[0] - b.vx[k]);
-                s.seq.xsph[1] -= f * (vi[1] - b.vy[k]);
-                s.seq.xsph[2] -= f * (vi[2] - b.vz[k]);
-                if k < n_sc {
-                    let t = &mut sc.seq[sc.at(b.g.j[k])];
-                    let fj = mi / rho_bar * w;
-                    t.xsph[0] -= fj * (b.vx[k] - vi[0]);
-                    t.xsph[1] -= fj * (b.vy[k] - vi[1]);
-                    t.xsph[2] -= fj * (b.vz[k] - vi[2]);
-                }
-            }
+        let vb = self.v.as_ptr() as *const f64;
+        let sb = self.sr.as_ptr() as *const f64;
+        let (mb, rb, cb, bb, hb) = (
+            self.mass.as_ptr(),
+            self.rho.as_ptr(),
+            self.c.as_ptr(),
+            self.bal.as_ptr(),
+            self.h.as_ptr(),
+        );
+        let vi = [set(own.v[0]), set(own.v[1]), set(own.v[2])];
+        let sri = own.sr.map(|e| set(e));
+        let (hi, rhoi, ci, bali, mi) = (
+            set(own.h),
+            set(own.rho),
+            set(own.c),
+            set(own.bal),
+            set(own.m),
+        );
+        let (half, zero, c001) = (set(0.5), _mm256_setzero_pd(), set(0.01));
+        let (m_alpha, beta) = (set(-self.alpha), set(self.beta));
+        let g = &b.g;
+        let n = n.min(CAP) / LANES * LANES;
+        let mut k = 0;
+        while k < n {
+            let jv = _mm_loadu_si128(g.j.as_ptr().add(k) as *const __m128i);
+            let j3 = _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv);
+            let j6 = _mm_slli_epi32::<1>(j3);
+            let gat = |p: *const f64, idx: __m128i| _mm256_i32gather_pd::<8>(p, idx);
+            let vij = [
+                sub(vi[0], gat(vb, j3)),
+                sub(vi[1], gat(vb.add(1), j3)),
+                sub(vi[2], gat(vb.add(2), j3)),
+            ];
+            let mj = gat(mb, jv);
+            let hj = if own.uniform { hi } else { gat(hb, jv) };
+            _mm256_storeu_pd(b.m.as_mut_ptr().add(k), mj);
+            _mm256_storeu_pd(b.h.as_mut_ptr().add(k), hj);
+            let d = [
+                _mm256_loadu_pd(g.dx.as_ptr().add(k)),
+                _mm256_loadu_pd(g.dy.as_ptr().add(k)),
+                _mm256_loadu_pd(g.dz.as_ptr().add(k)),
+            ];
+            let hij = mul(half, add(hi, hj));
+            let vr = add(add(mul(vij[0], d[0]), mul(vij[1], d[1])), mul(vij[2], d[2]));
+            let rho_bar = mul(half, add(rhoi, gat(rb, jv)));
+            // vr.min(0.0): minpd gives its second operand for a NaN, as f64::min.
+            let mu_num = mul(hij, _mm256_min_pd(vr, zero));
+            let den = add(
+                _mm256_loadu_pd(g.r2.as_ptr().add(k)),
+                mul(mul(c001, hij), hij),
+            );
+            let visc = add(
+                mul(mul(mul(m_alpha, half), add(ci, gat(cb, jv))), den),
+                mul(beta, mu_num),
+            );
+            let pi_ij = div(
+                mul(mul(mul(half, add(bali, gat(bb, jv))), mu_num), visc),
+                mul(mul(den, den), rho_bar),
+            );
+            let sj = |e: usize| add(sri[e], gat(sb.add(e), j6));
+            let t = [
+                sub(sj(0), pi_ij),
+                sub(sj(1), pi_ij),
+                sub(sj(2), pi_ij),
+                sj(3),
+                sj(4),
+                sj(5),
+            ];
+            let gf = _mm256_loadu_pd(g.gf.as_ptr().add(k));
+            let mg = mul(mj, gf);
+            let f = [
+                add(add(mul(t[0], d[0]), mul(t[3], d[1])), mul(t[5], d[2])),
+                add(add(mul(t[3], d[0]), mul(t[1], d[1])), mul(t[4], d[2])),
+                add(add(mul(t[5], d[0]), mul(t[4], d[1])), mul(t[2], d[2])),
+            ];
+            let hp = mul(half, pi_ij);
+            acc[0] = add(acc[0], mul(mg, f[0]));
+            acc[1] = add(acc[1], mul(mg, f[1]));
+            acc[2] = add(acc[2], mul(mg, f[2]));
+            acc[3] = add(acc[3], mul(mul(hp, mg), vr));
+            let mgj = mul(mi, gf);
+            let neg = |v: __m256d| _mm256_xor_pd(v, set(-0.0));
+            _mm256_storeu_pd(b.fj[0].as_mut_ptr().add(k), neg(mul(mgj, f[0])));
+            _mm256_storeu_pd(b.fj[1].as_mut_ptr().add(k), neg(mul(mgj, f[1])));
+            _mm256_storeu_pd(b.fj[2].as_mut_ptr().add(k), neg(mul(mgj, f[2])));
+            _mm256_storeu_pd(b.fj[3].as_mut_ptr().add(k), mul(mul(hp, mgj), vr));
+            k += LANES;
         }
-        b.g.carry(n);
+        for (a, l) in acc.iter().zip(lanes.iter_mut()) {
+            _mm256_storeu_pd(l.0.as_mut_ptr(), *a);
+        }
     }
 
     /// Gray–Monaghan–Swift artificial stress m_j f^n (R_i + R_j)·∇W of the
