@@ -42,24 +42,24 @@ pub struct EosAt {
 /// are bitwise those of [`MieGruneisen::at`] (which goes through it).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MgPrepared {
-    rho0: f64,
-    inv_rho0: f64,
+    pub(crate) rho0: f64,
+    pub(crate) inv_rho0: f64,
     /// ρ0 c0².
-    k0: f64,
-    gamma0: f64,
-    a: f64,
-    dg: f64,
-    alpha: f64,
-    beta: f64,
-    two_alpha: f64,
-    three_beta: f64,
-    s1m1: f64,
-    s2: f64,
-    s3: f64,
+    pub(crate) k0: f64,
+    pub(crate) gamma0: f64,
+    pub(crate) a: f64,
+    pub(crate) dg: f64,
+    pub(crate) alpha: f64,
+    pub(crate) beta: f64,
+    pub(crate) two_alpha: f64,
+    pub(crate) three_beta: f64,
+    pub(crate) s1m1: f64,
+    pub(crate) s2: f64,
+    pub(crate) s3: f64,
     /// S2 = S3 = 0: the denominator is linear in μ.
-    linear_den: bool,
+    pub(crate) linear_den: bool,
     /// Floor of the tangent bulk modulus, 0.1 ρ0 c0².
-    k_floor: f64,
+    pub(crate) k_floor: f64,
 }
 
 impl MgPrepared {
@@ -128,6 +128,11 @@ impl MgPrepared {
                 dg,
             }
         }
+    }
+
+    /// S2 = S3 = 0 (the denominator is linear in μ).
+    pub fn linear_den(&self) -> bool {
+        self.linear_den
     }
 
     /// [`Eos::tangent_bulk_inv`].

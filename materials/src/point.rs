@@ -364,6 +364,209 @@ pub fn update_point_axi(
     r
 }
 
+/// Kinematics of `W` axisymmetric points over one step (see [`AxiInput`]);
+/// lane `l` of every array is point `l`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxiLanes<const W: usize> {
+    pub d: [[f64; W]; 4],
+    pub w_rz: [f64; W],
+    pub dt: f64,
+    pub rho_old: [f64; W],
+    pub rho_new: [f64; W],
+    pub q: [f64; W],
+}
+
+/// [`update_point_axi`] of `W` points of one material at once, for the common
+/// case only: a Johnson–Cook material with a Mie–Grüneisen EOS (linear
+/// denominator), every lane's cache current, every trial stress inside the
+/// yield surface and no melt. The arithmetic runs on lanes (packed SIMD);
+/// each lane gets bitwise the result of [`update_point_axi`] (the same
+/// operations in the same order, the branches as selects). Returns the sound
+/// speeds, or `None` with nothing changed if any lane is not such a point
+/// (update those one by one).
+#[inline(always)]
+pub fn update_axi_elastic_lanes<const W: usize>(
+    pm: &PreparedMaterial,
+    st: &mut [PointState; W],
+    cache: &[PointCache; W],
+    inp: &AxiLanes<W>,
+) -> Option<[f64; W]> {
+    use lanes::V;
+    let Strength::JohnsonCook(jc) = &pm.strength else {
+        return None;
+    };
+    let PreparedEos::MieGruneisen(mg) = &pm.eos else {
+        return None;
+    };
+    if !mg.linear_den {
+        return None;
+    }
+    #[inline(always)]
+    fn lane<const W: usize>(st: &[PointState; W], f: impl Fn(&PointState) -> f64) -> V<W> {
+        V(std::array::from_fn(|l| f(&st[l])))
+    }
+    let s_old: [V<W>; 4] = std::array::from_fn(|i| lane(st, |p| p.s[i]));
+    let dt = inp.dt;
+    // Deviator, rotation, trial: `update` with the Axi4 form, on lanes.
+    let d = inp.d.map(V);
+    let m = (d[0] + d[1] + d[2]) * (1.0 / 3.0);
+    let dd = [d[0] - m, d[1] - m, d[2] - m, d[3]];
+    let a = V(inp.w_rz) * dt;
+    let na = -a;
+    let rot = [
+        s_old[0] + 2.0 * (a * s_old[3]),
+        s_old[1] + 2.0 * (na * s_old[3]),
+        s_old[2],
+        s_old[3] + a * s_old[1] + na * s_old[0],
+    ];
+    let k2g = pm.two_shear * dt;
+    let trial: [V<W>; 4] = std::array::from_fn(|i| rot[i] + dd[i] * k2g);
+    let q2 = 1.5
+        * (trial[0] * trial[0]
+            + trial[1] * trial[1]
+            + trial[2] * trial[2]
+            + 2.0 * (trial[3] * trial[3]));
+    let hard = V::<W>(std::array::from_fn(|l| cache[l].hardening));
+    let thermal = V::<W>(std::array::from_fn(|l| cache[l].thermal));
+    let sy0 = hard * thermal;
+    let yield2 = sy0 * sy0;
+    let mut ok = true;
+    for l in 0..W {
+        let (p, c) = (&st[l], &cache[l]);
+        // `return_scale`'s elastic exit with the cache `update` would keep.
+        ok &= c.temp == p.temp
+            && c.eps_p == p.eps_p
+            && thermal.0[l] > 0.0
+            && q2.0[l] <= yield2.0[l]
+            && !(jc.thermal_softening && p.temp >= jc.t_melt);
+    }
+    if !ok {
+        return None;
+    }
+    let rho0 = pm.rho0;
+    let (rho_old, rho_new, q) = (V(inp.rho_old), V(inp.rho_new), V(inp.q));
+    let p_old = lane(st, |p| p.p);
+    let e_old = lane(st, |p| p.e_int);
+    let v_ratio_mid = rho0 / (0.5 * (rho_old + rho_new));
+    let s_mid: [V<W>; 4] = std::array::from_fn(|i| (s_old[i] + trial[i]) * 0.5);
+    let sd = s_mid[0] * dd[0] + s_mid[1] * dd[1] + s_mid[2] * dd[2] + 2.0 * (s_mid[3] * dd[3]);
+    let w_dev = dt * sd * v_ratio_mid;
+    let dv = rho0 / rho_new - rho0 / rho_old;
+    // MgPrepared::eval with both branches and a select.
+    let mu = rho_new * mg.inv_rho0 - 1.0;
+    let g1 = mg.gamma0 + mg.a * mu;
+    let num = mg.k0 * mu * (1.0 + mg.alpha * mu - mg.beta * mu * mu);
+    let dnum = mg.k0 * (1.0 + mu * (mg.two_alpha - mg.three_beta * mu));
+    let (den, dden) = (1.0 - mg.s1m1 * mu, -mg.s1m1);
+    let inv_den = 1.0 / den;
+    let inv_den2 = inv_den * inv_den;
+    let zero = V::splat(0.0);
+    let f1 = V::select_lt(zero, mu, num * inv_den2, mg.k0 * mu);
+    let df = V::select_lt(
+        zero,
+        mu,
+        (dnum - 2.0 * num * dden * inv_den) * inv_den2 * mg.inv_rho0,
+        V::splat(mg.k0 * mg.inv_rho0),
+    );
+    let inv_e = 1.0 / (1.0 + 0.5 * g1 * dv);
+    let e_a = (e_old + w_dev - (0.5 * p_old + 0.5 * f1 + q) * dv) * inv_e;
+    let p_a = f1 + g1 * e_a;
+    let cutoff = V::splat(pm.pressure_cutoff);
+    let p1 = V::select_lt(p_a, cutoff, cutoff, p_a);
+    let e_b = e_old + w_dev - (0.5 * p_old + 0.5 * p1 + q) * dv;
+    let e1 = V::select_lt(p_a, cutoff, e_b, e_a);
+    // Sound speed (MgPrepared::tangent_bulk_inv, Material::wave_speed).
+    let inv_rho = 1.0 / rho_new;
+    let pt = f1 + g1 * e1;
+    let dpdrho = df + mg.dg * e1 + g1 * pt * rho0 * inv_rho * inv_rho;
+    let k = (rho_new * dpdrho).max(mg.k_floor).max(pm.bulk_floor);
+    let c = ((k + pm.four_thirds_shear) * inv_rho).sqrt();
+    for (l, p) in st.iter_mut().enumerate() {
+        for (si, ti) in p.s.iter_mut().zip(&trial) {
+            *si = ti.0[l];
+        }
+        p.p = p1.0[l];
+        p.e_int = e1.0[l];
+        p.eps_p += 0.0;
+        p.eps_dot_p = 0.0;
+        p.yield_stress = sy0.0[l];
+    }
+    Some(c.0)
+}
+
+/// Packed lanes for [`update_axi_elastic_lanes`]: one value per point, each
+/// operation lane by lane (the compiler emits SIMD instructions).
+mod lanes {
+    #[derive(Debug, Clone, Copy)]
+    #[repr(transparent)]
+    pub struct V<const W: usize>(pub [f64; W]);
+
+    impl<const W: usize> V<W> {
+        #[inline(always)]
+        pub fn splat(v: f64) -> Self {
+            V([v; W])
+        }
+        /// `x` where `a < b`, else `y`.
+        #[inline(always)]
+        pub fn select_lt(a: Self, b: Self, x: Self, y: Self) -> Self {
+            V(std::array::from_fn(|l| {
+                if a.0[l] < b.0[l] {
+                    x.0[l]
+                } else {
+                    y.0[l]
+                }
+            }))
+        }
+        /// `f64::max` lane by lane.
+        #[inline(always)]
+        pub fn max(self, o: f64) -> Self {
+            V(self.0.map(|v| v.max(o)))
+        }
+        #[inline(always)]
+        pub fn sqrt(self) -> Self {
+            V(self.0.map(f64::sqrt))
+        }
+    }
+
+    macro_rules! lane_op {
+        ($tr:ident, $f:ident, $op:tt) => {
+            impl<const W: usize> std::ops::$tr for V<W> {
+                type Output = Self;
+                #[inline(always)]
+                fn $f(self, o: Self) -> Self {
+                    V(std::array::from_fn(|l| self.0[l] $op o.0[l]))
+                }
+            }
+            impl<const W: usize> std::ops::$tr<f64> for V<W> {
+                type Output = Self;
+                #[inline(always)]
+                fn $f(self, o: f64) -> Self {
+                    V(std::array::from_fn(|l| self.0[l] $op o))
+                }
+            }
+            impl<const W: usize> std::ops::$tr<V<W>> for f64 {
+                type Output = V<W>;
+                #[inline(always)]
+                fn $f(self, o: V<W>) -> V<W> {
+                    V(std::array::from_fn(|l| self $op o.0[l]))
+                }
+            }
+        };
+    }
+    lane_op!(Add, add, +);
+    lane_op!(Sub, sub, -);
+    lane_op!(Mul, mul, *);
+    lane_op!(Div, div, /);
+
+    impl<const W: usize> std::ops::Neg for V<W> {
+        type Output = Self;
+        #[inline(always)]
+        fn neg(self) -> Self {
+            V(self.0.map(|v| -v))
+        }
+    }
+}
+
 struct Kinematics<T: StressForm> {
     d: T,
     spin: T::Spin,
@@ -746,6 +949,92 @@ mod tests {
             "axi update_point: {checked} steps ({plastic} plastic, {melted} melted) bitwise equal to the full update (tol 0)"
         );
         assert!(plastic > 100 && melted > 0);
+    }
+
+    /// The lane update, where it applies, is bitwise the lone-point update
+    /// of each lane; lanes in compression and expansion, near spall, some
+    /// plastic (the lane update then declines).
+    #[test]
+    fn elastic_lanes_are_bitwise_lone_updates() {
+        let lib = lib();
+        let (mut taken, mut declined) = (0, 0);
+        for name in ["paper.fe", "paper.al2024", "literature.ofhc_cu"] {
+            let mat = lib.get(name).unwrap();
+            let pm = PreparedMaterial::new(mat);
+            let mut pts = [PointState::new(300.0); 4];
+            let mut caches = [PointCache::default(); 4];
+            let dt = 1e-10;
+            let mut rho = [mat.density; 4];
+            for k in 0..400 {
+                let r: [f64; 4] = std::array::from_fn(|l| {
+                    let base = [3e5, -2e5, 5e4, -8e5][l] * (1.0 + 0.1 * (k % 7) as f64);
+                    if (k / 50) % 2 == 0 {
+                        base
+                    } else {
+                        -base * 1.7
+                    }
+                });
+                let rho_new: [f64; 4] = std::array::from_fn(|l| rho[l] * (1.0 + 0.3 * r[l] * dt));
+                let inp = AxiLanes {
+                    d: [
+                        std::array::from_fn(|l| -r[l]),
+                        std::array::from_fn(|l| 0.4 * r[l]),
+                        std::array::from_fn(|l| 0.3 * r[l]),
+                        std::array::from_fn(|l| 0.2 * r[l]),
+                    ],
+                    w_rz: std::array::from_fn(|l| 0.1 * r[l]),
+                    dt,
+                    rho_old: rho,
+                    rho_new,
+                    q: std::array::from_fn(|l| if r[l] > 0.0 { 1e6 } else { 0.0 }),
+                };
+                let mut lone = pts;
+                let mut lone_cache = caches;
+                let mut c_lone = [0.0; 4];
+                for l in 0..4 {
+                    c_lone[l] = update_point_axi(
+                        &pm,
+                        &mut lone[l],
+                        &AxiInput {
+                            d: [inp.d[0][l], inp.d[1][l], inp.d[2][l], inp.d[3][l]],
+                            w_rz: inp.w_rz[l],
+                            dt,
+                            rho_old: rho[l],
+                            rho_new: rho_new[l],
+                            q: inp.q[l],
+                        },
+                        &mut lone_cache[l],
+                    )
+                    .1;
+                }
+                let mut lanes = pts;
+                match update_axi_elastic_lanes(&pm, &mut lanes, &caches, &inp) {
+                    Some(c) => {
+                        taken += 1;
+                        for l in 0..4 {
+                            assert_eq!(
+                                lanes[l].to_values().map(f64::to_bits),
+                                lone[l].to_values().map(f64::to_bits),
+                                "{name} step {k} lane {l}"
+                            );
+                            assert_eq!(c[l].to_bits(), c_lone[l].to_bits());
+                        }
+                        assert_eq!(lone_cache, caches, "a taken lane update keeps the caches");
+                    }
+                    None => {
+                        declined += 1;
+                        assert_eq!(lanes, pts, "a declined lane update changes nothing");
+                    }
+                }
+                pts = lone;
+                caches = lone_cache;
+                rho = rho_new;
+            }
+        }
+        println!(
+            "elastic lanes: {taken} blocks bitwise equal to lone updates (tol 0), {declined} declined"
+        );
+        assert!(taken > 100 && declined > 10);
     }
 
     /// Energy: a closed elastic cycle returns to zero internal energy.

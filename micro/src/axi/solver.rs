@@ -19,7 +19,9 @@ use super::element::{
 use super::mesh::{boundary_edges, AxiMesh};
 use crate::hex::element::Lanes;
 use crate::model::{CellKind, EnergyAccount, FeModel, Fields, Params, StateBlob, StepError};
-use materials::point::{update_point_axi, AxiInput, PointCache, PreparedMaterial};
+use materials::point::{
+    update_axi_elastic_lanes, update_point_axi, AxiInput, AxiLanes, PointCache, PreparedMaterial,
+};
 use materials::{Material, PointState, Strength};
 use rayon::prelude::*;
 
@@ -873,7 +875,7 @@ fn axi_chunk<const W: usize, const AVX: bool>(
             break;
         }
         for b in &mut batch[..nb] {
-            update_block(ctx, ch, b);
+            update_block::<W, AVX>(ctx, ch, b);
         }
         for b in &batch[..nb] {
             finish_block(ctx, ch, b, &mut acc);
@@ -1104,7 +1106,14 @@ fn prepare_block<const W: usize, const AVX: bool>(
 /// with the viscosity, sound speeds. An inverted element is flagged and
 /// keeps its state.
 #[inline(always)]
-fn update_block<const W: usize>(ctx: &AxiElemCtx, ch: &mut AxiChunk, b: &mut BlockPrep<W>) {
+fn update_block<const W: usize, const AVX: bool>(
+    ctx: &AxiElemCtx,
+    ch: &mut AxiChunk,
+    b: &mut BlockPrep<W>,
+) {
+    if b.n == W && elastic_block(ctx, ch, b, AVX) {
+        return;
+    }
     let (gn, dt) = (&b.gn, ctx.dt);
     for l in 0..b.n {
         let k = b.idx[l];
@@ -1165,6 +1174,106 @@ fn update_block<const W: usize>(ctx: &AxiElemCtx, ch: &mut AxiChunk, b: &mut Blo
         b.failed[l] = outcome.failed;
         b.live[l] = true;
     }
+}
+
+/// [`update_block_elastic`] out of line (the chunk kernel stays small enough
+/// to keep its own lane arithmetic packed), with AVX2 when `avx`.
+#[inline(always)]
+fn elastic_block<const W: usize>(
+    ctx: &AxiElemCtx,
+    ch: &mut AxiChunk,
+    b: &mut BlockPrep<W>,
+    avx: bool,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if avx {
+        // SAFETY: `avx` is set only after the run-time AVX2 check.
+        return unsafe { update_block_elastic_avx2(ctx, ch, b) };
+    }
+    let _ = avx;
+    update_block_elastic_plain(ctx, ch, b)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline(never)]
+unsafe fn update_block_elastic_avx2<const W: usize>(
+    ctx: &AxiElemCtx,
+    ch: &mut AxiChunk,
+    b: &mut BlockPrep<W>,
+) -> bool {
+    update_block_elastic(ctx, ch, b)
+}
+
+#[inline(never)]
+fn update_block_elastic_plain<const W: usize>(
+    ctx: &AxiElemCtx,
+    ch: &mut AxiChunk,
+    b: &mut BlockPrep<W>,
+) -> bool {
+    update_block_elastic(ctx, ch, b)
+}
+
+/// The material updates of a full block of one body on lanes, when every
+/// element is sound and stays elastic (see
+/// `materials::point::update_axi_elastic_lanes`): bitwise the lane-by-lane
+/// updates. Returns false, with nothing written, otherwise.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn update_block_elastic<const W: usize>(
+    ctx: &AxiElemCtx,
+    ch: &mut AxiChunk,
+    b: &mut BlockPrep<W>,
+) -> bool {
+    let gn = &b.gn;
+    if b.n != W {
+        return false;
+    }
+    let e0 = ch.base + b.idx[0];
+    let body = ctx.elem_body[e0];
+    let mut ok = true;
+    for l in 0..W {
+        let e = ch.base + b.idx[l];
+        ok &= ctx.elem_body[e] == body
+            && gn.area.0[l] > 0.0
+            && gn.rbar.0[l] > 0.0
+            && b.area_mid.0[l] > 0.0;
+    }
+    if !ok {
+        return false;
+    }
+    let mut pts: [PointState; W] = std::array::from_fn(|l| ctx.st[ch.base + b.idx[l]].pt);
+    let caches: [PointCache; W] = std::array::from_fn(|l| ch.cache[b.idx[l]]);
+    let inp = AxiLanes {
+        d: b.d.map(|d| d.0),
+        w_rz: b.w_rz.0,
+        dt: ctx.dt,
+        rho_old: b.rho_old.0,
+        rho_new: b.rho_new.0,
+        q: b.q.0,
+    };
+    let Some(c) = update_axi_elastic_lanes(&ctx.prepared[body as usize], &mut pts, &caches, &inp)
+    else {
+        return false;
+    };
+    for l in 0..W {
+        let k = b.idx[l];
+        let pt = &pts[l];
+        ch.stn[k] = ElemState {
+            pt: *pt,
+            vol: gn.vol.0[l],
+            c: c[l],
+        };
+        let q = b.q.0[l];
+        b.sig[0].0[l] = (pt.s[0] - pt.p) - q;
+        b.sig[1].0[l] = (pt.s[1] - pt.p) - q;
+        b.sig[2].0[l] = (pt.s[2] - pt.p) - q;
+        b.sig[3].0[l] = pt.s[3];
+        b.c.0[l] = c[l];
+        b.failed[l] = pt.damage >= 1.0;
+        b.live[l] = true;
+    }
+    true
 }
 
 /// Forces (stress and hourglass), dt, the finiteness probe and the sums of
