@@ -80,7 +80,12 @@ impl SphModel {
         b.put_f64("sph.x", flat3(&self.x));
         b.put_f64("sph.v", flat3(&self.v));
         b.put_f64("sph.a", flat3(&self.a));
-        b.put_f64("sph.xsph", flat3(&self.xsph));
+        // Without XSPH the corrections are zeros (the format is kept).
+        if self.xsph.is_empty() {
+            b.put_f64("sph.xsph", vec![0.0; 3 * self.len()]);
+        } else {
+            b.put_f64("sph.xsph", flat3(&self.xsph));
+        }
         b.put_f64("sph.rho", self.rho.clone());
         b.put_f64("sph.h", self.h.clone());
         b.put_f64("sph.mass", self.mass.clone());

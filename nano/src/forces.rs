@@ -65,6 +65,25 @@ fn sym_eigen(a: &Sym6) -> ([f64; 3], [[f64; 3]; 3]) {
     ([m[0][0], m[1][1], m[2][2]], q)
 }
 
+/// True when every eigenvalue of σ is below −10⁻⁹·max|σ_ij| (Sylvester's
+/// criterion on −σ with margins far above round-off): then the eigenvalues
+/// Jacobi finds are all negative too, and the artificial stress is zero
+/// without decomposing σ (compression with shear, the usual case inside
+/// a body).
+fn clearly_negative_definite(s: &Sym6) -> bool {
+    let scale = s.iter().fold(0.0f64, |m, &e| m.max(e.abs()));
+    let eps = 1e-8;
+    let a = [-s[0], -s[1], -s[2], -s[3], -s[4], -s[5]];
+    let m1 = a[0];
+    let m2 = a[0] * a[1] - a[3] * a[3];
+    let det = a[0] * (a[1] * a[2] - a[4] * a[4]) - a[3] * (a[3] * a[2] - a[4] * a[5])
+        + a[5] * (a[3] * a[4] - a[1] * a[5]);
+    // λ_min(−σ) ≥ det/λ_max² ≥ det/(3 scale)²: with det > ε scale³ it is
+    // > ε scale/9 ≈ 1e-9 scale, while the minors' and Jacobi's rounding
+    // errors are ~1e-15 of scale (powers).
+    m1 > eps * scale && m2 > eps * scale * scale && det > eps * scale * scale * scale
+}
+
 /// Gray–Monaghan–Swift artificial stress of σ, divided by ρ²:
 /// R_a = −ε σ_a/ρ² for tensile principal stresses σ_a > 0, else 0.
 pub(crate) fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
@@ -76,17 +95,14 @@ pub(crate) fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
     let g = (s[0] + s[3].abs() + s[5].abs())
         .max(s[1] + s[3].abs() + s[4].abs())
         .max(s[2] + s[4].abs() + s[5].abs());
-    if g <= 0.0 {
+    if g <= 0.0 || clearly_negative_definite(s) {
         return [0.0; 6];
     }
     let (lam, q) = sym_eigen(sigma);
     if lam.iter().all(|&l| l <= 0.0) {
         return [0.0; 6];
     }
-    let r: Vec<f64> = lam
-        .iter()
-        .map(|&l| if l > 0.0 { -eps * l / (rho * rho) } else { 0.0 })
-        .collect();
+    let r = lam.map(|l| if l > 0.0 { -eps * l / (rho * rho) } else { 0.0 });
     let comp = |i: usize, j: usize| (0..3).map(|k| q[i][k] * r[k] * q[j][k]).sum::<f64>();
     [
         comp(0, 0),
@@ -348,6 +364,7 @@ impl SphModel {
             primary: &self.primary,
             radius: &self.radius,
             compl: &self.compl,
+            mat: &self.mat,
             dx0: &self.dx0,
             c: &self.c,
             bal: &self.balsara,
@@ -374,7 +391,7 @@ impl SphModel {
             pairs.mass.len(),
             pairs.primary.len(),
             pairs.radius.len(),
-            pairs.compl.len(),
+            pairs.mat.len(),
             pairs.dx0.len(),
             pairs.c.len(),
             pairs.bal.len(),
@@ -387,13 +404,19 @@ impl SphModel {
         .iter()
         .all(|&l| l == n));
         let blk = self.pair_block.max(1);
+        // No XSPH array without XSPH: each block gets an empty slice.
+        let mut xs_blocks: Vec<&mut [[f64; 3]]> = if self.xsph.is_empty() {
+            (0..n.div_ceil(blk)).map(|_| Default::default()).collect()
+        } else {
+            self.xsph.chunks_mut(blk).collect()
+        };
         (
             self.a_new.par_chunks_mut(blk),
             self.a_art.par_chunks_mut(blk),
             self.a_con.par_chunks_mut(blk),
             self.a_wall.par_chunks_mut(blk),
             self.heat.par_chunks_mut(blk),
-            self.xsph.par_chunks_mut(blk),
+            xs_blocks.par_iter_mut(),
         )
             .into_par_iter()
             .enumerate()
@@ -411,7 +434,9 @@ impl SphModel {
                             acon[k] = [0.0; 3];
                             awall[k] = [0.0; 3];
                             heat[k] = 0.0;
-                            xs[k] = [0.0; 3];
+                            if let Some(x) = xs.get_mut(k) {
+                                *x = [0.0; 3];
+                            }
                             red = min_dt(red, (f64::INFINITY, i, 0));
                             return;
                         };
@@ -420,7 +445,9 @@ impl SphModel {
                         acon[k] = f.con;
                         awall[k] = f.wall;
                         heat[k] = f.heat;
-                        xs[k] = f.xsph;
+                        if let Some(x) = xs.get_mut(k) {
+                            *x = f.xsph;
+                        }
                         red = min_dt(red, (f.dt, i, f.pairs));
                     });
                 });
@@ -469,5 +496,47 @@ mod tests {
         );
         let t = artificial_stress(&[2.0, 2.0, 2.0, 0.0, 0.0, 0.0], 2.0, 0.3);
         assert!((t[0] + 0.3 * 2.0 / 4.0).abs() < 1e-14 && t[3].abs() < 1e-14);
+    }
+
+    #[test]
+    fn negative_definite_shortcut_agrees_with_jacobi() {
+        // Compression with shear of every proportion, down to the edge of
+        // definiteness: where the shortcut says "all negative", Jacobi must
+        // find every eigenvalue <= 0 (so R = 0 either way).
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let (mut taken, mut near, mut total) = (0, 0, 0);
+        for k in 0..200_000 {
+            let p = -1e9 * (1.0 + next());
+            let shear = 1e9 * (k % 7) as f64 / 3.0;
+            let s: Sym6 = [
+                p + 1e8 * next(),
+                p + 1e8 * next(),
+                p + 1e8 * next(),
+                shear * next(),
+                shear * next(),
+                shear * next(),
+            ];
+            total += 1;
+            let (lam, _) = sym_eigen(&s);
+            let lmax = lam.iter().fold(f64::NEG_INFINITY, |m, &l| m.max(l));
+            if clearly_negative_definite(&s) {
+                taken += 1;
+                let scale = s.iter().fold(0.0f64, |m, &e| m.max(e.abs()));
+                if lmax > -1e-6 * scale {
+                    near += 1;
+                }
+                assert!(lmax < 0.0, "shortcut on {s:?} with eigenvalue {lmax:e}");
+            }
+        }
+        println!(
+            "negative-definite shortcut: {taken} of {total} stresses skip Jacobi, {near} of them within 1e-6 of semidefinite; Jacobi's largest eigenvalue < 0 for all (tol: none may be >= 0)"
+        );
+        assert!(taken > total / 3);
     }
 }

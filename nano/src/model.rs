@@ -187,7 +187,7 @@ pub struct SphModel {
     pub(crate) h_coef: Vec<f64>,
     pub(crate) dx0: Vec<f64>,
     pub(crate) radius: Vec<f64>,
-    /// (1 − ν²)/E of the particle's material.
+    /// (1 − ν²)/E of each material.
     pub(crate) compl: Vec<f64>,
     pub(crate) mat: Vec<u32>,
     /// Insertion index of each particle (the store is Morton-sorted).
@@ -305,13 +305,15 @@ impl SphModel {
         use std::mem::size_of;
         let v3 = size_of::<[f64; 3]>();
         let n = self.len();
-        let per = 10 * v3 // x, v, a, xsph, x_new, v_new, a_new, a_art, a_con, a_wall
+        let per = 9 * v3 // x, v, a, x_new, v_new, a_new, a_art, a_con, a_wall
             + 2 * size_of::<PointState>()
             + 2 * size_of::<Sym6>()
-            + 13 * size_of::<f64>() // rho, h, mass, h_coef, dx0, radius, compl, c, rho_new, h_new, heat, reach, balsara
+            + 11 * size_of::<f64>() // rho, h, mass, dx0, radius, c, rho_new, h_new, heat, reach, balsara
             + 4 * size_of::<u32>()
-            + 2 * size_of::<bool>(); // active, uniform
-        n * per + self.nl.heap_bytes()
+            + 3 * size_of::<bool>(); // active, uniform, art_on
+                                     // Only with XSPH or variable h.
+        let optional = v3 * self.xsph.capacity() + size_of::<f64>() * self.h_coef.capacity();
+        n * per + optional + self.nl.heap_bytes()
     }
 
     /// Total momentum, kg·m/s.

@@ -653,7 +653,9 @@ pub(crate) struct ForceInputs<'a> {
     pub mass: &'a [f64],
     pub primary: &'a [u32],
     pub radius: &'a [f64],
+    /// (1 − ν²)/E per material, and each particle's material.
     pub compl: &'a [f64],
+    pub mat: &'a [u32],
     pub dx0: &'a [f64],
     pub c: &'a [f64],
     pub bal: &'a [f64],
@@ -920,6 +922,12 @@ impl ForceInputs<'_> {
         (b.rows, b.rank, b.seq) = (rows, rank, seq);
     }
 
+    /// (1 − ν²)/E of particle i's material.
+    #[inline(always)]
+    fn compliance(&self, i: usize) -> f64 {
+        self.compl[self.mat[i] as usize]
+    }
+
     /// Particle i's own values.
     #[inline(always)]
     fn own(&self, i: usize) -> Own {
@@ -946,7 +954,7 @@ impl ForceInputs<'_> {
     #[inline(always)]
     fn contact_pair(&self, i: usize, j: usize, s: &mut Seq) {
         let (x, v, primary, radius) = (self.x, self.v, self.primary, self.radius);
-        let (mass, compl, dx0, dim) = (self.mass, self.compl, self.dx0, self.dim);
+        let (mass, dx0, dim) = (self.mass, self.dx0, self.dim);
         // SAFETY: j < n (see `at`).
         let (xj, pj) = unsafe { (at(x, j), at(primary, j)) };
         if pj == primary[i] {
@@ -969,7 +977,7 @@ impl ForceInputs<'_> {
         let inv_r = 1.0 / r;
         let n = [d[0] * inv_r, d[1] * inv_r, d[2] * inv_r];
         let r_eff = radius[i] * radius[j] / rs;
-        let e_eff = 1.0 / (compl[i] + compl[j]);
+        let e_eff = 1.0 / (self.compliance(i) + self.compliance(j));
         // In 1D/2D the masses are per unit area/length: give each
         // particle the thickness of the pair's mean spacing.
         let t = thickness(0.5 * (dx0[i] + dx0[j]), dim);
@@ -1057,7 +1065,7 @@ impl ForceInputs<'_> {
                 v: vi,
                 radius: self.radius[i],
                 mass: mi * t,
-                compliance: self.compl[i],
+                compliance: self.compliance(i),
             };
             for surf in self.surfaces {
                 if let Some((f, k)) = surf.contact(&self.law, &probe) {

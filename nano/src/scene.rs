@@ -351,22 +351,28 @@ impl SceneBuilder {
             x: ps.iter().map(|q| q.x).collect(),
             v: ps.iter().map(|q| q.v).collect(),
             a: z3.clone(),
-            xsph: z3.clone(),
+            // XSPH corrections only exist with XSPH on.
+            xsph: if p.xsph_eps != 0.0 {
+                z3.clone()
+            } else {
+                Vec::new()
+            },
             h: ps.iter().map(|q| q.h).collect(),
-            h_coef: ps
-                .iter()
-                .zip(&rho)
-                .map(|(q, r)| q.h / (q.mass / r).powf(inv_dim))
-                .collect(),
+            // Only variable h needs it.
+            h_coef: if p.variable_h {
+                ps.iter()
+                    .zip(&rho)
+                    .map(|(q, r)| q.h / (q.mass / r).powf(inv_dim))
+                    .collect()
+            } else {
+                Vec::new()
+            },
             mass: ps.iter().map(|q| q.mass).collect(),
             dx0: ps.iter().map(|q| q.spacing).collect(),
             radius: ps.iter().map(|q| q.radius).collect(),
-            compl: ps
+            compl: mats
                 .iter()
-                .map(|q| {
-                    let e = &mats[q.material as usize].elastic;
-                    compliance(e.youngs(), e.poisson())
-                })
+                .map(|m| compliance(m.elastic.youngs(), m.elastic.poisson()))
                 .collect(),
             mat: ps.iter().map(|q| q.material).collect(),
             id: ids,

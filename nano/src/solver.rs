@@ -141,7 +141,9 @@ impl SphModel {
         self.eroded_count += 1;
         self.v[i] = [0.0; 3];
         self.a[i] = [0.0; 3];
-        self.xsph[i] = [0.0; 3];
+        if let Some(x) = self.xsph.get_mut(i) {
+            *x = [0.0; 3];
+        }
         self.nl.invalidate();
         self.refresh_forces();
     }
@@ -198,9 +200,11 @@ impl SphModel {
                 .into_par_iter()
                 .enumerate()
                 .map(|(i, (xn, vn))| {
+                    // No XSPH: a zero correction (v + 0 is v exactly).
+                    let xsi = xs.get(i).copied().unwrap_or_default();
                     for k in 0..3 {
                         vn[k] = v[i][k] + 0.5 * dt * a[i][k];
-                        xn[k] = x[i][k] + dt * (vn[k] + xs[i][k]);
+                        xn[k] = x[i][k] + dt * (vn[k] + xsi[k]);
                     }
                     if active[i] && !xn.iter().all(|c| c.is_finite()) {
                         i
@@ -269,7 +273,7 @@ impl SphModel {
                     let ok = !active[i]
                         || vn.iter().all(|c| c.is_finite())
                             && a_new[i].iter().all(|c| c.is_finite())
-                            && xsph[i].iter().all(|c| c.is_finite())
+                            && xsph.get(i).is_none_or(|x| x.iter().all(|c| c.is_finite()))
                             && st.e_int.is_finite();
                     if ok {
                         usize::MAX
