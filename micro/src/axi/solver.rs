@@ -969,7 +969,12 @@ fn gather_nodes<const W: usize, const AVX: bool>(
     #[cfg(target_arch = "x86_64")]
     if AVX && W == 4 {
         // SAFETY: AVX is set only after the run-time AVX2 check.
-        unsafe { avx::gather_nodes(ctx, conn, out) };
+        // Called through an opaque pointer: inlined, the shuffles' results
+        // stop the compiler from packing the lane arithmetic after them (a
+        // quarter more instructions per element).
+        let gather: unsafe fn(&AxiElemCtx, &[&[u32; 4]; W], &mut NodeLanes<W>) =
+            std::hint::black_box(avx::gather_nodes::<W>);
+        unsafe { gather(ctx, conn, out) };
         return;
     }
     for l in 0..W {
@@ -998,15 +1003,17 @@ mod avx {
     /// # Safety
     /// The CPU must support AVX2.
     #[target_feature(enable = "avx2")]
-    #[inline]
-    pub(super) fn gather_nodes<const W: usize>(
+    pub(super) unsafe fn gather_nodes<const W: usize>(
         ctx: &AxiElemCtx,
         conn: &[&[u32; 4]; W],
         out: &mut NodeLanes<W>,
     ) {
         assert!(W == 4);
         let split = |nodes: &[[f64; 2]], a: usize, r: &mut Lanes<W>, z: &mut Lanes<W>| {
-            let p: [&[f64; 2]; 4] = std::array::from_fn(|l| &nodes[conn[l][a] as usize]);
+            // SAFETY: every connectivity entry is a node index (checked by
+            // `AxiMesh::check` when the model was built).
+            let p: [&[f64; 2]; 4] =
+                std::array::from_fn(|l| unsafe { nodes.get_unchecked(conn[l][a] as usize) });
             // SAFETY: each p[l] is valid for 2 doubles, each lane set for 4.
             unsafe {
                 let even = _mm256_loadu2_m128d(p[2].as_ptr(), p[0].as_ptr());
