@@ -964,19 +964,31 @@ struct NodeLanes<const W: usize> {
 fn gather_nodes<const W: usize, const AVX: bool>(
     ctx: &AxiElemCtx,
     conn: &[&[u32; 4]; W],
-    out: &mut NodeLanes<W>,
-) {
+) -> NodeLanes<W> {
     #[cfg(target_arch = "x86_64")]
     if AVX && W == 4 {
-        // SAFETY: AVX is set only after the run-time AVX2 check.
         // Called through an opaque pointer: inlined, the shuffles' results
         // stop the compiler from packing the lane arithmetic after them (a
         // quarter more instructions per element).
-        let gather: unsafe fn(&AxiElemCtx, &[&[u32; 4]; W], &mut NodeLanes<W>) =
+        let gather: unsafe fn(&AxiElemCtx, &[&[u32; 4]; W], *mut NodeLanes<W>) =
             std::hint::black_box(avx::gather_nodes::<W>);
-        unsafe { gather(ctx, conn, out) };
-        return;
+        let mut out = std::mem::MaybeUninit::<NodeLanes<W>>::uninit();
+        // SAFETY: AVX is set only after the run-time AVX2 check; the gather
+        // writes every value of `out`.
+        return unsafe {
+            gather(ctx, conn, out.as_mut_ptr());
+            out.assume_init()
+        };
     }
+    let zero = Lanes::<W>::splat(0.0);
+    let mut out = NodeLanes {
+        ro: [zero; 4],
+        zo: [zero; 4],
+        re: [zero; 4],
+        ze: [zero; 4],
+        vr: [zero; 4],
+        vz: [zero; 4],
+    };
     for l in 0..W {
         for a in 0..4 {
             let i = conn[l][a] as usize;
@@ -989,6 +1001,7 @@ fn gather_nodes<const W: usize, const AVX: bool>(
             out.vz[a].0[l] = ve[1];
         }
     }
+    out
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -1006,10 +1019,10 @@ mod avx {
     pub(super) unsafe fn gather_nodes<const W: usize>(
         ctx: &AxiElemCtx,
         conn: &[&[u32; 4]; W],
-        out: &mut NodeLanes<W>,
+        out: *mut NodeLanes<W>,
     ) {
         assert!(W == 4);
-        let split = |nodes: &[[f64; 2]], a: usize, r: &mut Lanes<W>, z: &mut Lanes<W>| {
+        let split = |nodes: &[[f64; 2]], a: usize, r: *mut Lanes<W>, z: *mut Lanes<W>| {
             // SAFETY: every connectivity entry is a node index (checked by
             // `AxiMesh::check` when the model was built).
             let p: [&[f64; 2]; 4] =
@@ -1018,14 +1031,18 @@ mod avx {
             unsafe {
                 let even = _mm256_loadu2_m128d(p[2].as_ptr(), p[0].as_ptr());
                 let odd = _mm256_loadu2_m128d(p[3].as_ptr(), p[1].as_ptr());
-                _mm256_storeu_pd(r.0.as_mut_ptr(), _mm256_unpacklo_pd(even, odd));
-                _mm256_storeu_pd(z.0.as_mut_ptr(), _mm256_unpackhi_pd(even, odd));
+                _mm256_storeu_pd(r.cast::<f64>(), _mm256_unpacklo_pd(even, odd));
+                _mm256_storeu_pd(z.cast::<f64>(), _mm256_unpackhi_pd(even, odd));
             }
         };
-        for a in 0..4 {
-            split(ctx.x, a, &mut out.ro[a], &mut out.zo[a]);
-            split(ctx.xn, a, &mut out.re[a], &mut out.ze[a]);
-            split(ctx.vn, a, &mut out.vr[a], &mut out.vz[a]);
+        // SAFETY: `out` is valid for writes (uninitialised: raw places only).
+        unsafe {
+            for a in 0..4 {
+                let o = &raw mut *out;
+                split(ctx.x, a, &raw mut (*o).ro[a], &raw mut (*o).zo[a]);
+                split(ctx.xn, a, &raw mut (*o).re[a], &raw mut (*o).ze[a]);
+                split(ctx.vn, a, &raw mut (*o).vr[a], &raw mut (*o).vz[a]);
+            }
         }
     }
 }
@@ -1045,16 +1062,7 @@ fn prepare_block<const W: usize, const AVX: bool>(
     let p = ctx.p;
     let elem = |l: usize| base + idx[if l < n { l } else { 0 }];
     let conn: [&[u32; 4]; W] = std::array::from_fn(|l| &ctx.elems[elem(l)]);
-    let zero = Lanes::<W>::splat(0.0);
-    let mut nodes = NodeLanes {
-        ro: [zero; 4],
-        zo: [zero; 4],
-        re: [zero; 4],
-        ze: [zero; 4],
-        vr: [zero; 4],
-        vz: [zero; 4],
-    };
-    gather_nodes::<W, AVX>(ctx, &conn, &mut nodes);
+    let nodes = gather_nodes::<W, AVX>(ctx, &conn);
     let NodeLanes {
         ro,
         zo,
@@ -1066,10 +1074,12 @@ fn prepare_block<const W: usize, const AVX: bool>(
     let rm: [Lanes<W>; 4] = std::array::from_fn(|a| 0.5 * (ro[a] + re[a]));
     let zm: [Lanes<W>; 4] = std::array::from_fn(|a| 0.5 * (zo[a] + ze[a]));
     let gm = geometry_lanes(&rm, &zm);
-    let gn = geometry_lanes(&re, &ze);
+    // Straight into the block (not built aside and copied).
+    b.gn = geometry_lanes(&re, &ze);
+    let gn = &b.gn;
     let (d, w_rz) = rates_lanes(&gm, &vr, &vz);
     let vol_rate = d[0] + d[1] + d[2];
-    let gam = hourglass_gamma_lanes(&gn, &re, &ze);
+    let gam = hourglass_gamma_lanes(gn, &re, &ze);
     let le = char_length_lanes(&re, &ze, gn.area);
     b.idx = std::array::from_fn(|l| idx[if l < n { l } else { 0 }]);
     b.n = n;
@@ -1100,7 +1110,6 @@ fn prepare_block<const W: usize, const AVX: bool>(
         }
         b.hg_rate.0[l] = rate;
     }
-    b.gn = gn;
     b.area_mid = gm.area;
     b.gam = gam;
     b.le = le;
