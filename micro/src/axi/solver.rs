@@ -737,7 +737,9 @@ impl AxiModel {
                 for (fk, w) in f.iter_mut().zip(bounds) {
                     let mut s = [0.0; 2];
                     for &en in &entry[w[0] as usize..w[1] as usize] {
-                        let fe = eforce[en as usize];
+                        // SAFETY: the entries are 4 e + a of elements e of
+                        // the mesh, built with `eforce` in `AxiModel::new`.
+                        let fe = unsafe { *eforce.get_unchecked(en as usize) };
                         s[0] += fe[0];
                         s[1] += fe[1];
                     }
@@ -1103,7 +1105,9 @@ fn prepare_block<const W: usize, const AVX: bool>(
         // The decay rate of the hourglass modes per unit a_h (see `finish_block`).
         let mut rate = -0.0;
         for a in 0..4 {
-            let m = ctx.mass[conn[l][a] as usize];
+            // SAFETY: every connectivity entry is a node index (checked by
+            // `AxiMesh::check` when the model was built).
+            let m = unsafe { *ctx.mass.get_unchecked(conn[l][a] as usize) };
             if m > 0.0 {
                 rate += gam[a].0[l] * gam[a].0[l] / m;
             }
