@@ -692,8 +692,8 @@ pub(crate) struct ForceBlock {
     s: [[f64; CAP]; 6],
     /// Pair terms: m_j gf t·d (3 components) and the heat.
     f: [[f64; CAP]; 4],
-    /// The same terms of the neighbour j.
-    fj: [[f64; CAP]; 4],
+    /// The same terms of the neighbour j, one row per pair.
+    fj: [[f64; 4]; CAP],
     /// Running sums of the particles of the block: lanes, pair counts and
     /// the list-order sums.
     rows: Vec<Rows<4>>,
@@ -716,7 +716,7 @@ impl ForceBlock {
             bal: z,
             s: [z; 6],
             f: [z; 4],
-            fj: [z; 4],
+            fj: [[0.0; 4]; CAP],
             rows: Vec::new(),
             rank: Vec::new(),
             seq: Vec::new(),
@@ -1129,8 +1129,7 @@ impl ForceInputs<'_> {
         // The neighbours' terms, each into its next lane.
         let n_sc = scatter_count(&b.g, pads, real, sc.hi);
         for k in pads..n_sc {
-            let add = [b.fj[0][k], b.fj[1][k], b.fj[2][k], b.fj[3][k]];
-            sc.add(b.g.j[k], &add);
+            sc.add(b.g.j[k], &b.fj[k]);
         }
         if self.use_art {
             self.artificial(b, own, s, sc, pads, real, n_sc);
@@ -1257,10 +1256,12 @@ impl ForceInputs<'_> {
             b.f[3][k] = 0.5 * pi_ij * mg * vr;
             // j's: m_i gf t·(−d), and the heat with m_i.
             let mgj = mi * g.gf[k];
-            b.fj[0][k] = -(mgj * f[0]);
-            b.fj[1][k] = -(mgj * f[1]);
-            b.fj[2][k] = -(mgj * f[2]);
-            b.fj[3][k] = 0.5 * pi_ij * mgj * vr;
+            b.fj[k] = [
+                -(mgj * f[0]),
+                -(mgj * f[1]),
+                -(mgj * f[2]),
+                0.5 * pi_ij * mgj * vr,
+            ];
         }
         for f in b.f.iter_mut() {
             f[..pads].fill(0.0);
@@ -1374,10 +1375,20 @@ impl ForceInputs<'_> {
             acc[3] = add(acc[3], mul(mul(hp, mg), vr));
             let mgj = mul(mi, gf);
             let neg = |v: __m256d| _mm256_xor_pd(v, set(-0.0));
-            _mm256_storeu_pd(b.fj[0].as_mut_ptr().add(k), neg(mul(mgj, f[0])));
-            _mm256_storeu_pd(b.fj[1].as_mut_ptr().add(k), neg(mul(mgj, f[1])));
-            _mm256_storeu_pd(b.fj[2].as_mut_ptr().add(k), neg(mul(mgj, f[2])));
-            _mm256_storeu_pd(b.fj[3].as_mut_ptr().add(k), mul(mul(hp, mgj), vr));
+            // j's terms, transposed to one row of 4 per pair.
+            let (a, bb, c, dd) = (
+                neg(mul(mgj, f[0])),
+                neg(mul(mgj, f[1])),
+                neg(mul(mgj, f[2])),
+                mul(mul(hp, mgj), vr),
+            );
+            let (t0, t1) = (_mm256_unpacklo_pd(a, bb), _mm256_unpackhi_pd(a, bb));
+            let (t2, t3) = (_mm256_unpacklo_pd(c, dd), _mm256_unpackhi_pd(c, dd));
+            let fj = b.fj.as_mut_ptr().add(k) as *mut f64;
+            _mm256_storeu_pd(fj, _mm256_permute2f128_pd::<0x20>(t0, t2));
+            _mm256_storeu_pd(fj.add(4), _mm256_permute2f128_pd::<0x20>(t1, t3));
+            _mm256_storeu_pd(fj.add(8), _mm256_permute2f128_pd::<0x31>(t0, t2));
+            _mm256_storeu_pd(fj.add(12), _mm256_permute2f128_pd::<0x31>(t1, t3));
             k += LANES;
         }
         for (a, l) in acc.iter().zip(lanes.iter_mut()) {
