@@ -458,6 +458,10 @@ impl CoupledState {
             .fold(0.0, f64::max)
             / scale;
         extra.insert("coupled_momentum_change_rel".into(), dp);
+        extra.insert(
+            "coupling_retired_handshake_elements".into(),
+            self.h.parent.retired() as f64,
+        );
         if self.h.records.is_some() {
             self.write_segment()?;
             let clock = std::time::Instant::now();

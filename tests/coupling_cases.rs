@@ -309,6 +309,72 @@ fn handshake_elements_do_not_limit_the_fe_step() {
     assert!(err <= 2e-3);
 }
 
+/// The CI-scale case at 900 m/s, where the child's material wrecks
+/// handshake elements (energy weight 0): four reach damage 1 at 5.17 ns
+/// (they used to be eroded, booking their internal energy, which the
+/// coupled account never counted: the run stopped there on the energy
+/// limit, error 8.1e-2) and four are crushed inside out at 5.61 ns (an
+/// inverted element used to end the run). They carry no load, so they are
+/// retired instead: no longer evaluated, their nodes live. The run goes
+/// on to the end with the energy balance closed, and a restart from just
+/// after the first retirement ends bitwise where the whole run does.
+#[test]
+fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
+    use micro::hex::solver::{MASK_RETIRED, MASK_RETIRED_FAILED};
+    let lc = small_case(&["particle.velocity=\"900 m/s\"", "coupling.record=false"]);
+    let t_end = lc.case.end_time.0 * (1.0 - 1e-12);
+    let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
+    let (mut first, mut saved) = (None, None);
+    while st.h.parent.time() < t_end {
+        st.h.step().unwrap();
+        if first.is_none() && st.h.parent.retired() > 0 {
+            first = Some(st.h.parent.time());
+            saved = Some(st.save_state().unwrap());
+        }
+    }
+    let fe = &st.h.parent.model;
+    let retired: Vec<usize> = (0..fe.elements().len())
+        .filter(|&e| fe.element_mask()[e] & MASK_RETIRED != 0)
+        .collect();
+    let damaged = retired
+        .iter()
+        .filter(|&&e| fe.element_mask()[e] & MASK_RETIRED_FAILED != 0)
+        .count();
+    let all_shell = retired.iter().all(|&e| st.h.parent.weight[e] == 0.0);
+    let a = st.account();
+    let err = (a.total() - a.initial).abs() / a.initial;
+    let first = first.expect("no handshake element was retired");
+    println!(
+        "fe_sph_small at 900 m/s to {:.2e} s: {} windows, {} handshake elements retired ({damaged} at damage 1, {} inverted; expected > 0, all of weight 0: {all_shell}), the first at t = {first:.3e} s; energy error {err:.3e} (tol 3e-3), coupled eroded energy {:.3e} J (expected 0)",
+        st.h.parent.time(),
+        st.h.windows(),
+        retired.len(),
+        retired.len() - damaged,
+        a.eroded
+    );
+    assert!(retired.len() > damaged && damaged > 0 && all_shell);
+    assert_eq!(retired.len(), st.h.parent.retired());
+    assert!(st.h.parent.time() > first + 0.1 * lc.case.end_time.0);
+    assert!(err <= 3e-3);
+    assert_eq!(a.eroded, 0.0);
+
+    // Restart from just after the first retirement.
+    let (mut r, _) = splat::coupled::state(&lc, 0).unwrap();
+    r.restore_state(&saved.unwrap()).unwrap();
+    while r.h.parent.time() < t_end {
+        r.h.step().unwrap();
+    }
+    let fields = |s: &mut splat::coupled::CoupledState| {
+        let mut b = s.save_state().unwrap();
+        // Wall-clock timings are not state.
+        b.f64s.retain(|(n, _)| n != "coupled.scalars");
+        b
+    };
+    let same = fields(&mut st) == fields(&mut r);
+    println!("restart just after the first retirement: bitwise identical at the end {same}");
+    assert!(same);
+}
+
 /// Sub-cycle ratios 1, 4 and 16 (R equal SPH sub-steps per window; the
 /// windows are the same for all R, min(FE dt, SPH dt), so that only the
 /// sub-cycling changes) give the same interface metrics.

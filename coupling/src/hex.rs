@@ -7,10 +7,14 @@
 //! the sharp limit of the bridging-domain ramp. Mass and stiffness are then
 //! counted once. The ramp itself is exercised by the 1D reference models.
 //!
-//! Elements of weight 0 exert no force, so they limit nothing: the FE
-//! step's stable dt (and its collapse check) is taken over the weighted
-//! elements only. One that the child's material crushes inside out still
-//! ends the run (named, as an inverted element of the handshake body).
+//! Elements of weight 0 exert no force, so they limit nothing: they are
+//! passive in the FE model (`HexModel::coupling_set_passive`), whose stable
+//! dt (and its collapse check) is then taken over the weighted elements
+//! only, and one that the child's material crushes inside out (or that
+//! fails) is retired instead of ending the run: no longer evaluated, while
+//! its nodes stay live (they carry the child's slaved mass and the contact
+//! surface). The FE model books the internal energy it held as eroded; the
+//! coupled account never counted it (weight 0) and leaves it out.
 
 use micro::hex::HexModel;
 use micro::model::FeModel;
@@ -110,12 +114,13 @@ impl HexParent {
         self.set_shell();
         self.reset_mass();
         self.model.coupling_scale_forces(&self.weight);
-        self.model.coupling_weighted_dt(&self.weight);
+        self.model.coupling_set_passive(&self.weight);
     }
 
     /// The energy account of the FE share of a coupled model: kinetic
     /// energy of the own mass, weighted internal energy and hourglass work;
-    /// contact, erosion, boundary and external work as the model books them.
+    /// contact, erosion, boundary and external work as the model books them
+    /// (erosion without the energy of retired elements: all of weight 0).
     pub fn account(&self) -> micro::EnergyAccount {
         let e = self.model.energy();
         let v = self.model.velocities();
@@ -137,6 +142,7 @@ impl HexParent {
             internal: internal + self.heat_in_shell,
             hourglass: self.hourglass,
             contact: e.contact + self.contact_fix,
+            eroded: e.eroded - self.model.retired().1,
             ..e
         }
     }
@@ -170,6 +176,11 @@ impl HexParent {
             .map(|(e, s)| self.weight[e] * s.pt.e_int * self.model.initial_volume(e))
             .sum();
         ke + ie + self.hourglass + self.heat_in_shell
+    }
+
+    /// Handshake elements (weight 0) retired from the FE steps so far.
+    pub fn retired(&self) -> usize {
+        self.model.retired().0
     }
 
     /// Heat the children have handed to the FE nodes so far, J.
@@ -315,7 +326,6 @@ impl Participant for HexParent {
         self.model
             .coupling_set_temperatures(&self.shell, &self.shell_t);
         self.model.coupling_scale_forces(&self.weight);
-        self.model.coupling_weighted_dt(&self.weight);
         self.hourglass += self
             .model
             .element_states()
@@ -352,7 +362,7 @@ impl Parent for HexParent {
         self.set_shell();
         self.reset_mass();
         self.model.coupling_scale_forces(&self.weight);
-        self.model.coupling_weighted_dt(&self.weight);
+        self.model.coupling_set_passive(&self.weight);
     }
 
     fn stencils(&self, points: &[[f64; 3]]) -> Vec<Option<Stencil>> {

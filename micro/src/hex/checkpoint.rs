@@ -1,10 +1,11 @@
 //! Checkpoint and restart of the hex model. Stored: everything the step
 //! reads that is not a function of the rest (positions, velocities, masses,
 //! element states and forces, the clock and the energy account, and the
-//! contact data fixed at its last rebuilds). Rebuilt: live counts, the live
-//! total, contact surfaces and candidate lists, scratch buffers.
+//! contact data fixed at its last rebuilds, the element mask and what was
+//! retired). Rebuilt: live counts, the live total, contact surfaces and
+//! candidate lists, scratch buffers.
 
-use super::HexModel;
+use super::{HexModel, MASK_PASSIVE, MASK_RETIRED, MASK_RETIRED_FAILED};
 use crate::hex::contact::ContactState;
 use crate::hex::element::Status;
 use crate::model::{EnergyAccount, StateBlob};
@@ -111,6 +112,11 @@ impl HexModel {
             ],
         );
         b.put_u64("hex.counters", vec![self.steps, self.dt_elem as u64]);
+        b.put_u64("hex.mask", self.mask.iter().map(|&m| m as u64).collect());
+        b.put_f64(
+            "hex.retired",
+            vec![self.retired as f64, self.retired_energy],
+        );
         if self.contact.is_active() {
             let c = self.contact.save();
             b.put_u64("hex.contact.face_nodes", c.face_nodes);
@@ -145,6 +151,33 @@ impl HexModel {
                 counters[1]
             ));
         }
+        // The mask (absent from checkpoints written before it existed: the
+        // mask the model was built with stands, with nothing retired).
+        let mask: Option<Vec<u8>> = match b.u64s.iter().any(|(n, _)| n == "hex.mask") {
+            false => None,
+            true => {
+                let m = b.u64("hex.mask", ne)?;
+                let all = (MASK_PASSIVE | MASK_RETIRED | MASK_RETIRED_FAILED) as u64;
+                if let Some(&c) = m.iter().find(|&&c| c & !all != 0) {
+                    return Err(format!("checkpoint element mask {c} is not 0..={all}"));
+                }
+                Some(m.iter().map(|&c| c as u8).collect())
+            }
+        };
+        let retired = match &mask {
+            None => (0, 0.0),
+            Some(m) => {
+                let r = b.f64("hex.retired", 2)?;
+                let n = m.iter().filter(|&&c| c & MASK_RETIRED != 0).count();
+                if r[0] != n as f64 {
+                    return Err(format!(
+                        "checkpoint counts {} retired elements but its mask {n}",
+                        r[0]
+                    ));
+                }
+                (n, r[1])
+            }
+        };
         let mut elems = self.elems.clone();
         for ((s, c), &code) in elems.iter_mut().zip(el.chunks_exact(ELEM_LEN)).zip(status) {
             s.pt = PointState::from_values(c);
@@ -198,6 +231,11 @@ impl HexModel {
         };
         self.steps = counters[0];
         self.dt_elem = counters[1] as usize;
+        match mask {
+            Some(m) => self.mask = m,
+            None => self.mask.iter_mut().for_each(|m| *m &= MASK_PASSIVE),
+        }
+        (self.retired, self.retired_energy) = retired;
         // Derived: live counts and the live total from the element status.
         self.live_count.iter_mut().for_each(|c| *c = 0);
         self.live = 0;

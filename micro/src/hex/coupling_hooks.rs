@@ -1,7 +1,7 @@
 //! Small, deterministic hooks for the micro → nano coupling (`coupling`
 //! crate). They act between steps only; the step itself is untouched.
 
-use super::HexModel;
+use super::{HexModel, MASK_PASSIVE};
 use crate::hex::element::Status;
 
 impl HexModel {
@@ -12,24 +12,30 @@ impl HexModel {
         }
     }
 
-    /// The next step's stable dt over the live elements of non-zero energy
-    /// weight only (call after every step, and once after setting the
-    /// weights). An element of weight 0 exerts no force (see
-    /// [`coupling_scale_forces`](Self::coupling_scale_forces)), so its own
-    /// wave speed and size limit nothing: the material it overlaps belongs
-    /// to a coupled model that keeps its own stable step. Left to the
-    /// solver, such an element, crushed by motion it does not resist,
-    /// would control the step and end the run on a dt collapse. Before the
-    /// first step the collapse reference (the first step) is set the same
-    /// way. Nothing changes when the solver's controlling element already
-    /// has a weight (the common case: one lookup).
-    pub fn coupling_weighted_dt(&mut self, weight: &[f64]) {
-        if weight[self.dt_elem] != 0.0 || self.live == 0 {
-            return;
+    /// Mark the elements of energy weight 0 passive ([`MASK_PASSIVE`]; the
+    /// others not) and take the next step's stable dt over the rest (call
+    /// once, after setting the weights). An element of weight 0 exerts no
+    /// force (see [`coupling_scale_forces`](Self::coupling_scale_forces)),
+    /// so its own wave speed and size limit nothing: the material it
+    /// overlaps belongs to a coupled model that keeps its own stable step.
+    /// Left in the dt, such an element, crushed by motion it does not
+    /// resist, would control the step and end the run on a dt collapse;
+    /// left in the checks, its inversion would end it. The step leaves it
+    /// out of its dt and retires it when it fails
+    /// ([`MASK_RETIRED`](super::MASK_RETIRED)).
+    /// Before the first step the collapse reference (the first step) is set
+    /// the same way.
+    pub fn coupling_set_passive(&mut self, weight: &[f64]) {
+        for (m, &w) in self.mask.iter_mut().zip(weight) {
+            if w == 0.0 {
+                *m |= MASK_PASSIVE;
+            } else {
+                *m &= !MASK_PASSIVE;
+            }
         }
         let (mut dt, mut elem) = (f64::INFINITY, self.dt_elem);
         for (e, st) in self.elems.iter().enumerate() {
-            if weight[e] != 0.0 && st.status != Status::Eroded && st.dt < dt {
+            if self.mask[e] == 0 && st.status != Status::Eroded && st.dt < dt {
                 dt = st.dt;
                 elem = e;
             }
@@ -47,11 +53,7 @@ impl HexModel {
     /// The interval the next step's nodal forces act over (its `dt_avg`,
     /// the mean of the last and the next step), s.
     pub fn coupling_next_dt_avg(&self) -> f64 {
-        if self.steps == 0 {
-            0.5 * self.dt_next
-        } else {
-            0.5 * (self.dt_prev + self.dt_next)
-        }
+        self.dt_avg(self.dt_next)
     }
 
     /// Work of the last step's contact forces over `dt_avg` with the mean

@@ -143,12 +143,13 @@ impl ElemSums {
     };
 
     /// Adds a live element's energies and dt (the one summation order used
-    /// both in the element phase and after erosion).
+    /// both in the element phase and after erosion). A passive element
+    /// (`mask`, see [`MASK_PASSIVE`]) has no say in the dt.
     #[inline]
-    fn add(&mut self, e: usize, st: &ElemState, vol0: f64) {
+    fn add(&mut self, e: usize, st: &ElemState, vol0: f64, mask: u8) {
         self.internal += st.pt.e_int * vol0;
         self.hourglass += st.hg_work;
-        if st.dt < self.dt {
+        if st.dt < self.dt && mask & MASK_PASSIVE == 0 {
             self.dt = st.dt;
             self.dt_elem = e;
         }
@@ -157,6 +158,20 @@ impl ElemSums {
 
 const CHUNK: usize = 1024;
 const NONE: u32 = u32::MAX;
+
+/// Element mask bit: the element carries no load (a coupled model's energy
+/// weight 0, its force scaled to nothing): its dt limits nothing, and when
+/// it inverts, goes non-finite or (with erosion on) fails, it is retired,
+/// not eroded and not an error.
+pub const MASK_PASSIVE: u8 = 1;
+/// Element mask bit: retired (a passive element that failed): no longer
+/// evaluated, no force, no dt, no checks, its energy out of the sums
+/// (booked as eroded when retired). Unlike erosion, its nodes stay live and
+/// its faces stay in the contact surfaces.
+pub const MASK_RETIRED: u8 = 2;
+/// Element mask bit, with [`MASK_RETIRED`]: retired when its damage reached
+/// 1 (otherwise it inverted or went non-finite).
+pub const MASK_RETIRED_FAILED: u8 = 4;
 
 pub struct HexModel {
     // Elements.
@@ -172,6 +187,13 @@ pub struct HexModel {
     forces_next: ForceVec,
     neighbours: Vec<[u32; 6]>,
     live: usize,
+    /// Per-element mask bits ([`MASK_PASSIVE`], [`MASK_RETIRED`]); all 0
+    /// unless a coupled model sets them.
+    mask: Vec<u8>,
+    /// Retired elements, and the internal energy they held (booked as
+    /// eroded when retired), J.
+    retired: usize,
+    retired_energy: f64,
     // Nodes.
     adj_start: Vec<u32>,
     adj: Vec<u32>,
@@ -414,6 +436,9 @@ impl HexModel {
             forces_next: ForceVec::zeros(ne),
             neighbours,
             live: ne,
+            mask: vec![0; ne],
+            retired: 0,
+            retired_energy: 0.0,
             adj_start,
             adj,
             x0: mesh.nodes.clone(),
@@ -563,6 +588,15 @@ impl HexModel {
     }
     pub fn params(&self) -> &Params {
         &self.params
+    }
+    /// Per-element mask bits ([`MASK_PASSIVE`], [`MASK_RETIRED`]).
+    pub fn element_mask(&self) -> &[u8] {
+        &self.mask
+    }
+    /// Elements retired so far, and the internal energy they held when
+    /// retired (booked as eroded), J.
+    pub fn retired(&self) -> (usize, f64) {
+        (self.retired, self.retired_energy)
     }
     /// Mass carried by nodes that no live element holds any more, kg.
     pub fn eroded_mass(&self) -> f64 {
@@ -782,6 +816,7 @@ impl HexModel {
             body: &self.elem_body,
             vol0: &self.vol0,
             inv_mass: &self.inv_mass,
+            mask: &self.mask,
             old: &self.elems,
             prm: &self.eparams,
             dt,
@@ -838,6 +873,40 @@ impl HexModel {
         ke
     }
 
+    /// Retire passive element `e` (see [`MASK_RETIRED`]) from the next
+    /// state on: it keeps its last good state, exerts no force and its
+    /// internal energy leaves the sums, booked as eroded. The account lives
+    /// at the half step: what it books is the element's energy there as if
+    /// it had taken the step, (E_n + E_{n+1})/2 with E_{n+1} = E_n + W, W
+    /// the work its last forces took from the nodes in this step (booked
+    /// as every force's: over `dt_avg`, with the mean of the old and new
+    /// velocities). E_n leaves the full-step sum, as in
+    /// [`erode`](Self::erode) with the old state.
+    fn retire(&mut self, e: usize, dt_avg: f64) {
+        let mut st = self.elems[e];
+        st.hg_work = 0.0;
+        let e_old = st.pt.e_int * self.vol0[e];
+        let mut work = 0.0;
+        for (l, &n) in self.conn[e].iter().enumerate() {
+            let (f, a, b) = (
+                self.forces[e][l],
+                self.v[n as usize],
+                self.v_next[n as usize],
+            );
+            for k in 0..3 {
+                work -= f[k] * 0.5 * (a[k] + b[k]) * dt_avg;
+            }
+        }
+        let booked = e_old + 0.5 * work;
+        self.energy.eroded += booked;
+        self.internal_full -= e_old;
+        self.retired_energy += booked;
+        self.retired += 1;
+        self.mask[e] |= MASK_RETIRED;
+        self.elems_next[e] = st;
+        self.forces_next[e] = ForceBlock::default();
+    }
+
     /// Undo the live-count bookkeeping of a failed step (nothing else was
     /// committed).
     fn rollback_erosion(&mut self, eroded: &[usize]) {
@@ -845,6 +914,16 @@ impl HexModel {
             for &n in &self.conn[e] {
                 self.live_count[n as usize] += 1;
             }
+        }
+    }
+
+    /// The interval a step of length `dt` applies the nodal forces over:
+    /// the mean of the last and this step (half of it on the first).
+    fn dt_avg(&self, dt: f64) -> f64 {
+        if self.steps == 0 {
+            0.5 * dt
+        } else {
+            0.5 * (self.dt_prev + dt)
         }
     }
 
@@ -874,18 +953,23 @@ impl HexModel {
             std::mem::swap(&mut self.forces, &mut self.forces_next);
             self.rebuild_contact_surfaces();
             let (dt, de) = (0..self.elems.len())
-                .filter(|&k| self.elems[k].status != Status::Eroded)
+                .filter(|&k| self.elems[k].status != Status::Eroded && self.mask[k] == 0)
                 .map(|k| (self.elems[k].dt, k))
                 .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
+            if !dt.is_finite() {
+                return Err(StepError::DtCollapse {
+                    element: e,
+                    time: self.time,
+                    dt: self.dt_next,
+                    dt0: self.dt0,
+                    cause: "no element that sets the step is left".into(),
+                });
+            }
             self.dt_next = p.dt_safety * dt;
             self.dt_elem = de;
         }
         let dt = self.dt_next;
-        let dt_avg = if self.steps == 0 {
-            0.5 * dt
-        } else {
-            0.5 * (self.dt_prev + dt)
-        };
+        let dt_avg = self.dt_avg(dt);
         let clock = std::time::Instant::now();
         self.external_forces();
         let t_contact = clock.elapsed().as_secs_f64();
@@ -925,14 +1009,28 @@ impl HexModel {
         }
         let bad = std::mem::take(&mut self.bad);
         let mut eroded_now = Vec::new();
+        let mut retired_now = Vec::new();
         let mut ke_removed = 0.0;
         let eroded_before = self.energy.eroded;
         let internal_before = self.internal_full;
         let mass_before = self.eroded_mass;
         let live_before = self.live;
+        let retired_before = (self.retired, self.retired_energy);
         for &e in &bad {
             let st = self.elems_next[e];
             match st.status {
+                // A passive element carries no load: whatever happened to
+                // it changes nothing else, so it leaves the steps.
+                Status::Failed | Status::Inverted | Status::NonFinite
+                    if self.mask[e] & MASK_PASSIVE != 0
+                        && (p.erosion || st.status != Status::Failed) =>
+                {
+                    self.retire(e, dt_avg);
+                    if st.status == Status::Failed {
+                        self.mask[e] |= MASK_RETIRED_FAILED;
+                    }
+                    retired_now.push(e);
+                }
                 Status::Failed => {
                     if p.erosion {
                         ke_removed += self.erode(e, false);
@@ -947,6 +1045,10 @@ impl HexModel {
                         eroded_now.push(e);
                     } else {
                         self.rollback_erosion(&eroded_now);
+                        for &r in &retired_now {
+                            self.mask[r] &= MASK_PASSIVE;
+                        }
+                        (self.retired, self.retired_energy) = retired_before;
                         self.energy.eroded = eroded_before;
                         self.internal_full = internal_before;
                         self.eroded_mass = mass_before;
@@ -980,9 +1082,10 @@ impl HexModel {
         }
         self.bad = bad;
         // Energy sums and the next dt, per fixed-size chunk then in order:
-        // from the element phase, or recounted without the eroded elements.
-        if !eroded_now.is_empty() {
-            let vol0 = &self.vol0;
+        // from the element phase, or recounted without the eroded and
+        // retired elements.
+        if !eroded_now.is_empty() || !retired_now.is_empty() {
+            let (vol0, mask) = (&self.vol0, &self.mask);
             self.elems_next
                 .par_chunks(CHUNK)
                 .enumerate()
@@ -990,8 +1093,8 @@ impl HexModel {
                     let mut s = ElemSums::EMPTY;
                     for (k, st) in chunk.iter().enumerate() {
                         let e = ci * CHUNK + k;
-                        if st.status != Status::Eroded {
-                            s.add(e, st, vol0[e]);
+                        if st.status != Status::Eroded && mask[e] & MASK_RETIRED == 0 {
+                            s.add(e, st, vol0[e], mask[e]);
                         }
                     }
                     s
@@ -1040,7 +1143,8 @@ impl HexModel {
         self.dt_prev = dt;
         self.dt_next = p.dt_safety * dt_min;
         self.dt_elem = dt_elem;
-        if self.live == 0 {
+        // No element sets the step (all eroded, or the rest passive): keep it.
+        if self.live == 0 || !dt_min.is_finite() {
             self.dt_next = dt;
         }
         if !eroded_now.is_empty() {
@@ -1117,6 +1221,7 @@ struct ElemCtx<'a> {
     body: &'a [u32],
     vol0: &'a [f64],
     inv_mass: &'a [f64],
+    mask: &'a [u8],
     old: &'a [ElemState],
     prm: &'a ElemParams,
     dt: f64,
@@ -1153,7 +1258,8 @@ unsafe fn element_chunk_avx2(
 }
 
 /// Element phase of one chunk (elements `base..`): live elements in blocks
-/// of `W`, in index order, so the sums are those of a plain loop.
+/// of `W`, in index order, so the sums are those of a plain loop. Eroded
+/// and retired elements keep their state and exert no force.
 #[inline(always)]
 fn element_chunk<const W: usize, const AVX: bool>(
     ctx: &ElemCtx,
@@ -1166,7 +1272,7 @@ fn element_chunk<const W: usize, const AVX: bool>(
     let mut n = 0;
     for k in 0..sts.len() {
         let e = base + k;
-        if ctx.old[e].status == Status::Eroded {
+        if ctx.old[e].status == Status::Eroded || ctx.mask[e] & MASK_RETIRED != 0 {
             sts[k] = ctx.old[e];
             fs[k] = ForceBlock::default();
             continue;
@@ -1212,6 +1318,7 @@ fn element_block<const W: usize, const AVX: bool>(
         idx: &'a [usize; W],
         base: usize,
         vol0: &'a [f64],
+        mask: &'a [u8],
         sts: &'a mut [ElemState],
         fs: &'a mut [ForceBlock],
         sums: &'a mut ElemSums,
@@ -1235,7 +1342,7 @@ fn element_block<const W: usize, const AVX: bool>(
             // way to memory.
             let e = self.base + self.idx[k];
             self.sums.flagged |= st.status != Status::Ok;
-            self.sums.add(e, st, self.vol0[e]);
+            self.sums.add(e, st, self.vol0[e], self.mask[e]);
         }
         #[inline(always)]
         fn force(&mut self, k: usize) -> &mut [[f64; 3]; 8] {
@@ -1246,6 +1353,7 @@ fn element_block<const W: usize, const AVX: bool>(
         idx,
         base,
         vol0: ctx.vol0,
+        mask: ctx.mask,
         sts,
         fs,
         sums,
@@ -1296,4 +1404,138 @@ pub fn run_until(model: &mut HexModel, t_end: f64) -> Result<u64, StepError> {
         n += 1;
     }
     Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hex::box_mesh;
+    use materials::MaterialLibrary;
+
+    const H: f64 = 1e-6;
+    const V: f64 = 100.0;
+
+    /// A column of an iron element under a soft one (elastic, 1e-6 of the
+    /// stiffness), confined sideways, the bottom face fixed and the top
+    /// face driven down at `V`, no bulk viscosity (it grows with the
+    /// crushed element's density and would crush the iron too): the top
+    /// element is crushed inside out while the iron one stays elastic. The
+    /// top element is marked passive when `passive`.
+    /// Returns the model and the top element.
+    fn column(passive: bool) -> (HexModel, usize) {
+        let lib =
+            MaterialLibrary::load_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/materials"))
+                .unwrap();
+        let fe = lib.get("paper.fe").unwrap().clone();
+        let mut soft = fe.clone();
+        soft.elastic.bulk *= 1e-6;
+        soft.elastic.shear *= 1e-6;
+        soft.eos = materials::Eos::Linear {
+            rho0: soft.density,
+            bulk: soft.elastic.bulk,
+        };
+        soft.strength = Strength::Elastic;
+        soft.damage = None;
+        let mesh = box_mesh(1, 1, 2, [[0.0, H], [0.0, H], [0.0, 2.0 * H]]);
+        let z = |n: u32| mesh.nodes[n as usize][2];
+        let top = (0..2)
+            .find(|&e| mesh.elems[e].iter().all(|&n| z(n) >= H))
+            .unwrap();
+        let nodes = |at: f64| -> Vec<u32> {
+            (0..mesh.nodes.len() as u32)
+                .filter(|&n| z(n) == at)
+                .collect()
+        };
+        let body = |name: &str, material| BodySpec {
+            name: name.into(),
+            material,
+            velocity: [0.0; 3],
+            temperature: 300.0,
+        };
+        let elem_body = (0..2).map(|e| (e == top) as u32).collect();
+        let mut spec = HexModelSpec::new(
+            mesh.clone(),
+            elem_body,
+            vec![body("fe", fe), body("soft", soft)],
+        );
+        spec.fixed = nodes(0.0);
+        spec.params.bulk_q_linear = 0.0;
+        spec.params.bulk_q_quadratic = 0.0;
+        // Confined sideways (uniaxial strain): the iron resists with its
+        // bulk modulus instead of flowing out.
+        spec.symmetry = (0..2)
+            .flat_map(|axis| [0.0, H].map(|coord| SymmetryPlane { axis, coord }))
+            .collect();
+        spec.prescribed_velocity = vec![PrescribedVelocity {
+            nodes: nodes(2.0 * H),
+            velocity: [0.0, 0.0, -V],
+            until: f64::INFINITY,
+        }];
+        let mut m = HexModel::new(spec).unwrap();
+        if passive {
+            let mut w = vec![1.0; 2];
+            w[top] = 0.0;
+            m.coupling_set_passive(&w);
+        }
+        (m, top)
+    }
+
+    /// A passive element crushed inside out is retired, not an error (nor
+    /// does its crushed size set the step): the run goes on with the other
+    /// element setting the step, and the
+    /// internal energy it held is booked as eroded, so the balance closes.
+    /// A restart after the retirement continues bitwise.
+    #[test]
+    fn crushed_passive_element_is_retired_and_the_balance_closes() {
+        let (mut plain, top) = column(false);
+        let mut stop = None;
+        for _ in 0..200 {
+            if let Err(e) = plain.step() {
+                stop = Some((plain.time(), e));
+                break;
+            }
+        }
+        let (t_stop, err) = stop.expect("the plain column never inverted");
+        println!("plain column: stops at t = {t_stop:.3e} s: {err}");
+        // Crushed flat, it ends the run on its dt or inside out.
+        assert!(matches!(err,
+            StepError::InvertedElement { element, .. } | StepError::DtCollapse { element, .. }
+                if element == top));
+
+        let (mut m, _) = column(true);
+        let bottom_dt = |m: &HexModel| m.params.dt_safety * m.elems[1 - top].dt;
+        let mut worst_dt: f64 = 0.0;
+        while m.time() < 3.0 * t_stop {
+            m.step().unwrap();
+            worst_dt = worst_dt.max((m.stable_dt() - bottom_dt(&m)).abs() / bottom_dt(&m));
+        }
+        let (n, booked) = m.retired();
+        let a = m.energy();
+        let scale = a.external_work.abs();
+        let err = (a.total() - a.initial - a.external_work).abs() / scale;
+        println!(
+            "passive column: to t = {:.3e} s ({} steps), {n} retired (expected 1), internal energy booked as eroded {booked:.4e} J (account eroded {:.4e} J), energy error {err:.2e} of the driving work {scale:.3e} J (tol 1e-3), next dt from the other element to {worst_dt:.1e} (tol 0)",
+            m.time(),
+            m.steps(),
+            a.eroded
+        );
+        assert_eq!(n, 1);
+        assert!(m.element_mask()[top] & MASK_RETIRED != 0);
+        assert!(booked > 0.0 && booked == a.eroded);
+        assert!(err <= 1e-3);
+        assert_eq!(worst_dt, 0.0);
+        assert_eq!(m.live_elements(), 2);
+
+        // Restart after the retirement: the continuation is bitwise.
+        let saved = m.save_state().unwrap();
+        let (mut r, _) = column(true);
+        r.restore_state(&saved).unwrap();
+        for _ in 0..20 {
+            m.step().unwrap();
+            r.step().unwrap();
+        }
+        let same = m.x == r.x && m.v == r.v && m.energy() == r.energy() && m.mask == r.mask;
+        println!("restart after the retirement, 20 steps on: bitwise identical {same}");
+        assert!(same);
+    }
 }
