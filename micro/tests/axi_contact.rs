@@ -19,15 +19,25 @@ fn momentum_z(m: &AxiModel, f: &Fields, b: u32) -> f64 {
         .sum()
 }
 
-/// Nodes of body `slave` lying inside a live element of body `master` by
-/// more than `tol_frac` of that element's size (√area).
+/// Nodes of live elements of body `slave` lying inside a live element of
+/// body `master` by more than `tol_frac` of that element's size (√area).
+/// Nodes left by eroded elements alone carry no mass and no contact, so
+/// they are not counted.
 fn nodes_inside(f: &Fields, slave: u32, master: u32, tol_frac: f64) -> usize {
     let p2 = |i: u32| {
         let c = f.coords[i as usize];
         [c[0], c[1]]
     };
+    let mut live = vec![false; f.node_body.len()];
+    for (e, q) in f.cells.iter().enumerate() {
+        if f.cell_body[e] == slave && !f.eroded[e] {
+            for &n in &q[..4] {
+                live[n as usize] = true;
+            }
+        }
+    }
     (0..f.node_body.len())
-        .filter(|&n| f.node_body[n] == slave)
+        .filter(|&n| live[n])
         .filter(|&n| {
             let s = p2(n as u32);
             f.cells.iter().enumerate().any(|(e, q)| {
@@ -159,13 +169,69 @@ fn free_bodies_conserve_axial_momentum() {
     assert!(worst <= 1e-10);
 }
 
+/// The LAMMPS MACHDYN comparison's impact (thermal softening off, 20
+/// elements per radius, a 20 µm block) at 300 and 500 m/s, to 30 ns: no
+/// particle node of a live element ends inside a live substrate element by
+/// more than 1 % of its size at any sampled time, and the balance closes to
+/// 0.1 %. Before the body test in `contact::detect`, the shoulder nodes sank
+/// 3.2 µm at 500 m/s through the sheared crater-rim elements, whose side
+/// edges leave no strip.
+#[test]
+fn sheared_rim_elements_hold_the_particle() {
+    let lib = lib();
+    let mut fails = vec![];
+    for v in [300.0, 500.0] {
+        let mut scene = SphereImpact::new(
+            lib.get("paper.fe")
+                .unwrap()
+                .clone()
+                .with_thermal_softening(false),
+            lib.get("paper.al2024")
+                .unwrap()
+                .clone()
+                .with_thermal_softening(false),
+            20e-6,
+            v,
+        );
+        scene.substrate_radius = 2.0;
+        scene.substrate_depth = 2.0;
+        scene.fine_extent = 1.6;
+        scene.growth = 1.15;
+        let mut m = AxiModel::new(scene.spec()).unwrap();
+        let mut inside_max = 0;
+        while m.time() < 30e-9 {
+            if let Err(err) = m.step() {
+                println!("{v:.0} m/s: {err}");
+                fails.push(v);
+                break;
+            }
+            if m.steps().is_multiple_of(200) {
+                inside_max = inside_max.max(nodes_inside(&m.fields(), 0, 1, 0.01));
+            }
+        }
+        let f = m.fields();
+        let inside = nodes_inside(&f, 0, 1, 0.01).max(inside_max);
+        let inside_sub = nodes_inside(&f, 1, 0, 0.01);
+        let err = m.energy().error_rel();
+        println!(
+            "{v:.0} m/s: particle nodes inside the substrate, most at any sampled time {inside} (tol 0); substrate nodes inside the particle at 30 ns {inside_sub} (tol 0); energy error {err:.2e} (tol 1e-3)"
+        );
+        if inside > 0 || inside_sub > 0 || err > 1e-3 {
+            fails.push(v);
+        }
+    }
+    assert!(fails.is_empty(), "failed at {fails:?} m/s");
+}
+
 /// Seed impact (12 elements per radius, 30 ns) at 500, 700, 900 m/s: no
 /// particle node ends inside a live substrate element (by more than 1 % of
 /// its size), and the energy balance closes to 2 %.
 ///
-/// Ignored because it still fails: 1 node at 500, 24 at 700, 30 at 900 m/s,
-/// all where the `paper.al2024` substrate erodes under the particle (37 % and
-/// 29 % of E0 eroded at 700 and 900 m/s) and the exposed surface folds.
+/// Ignored because it still fails (with the body test of `contact::detect`):
+/// most particle nodes inside over the run 1 at 500, 4 at 700 and 38 at
+/// 900 m/s (46 at 30 ns), where the `paper.al2024` substrate erodes under
+/// the particle (4 %, 5 % and 13 % of E0 eroded) and the exposed surface
+/// folds over itself at the crater lip.
 #[test]
 #[ignore]
 fn seed_impact_does_not_tunnel() {

@@ -19,9 +19,14 @@ fn sphere_on_substrate_is_stable() {
     let mut m = AxiModel::new(scene.spec()).unwrap();
     let r0 = 10e-6;
     println!("sphere on substrate: {} elements", m.live_elements());
+    // The frictionless particle rebounds before 40 ns, so contact is
+    // sampled over the run.
+    let mut contact_max = 0;
     while m.time() < 40e-9 {
         m.step().unwrap();
         if m.steps().is_multiple_of(200) {
+            let n = m.fields().node_contact.iter().filter(|&&c| c).count();
+            contact_max = contact_max.max(n);
             let e = m.energy();
             println!("  t {:.1} ns  KE {:.3e} IE {:.3e} HG {:.3e} contact {:.3e} boundary {:.3e} eroded {:.3e} err {:.2e}",
                 m.time() * 1e9, e.kinetic, e.internal, e.hourglass, e.contact, e.boundary, e.eroded, e.error_rel());
@@ -41,7 +46,7 @@ fn sphere_on_substrate_is_stable() {
         m.steps(),
         m.live_elements()
     );
-    println!("  flattening r_max/R0 = {:.3}, max eps_p {ep_max:.3}, max T {t_max:.1} K, {in_contact} contact nodes", rmax / r0);
+    println!("  flattening r_max/R0 = {:.3}, max eps_p {ep_max:.3}, max T {t_max:.1} K, {in_contact} contact nodes at the end, {contact_max} at most (> 0)", rmax / r0);
     println!(
         "  energy error {:.2e} (tol 2e-2), hourglass/internal {:.2e}",
         e.error_rel(),
@@ -56,5 +61,5 @@ fn sphere_on_substrate_is_stable() {
     assert!(eroded == 0 || (e.eroded > 0.0 && m.eroded_mass() > 0.0));
     assert!(e.error_rel() <= 0.02);
     assert!(rmax / r0 > 1.0 && rmax / r0 < 2.0);
-    assert!(in_contact > 0);
+    assert!(contact_max > 0);
 }

@@ -148,6 +148,22 @@ fn inside_strip(x: &[[f64; 2]; 4], q: &[u32; 4], seg: [u32; 2], p: [f64; 2], tol
     })
 }
 
+/// Whether `p` lies inside the quad with corners `x` (any shape, also a
+/// non-convex chevron): the crossing-number test.
+fn inside_quad(x: &[[f64; 2]; 4], p: [f64; 2]) -> bool {
+    let mut inside = false;
+    for k in 0..4 {
+        let (a, b) = (x[k], x[(k + 1) & 3]);
+        if (a[1] > p[1]) != (b[1] > p[1]) {
+            let r = a[0] + (p[1] - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+            if p[0] < r {
+                inside = !inside;
+            }
+        }
+    }
+    inside
+}
+
 fn overlaps(a: &[f64; 4], b: &[f64; 4], pad: f64) -> bool {
     a[0] - pad <= b[2] && b[0] - pad <= a[2] && a[1] - pad <= b[3] && b[1] - pad <= a[3]
 }
@@ -220,6 +236,23 @@ pub fn detect(
         if s[0] < bm[0] - pad || s[0] > bm[2] + pad || s[1] < bm[1] - pad || s[1] > bm[3] + pad {
             continue;
         }
+        // Whether the node lies inside the master body's surface layer: in
+        // one of the elements that own the candidate segments. A node there
+        // has penetrated whatever the element's shape, while the strip test
+        // below fails for a sheared crater-rim element, whose side edges lie
+        // almost along its segment, and at a corner where the node has slid
+        // past the end of one segment under the next.
+        // Evaluated only when a strip test fails, since it visits every
+        // candidate element.
+        let mut in_body: Option<bool> = None;
+        let mut body_test = || {
+            *in_body.get_or_insert_with(|| {
+                scratch.cand.iter().any(|&k| {
+                    let q = elems[master.seg_elem[k as usize] as usize];
+                    inside_quad(&q.map(|i| x[i as usize]), s)
+                })
+            })
+        };
         // Best segment: penetrated, projection inside, least penetration.
         let mut best: Option<(u32, f64, f64, [f64; 2])> = None;
         for &k in &scratch.cand {
@@ -252,7 +285,8 @@ pub fn detect(
                 seg,
                 s,
                 1e-6 * master.seg_h[k as usize],
-            ) {
+            ) && !body_test()
+            {
                 continue;
             }
             if best.is_none_or(|b| g > b.1) {
