@@ -1132,6 +1132,14 @@ impl ForceInputs<'_> {
             sc.add(b.g.j[k], &b.fj[k]);
         }
         if self.use_art {
+            #[cfg(target_arch = "x86_64")]
+            if AVX && self.n_art == 4.0 {
+                // SAFETY: AVX2 is on (`AVX`); j < n (see `at`).
+                unsafe { self.artificial_avx2(b, own, s, sc, pads, real, n_sc) };
+            } else {
+                self.artificial(b, own, s, sc, pads, real, n_sc);
+            }
+            #[cfg(not(target_arch = "x86_64"))]
             self.artificial(b, own, s, sc, pads, real, n_sc);
         }
         if self.xsph_eps != 0.0 {
@@ -1393,6 +1401,129 @@ impl ForceInputs<'_> {
         }
         for (a, l) in acc.iter().zip(lanes.iter_mut()) {
             _mm256_storeu_pd(l.0.as_mut_ptr(), *a);
+        }
+    }
+
+    /// As [`artificial`](Self::artificial) for n = 4, the pair terms a lane
+    /// group at a time in AVX2 registers (the same operations in the same
+    /// order), then added to the sums pair by pair in list order as there.
+    /// Groups without a pair of nonzero R are skipped, as pairs are there;
+    /// pairs of another spacing or h take the scalar f.
+    ///
+    /// # Safety
+    /// AVX2 is present; the buffered j are < n (see `at`).
+    #[allow(clippy::too_many_arguments)]
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn artificial_avx2(
+        &self,
+        b: &ForceBlock,
+        own: &Own,
+        s: &mut ForceSums,
+        sc: &mut Scatter,
+        pads: usize,
+        real: usize,
+        n_sc: usize,
+    ) {
+        use std::arch::x86_64::*;
+        let set = _mm256_set1_pd;
+        let (add, mul) = (|a, b| _mm256_add_pd(a, b), |a, b| _mm256_mul_pd(a, b));
+        let g = &b.g;
+        let real = real.min(CAP);
+        let rai = own.ra.map(|e| set(e));
+        let (zero, dx0i, hi, inv_w) = (
+            _mm256_setzero_pd(),
+            set(own.dx0),
+            set(own.h),
+            set(own.inv_w_dp),
+        );
+        let mi = set(own.m);
+        let rb = self.rart.as_ptr() as *const f64;
+        let db = self.dx0.as_ptr();
+        let mut k0 = pads / LANES * LANES;
+        while k0 < real {
+            let js = g.j4(k0);
+            let any = own.art || js.iter().any(|&j| at(self.art_on, j as usize));
+            if !any {
+                k0 += LANES;
+                continue;
+            }
+            let jv = _mm_loadu_si128(js.as_ptr() as *const __m128i);
+            let j6 = _mm_slli_epi32::<1>(_mm_add_epi32(_mm_slli_epi32::<1>(jv), jv));
+            let mut rs = [zero; 6];
+            let mut nz = _mm256_setzero_pd();
+            for (e, r) in rs.iter_mut().enumerate() {
+                *r = add(rai[e], _mm256_i32gather_pd::<8>(rb.add(e), j6));
+                nz = _mm256_or_pd(nz, _mm256_cmp_pd::<_CMP_NEQ_UQ>(*r, zero));
+            }
+            // Pairs in pads..real with R_i + R_j not all zero.
+            let in_range = |l: usize| k0 + l >= pads && k0 + l < real;
+            let nzm = _mm256_movemask_pd(nz) as usize;
+            let live: [bool; LANES] = std::array::from_fn(|l| nzm & (1 << l) != 0 && in_range(l));
+            if !live.iter().any(|&v| v) {
+                k0 += LANES;
+                continue;
+            }
+            let hj = _mm256_loadu_pd(b.h.as_ptr().add(k0));
+            let dx0j = _mm256_i32gather_pd::<8>(db, jv);
+            let same = _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_EQ_OQ>(dx0j, dx0i),
+                _mm256_cmp_pd::<_CMP_EQ_OQ>(hj, hi),
+            );
+            let samem = _mm256_movemask_pd(same) as usize;
+            let mut fr = [0.0f64; LANES];
+            _mm256_storeu_pd(
+                fr.as_mut_ptr(),
+                mul(_mm256_loadu_pd(g.w.as_ptr().add(k0)), inv_w),
+            );
+            let mut dx0s = [0.0f64; LANES];
+            _mm256_storeu_pd(dx0s.as_mut_ptr(), dx0j);
+            for (l, f) in fr.iter_mut().enumerate() {
+                if live[l] && samem & (1 << l) == 0 {
+                    let (k, inv_h) = (k0 + l, g.inv_h[k0 + l]);
+                    let dp = 0.5 * (own.dx0 + dx0s[l]);
+                    *f =
+                        CubicSpline::shape(g.r2[k].sqrt() * inv_h) / CubicSpline::shape(dp * inv_h);
+                }
+            }
+            let fr = _mm256_loadu_pd(fr.as_ptr());
+            let f2 = mul(fr, fr);
+            let fnn = mul(f2, f2);
+            let d = [
+                _mm256_loadu_pd(g.dx.as_ptr().add(k0)),
+                _mm256_loadu_pd(g.dy.as_ptr().add(k0)),
+                _mm256_loadu_pd(g.dz.as_ptr().add(k0)),
+            ];
+            let fa = [
+                add(add(mul(rs[0], d[0]), mul(rs[3], d[1])), mul(rs[5], d[2])),
+                add(add(mul(rs[3], d[0]), mul(rs[1], d[1])), mul(rs[4], d[2])),
+                add(add(mul(rs[5], d[0]), mul(rs[4], d[1])), mul(rs[2], d[2])),
+            ];
+            let gf = _mm256_loadu_pd(g.gf.as_ptr().add(k0));
+            let sc_i = mul(mul(_mm256_loadu_pd(b.m.as_ptr().add(k0)), gf), fnn);
+            let sc_j = mul(mul(mi, gf), fnn);
+            let neg = set(-0.0);
+            let (mut ti, mut tj) = ([[0.0f64; LANES]; 3], [[0.0f64; LANES]; 3]);
+            for c in 0..3 {
+                _mm256_storeu_pd(ti[c].as_mut_ptr(), mul(sc_i, fa[c]));
+                _mm256_storeu_pd(tj[c].as_mut_ptr(), _mm256_xor_pd(mul(sc_j, fa[c]), neg));
+            }
+            for l in 0..LANES {
+                if !live[l] {
+                    continue;
+                }
+                for (a, t) in s.seq.art.iter_mut().zip(&ti) {
+                    *a += t[l];
+                }
+                if k0 + l < n_sc {
+                    let t = &mut sc.seq[sc.at(js[l])];
+                    for (a, tjc) in t.art.iter_mut().zip(&tj) {
+                        *a += tjc[l];
+                    }
+                }
+            }
+            k0 += LANES;
         }
     }
 
