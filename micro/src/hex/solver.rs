@@ -822,6 +822,9 @@ impl HexModel {
             dt,
         };
         let avx2 = lanes_avx2();
+        // Without mask bits (every run but a coupled one) the kernel reads
+        // no mask.
+        let masked = self.mask.iter().any(|&m| m != 0);
         self.elems_next
             .par_chunks_mut(CHUNK)
             .zip(self.forces_next.par_chunks_mut(CHUNK))
@@ -830,10 +833,18 @@ impl HexModel {
                 #[cfg(target_arch = "x86_64")]
                 if avx2 {
                     // SAFETY: the CPU supports AVX2 (checked at run time).
-                    return unsafe { element_chunk_avx2(&ctx, ci * CHUNK, sts, fs) };
+                    return unsafe {
+                        match masked {
+                            false => element_chunk_avx2::<false>(&ctx, ci * CHUNK, sts, fs),
+                            true => element_chunk_avx2::<true>(&ctx, ci * CHUNK, sts, fs),
+                        }
+                    };
                 }
                 let _ = avx2;
-                element_chunk::<LANES, false>(&ctx, ci * CHUNK, sts, fs)
+                match masked {
+                    false => element_chunk::<LANES, false, false>(&ctx, ci * CHUNK, sts, fs),
+                    true => element_chunk::<LANES, false, true>(&ctx, ci * CHUNK, sts, fs),
+                }
             })
             .collect_into_vec(&mut self.elem_sums);
     }
@@ -1245,13 +1256,13 @@ pub(crate) fn lanes_avx2() -> bool {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn element_chunk_avx2(
+unsafe fn element_chunk_avx2<const MASKED: bool>(
     ctx: &ElemCtx,
     base: usize,
     sts: &mut [ElemState],
     fs: &mut [ForceBlock],
 ) -> ElemSums {
-    let sums = element_chunk::<LANES, true>(ctx, base, sts, fs);
+    let sums = element_chunk::<LANES, true, MASKED>(ctx, base, sts, fs);
     // The forces went out with streaming stores.
     crate::hex::element::avx::fence();
     sums
@@ -1259,9 +1270,10 @@ unsafe fn element_chunk_avx2(
 
 /// Element phase of one chunk (elements `base..`): live elements in blocks
 /// of `W`, in index order, so the sums are those of a plain loop. Eroded
-/// and retired elements keep their state and exert no force.
+/// and retired elements keep their state and exert no force (`MASKED`: the
+/// mask is read; otherwise it is all 0).
 #[inline(always)]
-fn element_chunk<const W: usize, const AVX: bool>(
+fn element_chunk<const W: usize, const AVX: bool, const MASKED: bool>(
     ctx: &ElemCtx,
     base: usize,
     sts: &mut [ElemState],
@@ -1272,7 +1284,7 @@ fn element_chunk<const W: usize, const AVX: bool>(
     let mut n = 0;
     for k in 0..sts.len() {
         let e = base + k;
-        if ctx.old[e].status == Status::Eroded || ctx.mask[e] & MASK_RETIRED != 0 {
+        if ctx.old[e].status == Status::Eroded || (MASKED && ctx.mask[e] & MASK_RETIRED != 0) {
             sts[k] = ctx.old[e];
             fs[k] = ForceBlock::default();
             continue;
@@ -1280,12 +1292,12 @@ fn element_chunk<const W: usize, const AVX: bool>(
         idx[n] = k;
         n += 1;
         if n == W {
-            element_block::<W, AVX>(ctx, base, &idx, n, sts, fs, &mut sums);
+            element_block::<W, AVX, MASKED>(ctx, base, &idx, n, sts, fs, &mut sums);
             n = 0;
         }
     }
     if n > 0 {
-        element_block::<W, AVX>(ctx, base, &idx, n, sts, fs, &mut sums);
+        element_block::<W, AVX, MASKED>(ctx, base, &idx, n, sts, fs, &mut sums);
     }
     sums
 }
@@ -1293,7 +1305,7 @@ fn element_chunk<const W: usize, const AVX: bool>(
 /// The first `n` elements `base + idx[..n]` through the block kernel.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn element_block<const W: usize, const AVX: bool>(
+fn element_block<const W: usize, const AVX: bool, const MASKED: bool>(
     ctx: &ElemCtx,
     base: usize,
     idx: &[usize; W],
@@ -1314,7 +1326,7 @@ fn element_block<const W: usize, const AVX: bool>(
         v: gather::<W, AVX>(ctx.v, &conn, n, &mut vs),
         n,
     };
-    struct Out<'a, const W: usize, const AVX: bool> {
+    struct Out<'a, const W: usize, const AVX: bool, const MASKED: bool> {
         idx: &'a [usize; W],
         base: usize,
         vol0: &'a [f64],
@@ -1323,7 +1335,7 @@ fn element_block<const W: usize, const AVX: bool>(
         fs: &'a mut [ForceBlock],
         sums: &'a mut ElemSums,
     }
-    impl<const W: usize, const AVX: bool> BlockOut for Out<'_, W, AVX> {
+    impl<const W: usize, const AVX: bool, const MASKED: bool> BlockOut for Out<'_, W, AVX, MASKED> {
         #[inline(always)]
         fn state(&mut self, k: usize, st: &ElemState) {
             let dst = &mut self.sts[self.idx[k]];
@@ -1342,14 +1354,15 @@ fn element_block<const W: usize, const AVX: bool>(
             // way to memory.
             let e = self.base + self.idx[k];
             self.sums.flagged |= st.status != Status::Ok;
-            self.sums.add(e, st, self.vol0[e], self.mask[e]);
+            let mask = if MASKED { self.mask[e] } else { 0 };
+            self.sums.add(e, st, self.vol0[e], mask);
         }
         #[inline(always)]
         fn force(&mut self, k: usize) -> &mut [[f64; 3]; 8] {
             &mut self.fs[self.idx[k]]
         }
     }
-    let mut out = Out::<W, AVX> {
+    let mut out = Out::<W, AVX, MASKED> {
         idx,
         base,
         vol0: ctx.vol0,
