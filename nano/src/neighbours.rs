@@ -251,7 +251,9 @@ impl NeighbourList {
         let r_list = cutoff + skin;
         let r2 = r_list * r_list;
         let inv = 1.0 / r_list;
-        let nb = (2 * n).max(64).next_power_of_two();
+        // At least one bucket per particle: cells hold ~20 particles, so
+        // collisions are rare.
+        let nb = n.max(64).next_power_of_two();
         let mask = nb - 1;
         // Stable counting sort by bucket: counts, then starts, then each
         // particle placed at its bucket's cursor (which ends at the next
@@ -290,18 +292,22 @@ impl NeighbourList {
         // sequence. With one reach for every live particle (the usual case)
         // the pair limit is one number.
         let xs: Vec<[f64; 3]> = sorted.par_iter().map(|&j| x[j as usize]).collect();
-        let rs: Vec<f64> = match reach {
-            Some(r) => sorted.iter().map(|&j| r[j as usize]).collect(),
-            None => Vec::new(),
+        let same_reach = reach.and_then(|r| {
+            let mut live_r = sorted.iter().map(|&j| r[j as usize]);
+            let r0 = live_r.next()?;
+            live_r.all(|a| a == r0).then_some(r0)
+        });
+        let rs: Vec<f64> = match (reach, same_reach) {
+            (Some(r), None) => sorted.iter().map(|&j| r[j as usize]).collect(),
+            _ => Vec::new(),
         };
-        let same_reach = rs.first().filter(|&&r0| rs.iter().all(|&r| r == r0));
         let pair_lim2 = |ri: f64, rj: f64| {
             let l = 0.5 * (ri + rj) + skin;
             l * l
         };
         let uniform_lim2 = match (reach, same_reach) {
             (None, _) => Some(r2),
-            (Some(_), Some(&r0)) => Some(pair_lim2(r0, r0)),
+            (Some(_), Some(r0)) => Some(pair_lim2(r0, r0)),
             (Some(_), None) => None,
         };
         let chunks = n.div_ceil(CHUNK);
