@@ -127,12 +127,30 @@ impl Contact {
     }
 
     /// Rebuild exterior faces of the bodies in contact (at start and after
-    /// erosion), then the candidate lists.
+    /// erosion), then the candidate lists. A face that was already exterior
+    /// keeps its stiffness and depth: recomputed from the deformed geometry,
+    /// a flattened interface element's `A²/V` would make the contact many
+    /// times stiffer at once, beyond the explicit step's stability (the
+    /// coupled 500 m/s case at 32 across blew up the step after a rim
+    /// element eroded 10 µm away). Only newly exposed faces take the
+    /// current geometry's values.
     pub fn rebuild_surfaces(&mut self, inp: &ContactInput) {
         if !self.is_active() {
             return;
         }
+        let old: std::collections::HashMap<[u32; 4], (f64, f64)> = self
+            .surfaces
+            .iter()
+            .flat_map(|s| &s.faces)
+            .map(|f| (f.nodes, (f.stiffness, f.depth)))
+            .collect();
         self.surfaces = self.build_surfaces(inp);
+        for f in self.surfaces.iter_mut().flat_map(|s| &mut s.faces) {
+            if let Some(&(k, d)) = old.get(&f.nodes) {
+                f.stiffness = k;
+                f.depth = d;
+            }
+        }
         self.set_margin();
         self.set_cand_nodes();
         self.rebuild_candidates(inp.x);
