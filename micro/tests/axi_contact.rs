@@ -169,6 +169,23 @@ fn free_bodies_conserve_axial_momentum() {
     assert!(worst <= 1e-10);
 }
 
+/// Runs `scene` to 30 ns, counting every `every` steps the particle nodes
+/// inside the substrate; returns the model (at 30 ns, or where a step
+/// failed, with the error) and the largest count seen.
+fn run_counting_overlap(scene: &SphereImpact, every: u64) -> (AxiModel, usize, Option<String>) {
+    let mut m = AxiModel::new(scene.spec()).unwrap();
+    let mut inside_max = 0;
+    while m.time() < 30e-9 {
+        if let Err(err) = m.step() {
+            return (m, inside_max, Some(err.to_string()));
+        }
+        if m.steps().is_multiple_of(every) {
+            inside_max = inside_max.max(nodes_inside(&m.fields(), 0, 1, 0.01));
+        }
+    }
+    (m, inside_max, None)
+}
+
 /// The LAMMPS MACHDYN comparison's impact (thermal softening off, 20
 /// elements per radius, a 20 µm block) at 300 and 500 m/s, to 30 ns: no
 /// particle node of a live element ends inside a live substrate element by
@@ -197,17 +214,10 @@ fn sheared_rim_elements_hold_the_particle() {
         scene.substrate_depth = 2.0;
         scene.fine_extent = 1.6;
         scene.growth = 1.15;
-        let mut m = AxiModel::new(scene.spec()).unwrap();
-        let mut inside_max = 0;
-        while m.time() < 30e-9 {
-            if let Err(err) = m.step() {
-                println!("{v:.0} m/s: {err}");
-                fails.push(v);
-                break;
-            }
-            if m.steps().is_multiple_of(200) {
-                inside_max = inside_max.max(nodes_inside(&m.fields(), 0, 1, 0.01));
-            }
+        let (m, inside_max, err) = run_counting_overlap(&scene, 200);
+        if let Some(err) = err {
+            println!("{v:.0} m/s: {err}");
+            fails.push(v);
         }
         let f = m.fields();
         let inside = nodes_inside(&f, 0, 1, 0.01).max(inside_max);
@@ -245,17 +255,10 @@ fn seed_impact_does_not_tunnel() {
             v,
         );
         scene.elems_per_radius = 12;
-        let mut m = AxiModel::new(scene.spec()).unwrap();
-        let mut inside_max = 0;
-        while m.time() < 30e-9 {
-            if let Err(err) = m.step() {
-                println!("{v:.0} m/s: {err}");
-                fails.push(v);
-                break;
-            }
-            if m.steps().is_multiple_of(100) {
-                inside_max = inside_max.max(nodes_inside(&m.fields(), 0, 1, 0.01));
-            }
+        let (m, inside_max, err) = run_counting_overlap(&scene, 100);
+        if let Some(err) = err {
+            println!("{v:.0} m/s: {err}");
+            fails.push(v);
         }
         let f = m.fields();
         let inside = nodes_inside(&f, 0, 1, 0.01);
