@@ -241,8 +241,10 @@ fn plastic_return(
             0.5 * (lo + hi)
         };
     }
-    let q_new = q_trial - g3 * dp;
-    let scale = if q_trial > 0.0 { q_new / q_trial } else { 0.0 };
+    // Scale to the converged flow stress, not to q_trial - 3GΔεp: that
+    // difference cancels to ε·q_trial, which near melt (σy ~ 1e-6 q_trial)
+    // leaves the point far off the surface in relative terms.
+    let scale = if q_trial > 0.0 { sy / q_trial } else { 0.0 };
     ReturnScale::Plastic {
         scale,
         d_eps_p: dp,
