@@ -354,6 +354,23 @@ fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
     );
     assert!(retired.len() > damaged && damaged > 0 && all_shell);
     assert_eq!(retired.len(), st.h.parent.retired());
+
+    // fields.h5 flags exactly those elements.
+    let dir = std::env::temp_dir().join(format!("splat_retired_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let snap = splat::sim::Snapshot::Fe(micro::FeModel::fields(fe));
+    let mut w = splat::output::h5::FieldWriter::create(&dir, "retired", &snap).unwrap();
+    w.write_frame(&snap).unwrap();
+    let path = w.finish("completed").unwrap();
+    let flags = splat::output::h5::read_frame_f64(&path, 0, "retired").unwrap();
+    let flagged: Vec<usize> = (0..flags.len()).filter(|&e| flags[e] != 0.0).collect();
+    println!(
+        "fields.h5 /frames/000000/retired flags {} elements (expected the {} retired)",
+        flagged.len(),
+        retired.len()
+    );
+    assert_eq!(flagged, retired);
+    std::fs::remove_dir_all(&dir).ok();
     assert!(st.h.parent.time() > first + 0.1 * lc.case.end_time.0);
     assert!(err <= 3e-3);
     assert_eq!(a.eroded, 0.0);

@@ -144,6 +144,10 @@ pub struct Fields {
     pub cells: Vec<[u32; 8]>,
     pub cell_body: Vec<u32>,
     pub eroded: Vec<bool>,
+    /// Handshake elements retired from a coupled run (the SPH child carries
+    /// their material; they keep their last state and exert no force).
+    /// Empty when the model retires none.
+    pub retired: Vec<bool>,
     pub eps_p: Vec<f64>,
     pub temperature: Vec<f64>,
     pub damage: Vec<f64>,

@@ -6,7 +6,9 @@
 //!   `/mesh/cell_body` (E), `/mesh/node_body` (N)
 //! - `/frames/NNNNNN` attributes `time`, `step`; datasets `coords`,
 //!   `displacement`, `velocity` (N×3), `node_contact` (N, u8), `eps_p`,
-//!   `temperature`, `damage`, `pressure`, `von_mises`, `eroded` (E; u8)
+//!   `temperature`, `damage`, `pressure`, `von_mises`, `eroded` (E; u8),
+//!   `retired` (E; u8: handshake elements a coupled run retired, whose
+//!   material the SPH child carries; all 0 in other runs)
 
 use crate::sim::Snapshot;
 use micro::{CellKind, Fields};
@@ -292,7 +294,9 @@ fn write_fe_frame(g: &hdf5::Group, f: &Fields) -> H5Result<()> {
     write_f64(g, "damage", &f.damage)?;
     write_f64(g, "pressure", &f.pressure)?;
     write_f64(g, "von_mises", &f.von_mises)?;
-    write_u8(g, "eroded", f.eroded.iter().copied())
+    write_u8(g, "eroded", f.eroded.iter().copied())?;
+    let retired = (0..f.eroded.len()).map(|e| f.retired.get(e).copied().unwrap_or(false));
+    write_u8(g, "retired", retired)
 }
 
 fn write_sph_frame(g: &hdf5::Group, p: &ParticleFields) -> H5Result<()> {

@@ -39,9 +39,11 @@ pub fn render(
                 "<Attribute Name=\"{v}\" AttributeType=\"Scalar\" Center=\"Cell\">\n<DataItem Dimensions=\"{cells}\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">fields.h5:/frames/{name}/{v}</DataItem>\n</Attribute>\n"
             );
         }
-        s += &format!(
-            "<Attribute Name=\"eroded\" AttributeType=\"Scalar\" Center=\"Cell\">\n<DataItem Dimensions=\"{cells}\" NumberType=\"UChar\" Precision=\"1\" Format=\"HDF\">fields.h5:/frames/{name}/eroded</DataItem>\n</Attribute>\n"
-        );
+        for v in ["eroded", "retired"] {
+            s += &format!(
+                "<Attribute Name=\"{v}\" AttributeType=\"Scalar\" Center=\"Cell\">\n<DataItem Dimensions=\"{cells}\" NumberType=\"UChar\" Precision=\"1\" Format=\"HDF\">fields.h5:/frames/{name}/{v}</DataItem>\n</Attribute>\n"
+            );
+        }
         s += "</Grid>\n";
     }
     s += "</Grid>\n</Domain>\n</Xdmf>\n";

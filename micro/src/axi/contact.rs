@@ -30,8 +30,6 @@ pub struct Surface {
     /// The element each segment bounds.
     pub seg_elem: Vec<u32>,
     pub nodes: Vec<u32>,
-    /// Up to two surface segments at each surface node (u32::MAX: none).
-    pub node_segs: Vec<[u32; 2]>,
 }
 
 impl Surface {
@@ -57,16 +55,7 @@ impl Surface {
         let mut nodes: Vec<u32> = s.segs.iter().flatten().copied().collect();
         nodes.sort_unstable();
         nodes.dedup();
-        let mut node_segs = vec![[u32::MAX; 2]; nodes.len()];
-        for (k, seg) in s.segs.iter().enumerate() {
-            for &n in seg {
-                let i = nodes.binary_search(&n).unwrap();
-                let slot = if node_segs[i][0] == u32::MAX { 0 } else { 1 };
-                node_segs[i][slot] = k as u32;
-            }
-        }
         s.nodes = nodes;
-        s.node_segs = node_segs;
         s
     }
 

@@ -1213,6 +1213,7 @@ impl FeModel for HexModel {
             cells: self.conn.clone(),
             cell_body: self.elem_body.clone(),
             eroded: st.iter().map(|s| s.status == Status::Eroded).collect(),
+            retired: self.mask.iter().map(|m| m & MASK_RETIRED != 0).collect(),
             eps_p: st.iter().map(|s| s.pt.eps_p).collect(),
             temperature: st.iter().map(|s| s.pt.temp).collect(),
             damage: st.iter().map(|s| s.pt.damage).collect(),
