@@ -177,6 +177,10 @@ pub struct SolverInput {
     pub thermal_softening: Option<bool>,
     /// Stop the run when the energy balance error exceeds this fraction.
     pub energy_error_limit: Option<f64>,
+    /// Stop the run when, at its recent mean step, it would need more than
+    /// this many times the steps its first step promised (end_time / first
+    /// dt): a time step that has shrunk far but not to the collapse ratio.
+    pub step_budget: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -377,6 +377,11 @@ fn cmd_run(
         progress,
         checkpoint_every,
         energy_error_limit: energy_limit(&loaded.case),
+        step_budget: loaded
+            .case
+            .solver
+            .step_budget
+            .unwrap_or(splat::validate::DEFAULT_STEP_BUDGET),
     };
     let result = run::run(scene, &opts);
     let result = match &coupled {
@@ -422,6 +427,11 @@ fn cmd_resume(dir: &std::path::Path, threads: usize, progress: bool) -> ExitCode
         progress,
         checkpoint_every: meta.checkpoint_every,
         energy_error_limit: energy_limit(&loaded.case),
+        step_budget: loaded
+            .case
+            .solver
+            .step_budget
+            .unwrap_or(splat::validate::DEFAULT_STEP_BUDGET),
     };
     report(run::resume(scene, &opts), dir, threads)
 }

@@ -40,7 +40,14 @@ pub struct RunOptions {
     pub checkpoint_every: Option<f64>,
     /// Stop when the energy balance error exceeds this (`solver.energy_error_limit`).
     pub energy_error_limit: f64,
+    /// Stop when the projected step count exceeds this multiple of the
+    /// first step's estimate (`solver.step_budget`).
+    pub step_budget: f64,
 }
+
+/// Steps over which the progress guard takes the mean time step: long
+/// enough that one crushed element's brief dip does not stop a run.
+pub const PROGRESS_WINDOW: u64 = 500;
 
 /// First step at which the energy-balance guard applies.
 pub const ENERGY_GUARD_FROM_STEP: u64 = 100;
@@ -146,6 +153,13 @@ pub struct LoopState {
     pub history_rows: usize,
     pub wall_before_s: f64,
     pub metrics: MetricsTracker,
+    /// The first step's stable dt, s: the step budget's base (0 in
+    /// checkpoints written before the guard: resume takes the current dt).
+    #[serde(default)]
+    pub first_dt: f64,
+    /// Time and step at the start of the progress guard's current window.
+    #[serde(default)]
+    pub window_start: (f64, u64),
 }
 
 /// How a run ended without a numerical failure.
@@ -188,7 +202,8 @@ pub fn run(mut scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> 
     history
         .row(&history_row(scene.model.as_ref(), &f0, &scene.probes))
         .map_err(out_err)?;
-    let est_steps = (scene.end_time / scene.model.stable_dt()).ceil().max(1.0) as u64;
+    let first_dt = scene.model.stable_dt();
+    let est_steps = (scene.end_time / first_dt).ceil().max(1.0) as u64;
     let frame_dt = scene.end_time / scene.frames as f64;
     let state = LoopState {
         next_frame: frame_dt,
@@ -203,6 +218,8 @@ pub fn run(mut scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> 
         history_rows: 1,
         wall_before_s: 0.0,
         metrics,
+        first_dt,
+        window_start: (scene.model.time(), scene.model.steps()),
     };
     drive(scene, opts, writer, history, state)
 }
@@ -262,6 +279,10 @@ fn drive(
         .map(|dt| (scene.model.time() / dt).floor() * dt + dt);
     let mut failure: Option<String> = None;
     let steps0 = scene.model.steps();
+    if st.first_dt <= 0.0 {
+        st.first_dt = scene.model.stable_dt();
+        st.window_start = (scene.model.time(), steps0);
+    }
     while scene.model.time() < end * (1.0 - 1e-12) {
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
             if let Some(b) = &bar {
@@ -292,6 +313,10 @@ fn drive(
                 opts.energy_error_limit,
                 scene.model.steps()
             ));
+            break;
+        }
+        if let Some(cause) = stalled(&mut st, scene.model.steps(), t, end, opts.step_budget) {
+            failure = Some(cause);
             break;
         }
         let steps = scene.model.steps();
@@ -392,6 +417,28 @@ fn drive(
         ))),
         None => Ok(Ended::Complete(Box::new(summary))),
     }
+}
+
+/// The progress guard: at the end of each window of [`PROGRESS_WINDOW`]
+/// steps, the steps still needed at the window's mean dt, plus those taken,
+/// against `budget` times the first step's estimate. Simulated time and
+/// step counts only, so a restart stops at the same step.
+fn stalled(st: &mut LoopState, steps: u64, t: f64, end: f64, budget: f64) -> Option<String> {
+    let (t0, s0) = st.window_start;
+    if steps < s0 + PROGRESS_WINDOW {
+        return None;
+    }
+    st.window_start = (t, steps);
+    let dt_mean = (t - t0) / (steps - s0) as f64;
+    let promised = end / st.first_dt;
+    let projected = steps as f64 + (end - t).max(0.0) / dt_mean;
+    (projected > budget * promised).then(|| {
+        format!(
+            "no progress: the mean time step of the last {PROGRESS_WINDOW} steps is {dt_mean:.3e} s ({:.2e} of the first, {:.3e} s); at that rate the run needs {projected:.3e} steps in all, over solver.step_budget = {budget} times the {promised:.3e} its first step promised (t = {t:.6e} s, step {steps}); raise solver.step_budget to let it go on, or coarsen the mesh where elements are crushed",
+            dt_mean / st.first_dt,
+            st.first_dt
+        )
+    })
 }
 
 fn checkpoint_now(

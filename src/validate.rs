@@ -8,6 +8,14 @@ use crate::case::{CaseError, Geometry, Kind, LoadedCase};
 /// passes 5 % has gone unstable, whatever it looks like.
 pub const DEFAULT_ENERGY_ERROR_LIMIT: f64 = 0.05;
 
+/// Default `solver.step_budget`: a run stops when, at the mean step of its
+/// last [`crate::run::PROGRESS_WINDOW`] steps, it would need more than this
+/// many times the steps its first step promised. Impacts shrink the step
+/// two to five times as elements compress; a run at 1/50 of its first step
+/// is stuck, not slow (the very soft substrate of docs/stress.md ran for
+/// 900 s at about 1/100 without reaching its end).
+pub const DEFAULT_STEP_BUDGET: f64 = 50.0;
+
 pub const BYTES_PER_ELEMENT: f64 = 1024.0;
 
 /// Short, readable numbers in messages: 2e-5 rather than 0.000019999999999999998.
@@ -106,6 +114,9 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
     }
     if let Some(v) = s.energy_error_limit {
         c.range("solver.energy_error_limit", v, 1e-6, 1.0, "")?;
+    }
+    if let Some(v) = s.step_budget {
+        c.range("solver.step_budget", v, 1.0, 1e6, "")?;
     }
     if let Some(v) = s.bulk_q_linear {
         c.range("solver.bulk_q_linear", v, 0.0, 2.0, "")?;

@@ -185,6 +185,8 @@ fn h5_corpus(dir: &Path) -> (Vec<u8>, Vec<u8>) {
         history_rows: 1,
         wall_before_s: 0.0,
         metrics: MetricsTracker::new(MetricKind::Taylor { bar_body: 0 }),
+        first_dt: 1e-12,
+        window_start: (0.0, 0),
     };
     let ck = splat::checkpoint::write(dir, 7, 1e-9, &blob, &state).unwrap();
     let f = Fields {

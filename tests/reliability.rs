@@ -195,3 +195,34 @@ fn energy_balance_guard_stops_an_unstable_run_with_its_cause() {
     );
     assert!(out.join("fields.h5").is_file() && !out.join("fields.h5.partial").exists());
 }
+
+#[test]
+fn progress_guard_stops_a_run_whose_step_has_shrunk() {
+    // The guard itself: with a budget of 1.05 times the first step's
+    // promise, the impact's own shrinking step (the particle compresses)
+    // must stop the run at the end of a 500-step window, exit 1, with the
+    // cause, and the last good state written. The default budget (50)
+    // never fires on the verification and seed cases (the other tests).
+    let out = out_dir("progress_guard");
+    let (o, s) = run_case(
+        "cases/seed/fe_fe_single_500.toml",
+        &out,
+        2,
+        &[
+            "solver.step_budget=1.05",
+            "particle.elements_across=10",
+            "substrate.fine_size=\"2 um\"",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(s["status"], "failed");
+    let reason = s["reason"].as_str().unwrap();
+    let steps = s["cost"]["steps"].as_u64().unwrap();
+    println!("guard at step {steps} (expected a multiple of 500): {reason}");
+    assert!(
+        reason.contains("no progress") && reason.contains("solver.step_budget = 1.05"),
+        "{reason}"
+    );
+    assert_eq!(steps % splat::run::PROGRESS_WINDOW, 0);
+    assert!(out.join("fields.h5").is_file() && !out.join("fields.h5.partial").exists());
+}
