@@ -425,7 +425,8 @@ fn drive(
 /// step counts only, so a restart stops at the same step.
 fn stalled(st: &mut LoopState, steps: u64, t: f64, end: f64, budget: f64) -> Option<String> {
     let (t0, s0) = st.window_start;
-    if steps < s0 + PROGRESS_WINDOW {
+    // A model with no step limit of its own (nothing to integrate) has no budget.
+    if steps < s0 + PROGRESS_WINDOW || !(st.first_dt > 0.0 && st.first_dt.is_finite()) {
         return None;
     }
     st.window_start = (t, steps);
