@@ -73,8 +73,19 @@ fn time_steps(model: &mut Bench, steps: u64) -> Result<f64, String> {
     Ok(t.elapsed().as_secs_f64())
 }
 
+/// A kernel `splat bench` measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Kernel {
+    /// 3D hexahedral FE impact.
+    Hex,
+    /// Axisymmetric quad FE impact.
+    Axi,
+    /// SPH block on a rigid wall.
+    Sph,
+}
+
 /// Runs the benchmark; `size` is the target element (or particle) count.
-pub fn bench(size: usize, steps: u64, threads: &[usize]) -> ExitCode {
+pub fn bench(size: usize, steps: u64, threads: &[usize], kernels: &[Kernel]) -> ExitCode {
     println!(
         "machine: {} ({} logical CPUs)",
         cpu_model(),
@@ -85,7 +96,10 @@ pub fn bench(size: usize, steps: u64, threads: &[usize]) -> ExitCode {
         "kernel", "zones", "threads", "steps", "ns/zone-step", "MiB (model)", "B/zone"
     );
     println!("zones are elements (hex, axi: ns per element-cycle) or particles (sph: ns per particle-step)");
-    for kind in ["hex", "axi", "sph"] {
+    for (kernel, kind) in [(Kernel::Hex, "hex"), (Kernel::Axi, "axi"), (Kernel::Sph, "sph")] {
+        if !kernels.contains(&kernel) {
+            continue;
+        }
         // Build once (on the global pool), so the memory delta is this model's alone.
         let before = rss_bytes();
         let mut model = Bench::build(kind, size);

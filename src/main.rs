@@ -108,6 +108,9 @@ enum Command {
         /// Thread counts to measure.
         #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
         threads: Vec<usize>,
+        /// Kernels to measure.
+        #[arg(long, value_delimiter = ',', value_enum, default_values_t = vec![bench::Kernel::Hex, bench::Kernel::Axi, bench::Kernel::Sph])]
+        kernels: Vec<bench::Kernel>,
     },
 }
 
@@ -198,7 +201,8 @@ fn main() -> ExitCode {
             elements,
             steps,
             threads,
-        } => bench::bench(elements, steps, &threads),
+            kernels,
+        } => bench::bench(elements, steps, &threads, &kernels),
         Command::Replay {
             run_dir,
             subdomain,

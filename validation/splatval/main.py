@@ -113,6 +113,10 @@ def main(argv=None):
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true")
     g.add_argument("--full", action="store_true")
+    g.add_argument("--speed", action="store_true",
+                   help="splat SPH against LAMMPS smd/tlsph, ns per particle-step (splatval.tlsph_speed)")
+    ap.add_argument("--particles", type=int, default=100_000, help="--speed: block size")
+    ap.add_argument("--steps", type=int, default=20, help="--speed: timed steps")
     ap.add_argument("--metric-spacing", type=float, default=1e-6)
     ap.add_argument("--reuse-resolved", action="store_true",
                     help="take the resolved-primaries SPH runs (DEM diagnostics) from the previous results.json")
@@ -122,6 +126,13 @@ def main(argv=None):
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite the report from work/<mode>/results.json without running anything")
     a = ap.parse_args(argv)
+    if a.speed:
+        import os
+
+        from . import tlsph_speed
+        tlsph_speed.main(HERE / ".venv", Path(a.work) / "speed", os.environ["SPLAT_BIN"],
+                         a.particles, a.steps)
+        return 0
     mode = "full" if a.full else "quick"
     if a.report_only:
         res = json.loads((Path(a.work) / mode / "results.json").read_text())
