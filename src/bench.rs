@@ -96,7 +96,11 @@ pub fn bench(size: usize, steps: u64, threads: &[usize], kernels: &[Kernel]) -> 
         "kernel", "zones", "threads", "steps", "ns/zone-step", "MiB (model)", "B/zone"
     );
     println!("zones are elements (hex, axi: ns per element-cycle) or particles (sph: ns per particle-step)");
-    for (kernel, kind) in [(Kernel::Hex, "hex"), (Kernel::Axi, "axi"), (Kernel::Sph, "sph")] {
+    for (kernel, kind) in [
+        (Kernel::Hex, "hex"),
+        (Kernel::Axi, "axi"),
+        (Kernel::Sph, "sph"),
+    ] {
         if !kernels.contains(&kernel) {
             continue;
         }
