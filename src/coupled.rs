@@ -489,12 +489,18 @@ impl CoupledState {
     }
 }
 
-/// Build the coupled state from a case (`refine` = 1 for a run).
+/// Build the coupled state from a case, with `subcycles` SPH sub-steps per
+/// window (0: the case's `coupling.subcycles`).
 pub fn state(
     lc: &LoadedCase,
     subcycles: u32,
 ) -> Result<(CoupledState, BTreeMap<String, String>), CaseError> {
     let parts = crate::scene_coupled::parts(lc, 1)?;
+    let subcycles = if subcycles > 0 {
+        subcycles
+    } else {
+        parts.input.subcycles
+    };
     let record = parts.input.record;
     let subs = parts
         .input
@@ -535,8 +541,12 @@ pub fn assemble(lc: &LoadedCase) -> Result<(Assembled, Handle), CaseError> {
     plan.insert(
         "coupling".into(),
         format!(
-            "{} sub-domain(s), one window per FE step, SPH sub-cycling at its own dt; record: {}",
+            "{} sub-domain(s), one window per FE step, SPH sub-cycling {}; record: {}",
             st.subs.len(),
+            match st.h.subcycles {
+                0 => "at its own dt (coupling.subcycles = 0)".to_string(),
+                r => format!("in {r} equal steps per window (coupling.subcycles)"),
+            },
             st.h.records.is_some()
         ),
     );

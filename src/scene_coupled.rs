@@ -43,8 +43,17 @@ pub struct CouplingInput {
     /// Memory budget of one sub-domain, MiB.
     #[serde(default = "default_budget")]
     pub subdomain_memory_mib: f64,
+    /// SPH sub-steps per window, all equal (the sub-cycle ratio). 0, the
+    /// default: each child takes its own stable steps, the last clipped to
+    /// the window's end.
+    #[serde(default)]
+    pub subcycles: u32,
     pub subdomains: Vec<SubdomainInput>,
 }
+
+/// Largest `coupling.subcycles`: beyond it the SPH step is so far below its
+/// stable limit that the run only costs more.
+pub const MAX_SUBCYCLES: u32 = 1024;
 
 /// `[[coupling.subdomains]]`: an SPH box on the contact interface.
 #[derive(Debug, Clone, Deserialize)]
@@ -95,7 +104,7 @@ pub fn parse(lc: &LoadedCase) -> Result<CouplingInput, CaseError> {
         CaseError::new(
             &file,
             field,
-            format!("{msg}; allowed: window_fe_steps, record, record_segment_mib, subdomain_memory_mib, subdomains (name, angle_deg, size, spacing, handshake_width)"),
+            format!("{msg}; allowed: window_fe_steps, record, record_segment_mib, subdomain_memory_mib, subcycles, subdomains (name, angle_deg, size, spacing, handshake_width)"),
         )
     })
 }
@@ -131,6 +140,15 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
             format!(
                 "{}: the handshake load is explicit and a window longer than the FE step is unstable; allowed: 1",
                 c.window_fe_steps
+            ),
+        );
+    }
+    if c.subcycles > MAX_SUBCYCLES {
+        return bad(
+            "coupling.subcycles".into(),
+            format!(
+                "{}; allowed: 0 (each sub-domain's own stable steps) to {MAX_SUBCYCLES}",
+                c.subcycles
             ),
         );
     }

@@ -179,7 +179,8 @@ pub fn variants(lc: &LoadedCase, reduced: bool) -> Vec<Variant> {
 }
 
 /// Coupled cases: the handshake shell from 1 to 4 SPH layers (every
-/// sub-domain at once; the reduced sweep keeps the thinnest).
+/// sub-domain at once; the reduced sweep keeps the thinnest), and the
+/// sub-cycle ratio from 1 to 64 (the reduced sweep keeps 64).
 fn handshake_variants(
     c: &crate::case::Case,
     reduced: bool,
@@ -199,6 +200,14 @@ fn handshake_variants(
             })
             .collect();
         add("handshake", format!("{n} SPH layers"), sets);
+    }
+    let ratios: &[u32] = if reduced { &[64] } else { &[1, 4, 16, 64] };
+    for &r in ratios {
+        add(
+            "sub-cycles",
+            format!("{r} SPH steps per window"),
+            vec![format!("coupling.subcycles={r}")],
+        );
     }
 }
 

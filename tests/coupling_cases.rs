@@ -70,6 +70,12 @@ fn bad_coupling_input_exits_2_naming_the_field() {
             "coupling.subdomains[1].angle_deg",
             "0–60",
         ),
+        (
+            "record = true",
+            "record = true\nsubcycles = 5000",
+            "coupling.subcycles",
+            "allowed: 0",
+        ),
     ];
     let dir = std::env::temp_dir().join(format!("splat_coupling_cases_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
