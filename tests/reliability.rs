@@ -164,24 +164,33 @@ fn unwritable_output_folder_exits_2() {
     );
 }
 
-#[test]
-fn energy_balance_guard_stops_an_unstable_run_with_its_cause() {
-    // The guard itself: a limit far below the scheme's own error must stop
-    // the run at once, exit 1, with the cause and the time, and the state
-    // written; the default (5 %) never fires on the verification cases.
-    let out = out_dir("energy_guard");
+/// The coarse seed case with one guard `setting` tightened: it must stop
+/// with exit 1, status failed and the last good state written as a
+/// finished fields.h5. Returns the summary.
+fn stopped_by_a_guard(tag: &str, setting: &str) -> serde_json::Value {
+    let out = out_dir(tag);
     let (o, s) = run_case(
         "cases/seed/fe_fe_single_500.toml",
         &out,
         2,
         &[
-            "solver.energy_error_limit=1e-6",
+            setting,
             "particle.elements_across=10",
             "substrate.fine_size=\"2 um\"",
         ],
     );
     assert_eq!(o.status.code(), Some(1));
     assert_eq!(s["status"], "failed");
+    assert!(out.join("fields.h5").is_file() && !out.join("fields.h5.partial").exists());
+    s
+}
+
+#[test]
+fn energy_balance_guard_stops_an_unstable_run_with_its_cause() {
+    // The guard itself: a limit far below the scheme's own error must stop
+    // the run at once, with the cause and the time; the default (5 %) never
+    // fires on the verification cases.
+    let s = stopped_by_a_guard("energy_guard", "solver.energy_error_limit=1e-6");
     let reason = s["reason"].as_str().unwrap();
     println!("guard: {reason}");
     assert!(
@@ -193,29 +202,16 @@ fn energy_balance_guard_stops_an_unstable_run_with_its_cause() {
         err > 1e-6 && err < 1e-2,
         "stopped at the first step past the limit: {err}"
     );
-    assert!(out.join("fields.h5").is_file() && !out.join("fields.h5.partial").exists());
 }
 
 #[test]
 fn progress_guard_stops_a_run_whose_step_has_shrunk() {
     // The guard itself: with a budget of 1.05 times the first step's
     // promise, the impact's own shrinking step (the particle compresses)
-    // must stop the run at the end of a 500-step window, exit 1, with the
-    // cause, and the last good state written. The default budget (50)
-    // never fires on the verification and seed cases (the other tests).
-    let out = out_dir("progress_guard");
-    let (o, s) = run_case(
-        "cases/seed/fe_fe_single_500.toml",
-        &out,
-        2,
-        &[
-            "solver.step_budget=1.05",
-            "particle.elements_across=10",
-            "substrate.fine_size=\"2 um\"",
-        ],
-    );
-    assert_eq!(o.status.code(), Some(1));
-    assert_eq!(s["status"], "failed");
+    // must stop the run at the end of a 500-step window, with the cause.
+    // The default budget (50) never fires on the verification and seed
+    // cases (the other tests).
+    let s = stopped_by_a_guard("progress_guard", "solver.step_budget=1.05");
     let reason = s["reason"].as_str().unwrap();
     let steps = s["cost"]["steps"].as_u64().unwrap();
     println!("guard at step {steps} (expected a multiple of 500): {reason}");
@@ -224,5 +220,4 @@ fn progress_guard_stops_a_run_whose_step_has_shrunk() {
         "{reason}"
     );
     assert_eq!(steps % splat::run::PROGRESS_WINDOW, 0);
-    assert!(out.join("fields.h5").is_file() && !out.join("fields.h5.partial").exists());
 }
