@@ -372,7 +372,7 @@ impl Geom {
     /// the support test in lanes (the scalar operations in the scalar order,
     /// so the same bits), the kept lanes moved to the front and stored at m
     /// whole (the slots past the kept ones are overwritten later or never
-    /// read). The caller keeps m + `chunk.len()` <= CAP.
+    /// read). The caller keeps m <= CAP − SUB and `chunk.len()` <= SUB.
     ///
     /// # Safety
     /// AVX2 is present, and every entry of `chunk` is < `x.len()`.
@@ -491,137 +491,30 @@ impl Geom {
     }
 }
 
-/// Pass A's ∇W factors of the pairs inside the support of each uniform
-/// particle of one block that pass B evaluates from its side (those below
-/// the block, then those above the particle; their h and positions are
-/// pass B's), so that pass B need not filter those lists nor evaluate the
-/// kernel again.
+/// Pass A's ∇W factors of the pairs inside the support above each uniform
+/// particle of one block (their h and positions are pass B's), so that
+/// pass B need not filter those lists nor evaluate the kernel again.
 #[derive(Debug, Default)]
 pub(crate) struct PairCache {
-    /// Per particle of the block: where its pairs begin (one more entry),
-    /// and where those above it begin.
+    /// Per particle of the block: where its pairs begin (one more entry).
     start: Vec<u32>,
-    mid: Vec<u32>,
     j: Vec<u32>,
     gf: Vec<f64>,
-    /// The current particle's `mid` is set.
-    mid_set: bool,
 }
 
 impl PairCache {
     fn clear(&mut self) {
         self.start.clear();
         self.start.push(0);
-        self.mid.clear();
         self.j.clear();
         self.gf.clear();
-        self.mid_set = false;
     }
 
-    /// Close the current particle's pairs.
-    #[inline(always)]
-    fn end_particle(&mut self) {
-        let len = self.j.len();
-        assert!(len < u32::MAX as usize);
-        if !self.mid_set {
-            self.mid.push(len as u32);
-        }
-        self.mid_set = false;
-        self.start.push(len as u32);
-    }
-
-    /// The cached pairs of the block's k-th particle above it.
+    /// The cached pairs of the block's k-th particle.
     #[inline]
     fn of(&self, k: usize) -> (&[u32], &[f64]) {
-        let (a, b) = (self.mid[k] as usize, self.start[k + 1] as usize);
+        let (a, b) = (self.start[k] as usize, self.start[k + 1] as usize);
         (&self.j[a..b], &self.gf[a..b])
-    }
-
-    /// The cached pairs of the block's k-th particle below the block.
-    #[inline]
-    fn below_of(&self, k: usize) -> (&[u32], &[f64]) {
-        let (a, b) = (self.start[k] as usize, self.mid[k] as usize);
-        (&self.j[a..b], &self.gf[a..b])
-    }
-
-    /// Append the flushed pairs `..n` of `g` (particle i of a block from
-    /// `lo`) below the block (a head: the buffer is in ascending j) and
-    /// above i (a tail); the caller reserved room for i's whole list and a
-    /// lane group more.
-    #[inline(always)]
-    fn append(&mut self, g: &Geom, n: usize, i: usize, lo: usize) {
-        let real = g.m.min(n).min(CAP);
-        if real == 0 {
-            return;
-        }
-        let first_at = |t: usize| {
-            if (g.j[0] as usize) >= t {
-                0
-            } else if (g.j[real - 1] as usize) < t {
-                real
-            } else {
-                g.j[..real].partition_point(|&j| (j as usize) < t)
-            }
-        };
-        let below = first_at(lo);
-        self.copy(g, 0, below);
-        if below < real && !self.mid_set {
-            self.mid.push(self.j.len() as u32);
-            self.mid_set = true;
-        }
-        self.copy(g, first_at(i + 1).max(below), real);
-    }
-
-    /// Append g's pairs `split..real` in lane groups (see `append`).
-    #[inline(always)]
-    fn copy(&mut self, g: &Geom, split: usize, real: usize) {
-        if split >= real {
-            return;
-        }
-        let (len, cnt) = (self.j.len(), real - split);
-        // Whole lane groups are copied: room for cnt rounded up.
-        let room = len + cnt.div_ceil(LANES) * LANES;
-        assert!(room <= self.j.capacity() && room <= self.gf.capacity());
-        let mut k = 0;
-        // Lane groups while they stay inside the buffer (the last may copy
-        // up to three stale slots past cnt: set, not counted), then singles.
-        while k < cnt && split + k + LANES <= CAP {
-            let src = split + k;
-            let (jq, gq): ([u32; LANES], [f64; LANES]) = (
-                g.j[src..src + LANES].try_into().expect("four lanes"),
-                g.gf[src..src + LANES].try_into().expect("four lanes"),
-            );
-            // SAFETY: len + k + 4 <= room <= capacity (checked above).
-            unsafe {
-                let dst = len + k;
-                std::ptr::write_unaligned(self.j.as_mut_ptr().add(dst) as *mut [u32; LANES], jq);
-                std::ptr::write_unaligned(self.gf.as_mut_ptr().add(dst) as *mut [f64; LANES], gq);
-            }
-            k += LANES;
-        }
-        while k < cnt {
-            // SAFETY: len + k < room <= capacity.
-            unsafe {
-                *self.j.as_mut_ptr().add(len + k) = g.j[split + k];
-                *self.gf.as_mut_ptr().add(len + k) = g.gf[split + k];
-            }
-            k += 1;
-        }
-        // SAFETY: the slots len..len + cnt were written above.
-        unsafe {
-            self.j.set_len(len + cnt);
-            self.gf.set_len(len + cnt);
-        }
-    }
-
-    /// Give back capacity well beyond the pairs held (after the count has
-    /// fallen, or a doubling overshot): rarely, so no allocation per step.
-    fn trim(&mut self) {
-        let (len, cap) = (self.j.len(), self.j.capacity().max(self.gf.capacity()));
-        if cap > len + len / 4 + 256 {
-            self.j.shrink_to(len + len / 8 + 128);
-            self.gf.shrink_to(len + len / 8 + 128);
-        }
     }
 
     /// Particles it holds.
@@ -630,8 +523,7 @@ impl PairCache {
     }
 
     pub fn heap_bytes(&self) -> usize {
-        4 * (self.start.capacity() + self.mid.capacity() + self.j.capacity())
-            + 8 * self.gf.capacity()
+        4 * (self.start.capacity() + self.j.capacity()) + 8 * self.gf.capacity()
     }
 }
 
@@ -810,12 +702,13 @@ impl RateInputs<'_> {
         b.cache.clear();
         for i in lo..hi {
             if !self.active[i] {
-                b.cache.end_particle();
+                b.cache.start.push(b.cache.j.len() as u32);
                 out(i, None);
                 continue;
             }
-            let s = self.gather::<AVX>(i, lo, b);
-            b.cache.end_particle();
+            let s = self.gather::<AVX>(i, b);
+            assert!(b.cache.j.len() < u32::MAX as usize);
+            b.cache.start.push(b.cache.j.len() as u32);
             let mut l = [[0.0; 3]; 3];
             for (a, row) in l.iter_mut().enumerate() {
                 for (c, e) in row.iter_mut().enumerate() {
@@ -828,12 +721,11 @@ impl RateInputs<'_> {
             };
             out(i, Some(rates));
         }
-        b.cache.trim();
     }
 
     /// The lane sums of i over its list (the 9 of L row-major, then ρ).
     #[inline(always)]
-    fn gather<const AVX: bool>(&self, i: usize, lo: usize, b: &mut RateBlock) -> [F4; 10] {
+    fn gather<const AVX: bool>(&self, i: usize, b: &mut RateBlock) -> [F4; 10] {
         let xi = self.x[i];
         let vi = self.v[i];
         let hi = self.h[i];
@@ -845,32 +737,20 @@ impl RateInputs<'_> {
         b.g.m = 0;
         b.g.pads = 0;
         (b.g.uni, b.g.uni_inv_h) = (uniform, inv_hi);
-        if uniform {
-            // Room for every entry (and a lane group of slack): the
-            // flushes then append without growing.
-            let up = self.nl.of(i).len() + LANES;
-            b.cache.j.reserve(up);
-            b.cache.gf.reserve(up);
-        }
-        // As many entries at a time as the buffer has room for (each adds
-        // at most one pair).
-        let mut rest = self.nl.of(i);
-        while !rest.is_empty() {
+        for chunk in self.nl.of(i).chunks(SUB) {
             if b.g.m > CAP - SUB {
-                self.flush::<AVX>((i, lo), b, vi, &mut lanes, false);
+                self.flush::<AVX>(i, b, vi, &mut lanes, false);
             }
-            let (chunk, tail) = rest.split_at(rest.len().min(CAP - b.g.m));
             b.g.filter::<AVX>(chunk, uniform, arrays, xi, hi, inv_hi, pi);
-            rest = tail;
         }
-        self.flush::<AVX>((i, lo), b, vi, &mut lanes, true);
+        self.flush::<AVX>(i, b, vi, &mut lanes, true);
         lanes
     }
 
     #[inline(always)]
     fn flush<const AVX: bool>(
         &self,
-        (i, lo): (usize, usize),
+        i: usize,
         b: &mut RateBlock,
         vi: [f64; 3],
         lanes: &mut [F4; 10],
@@ -879,7 +759,13 @@ impl RateInputs<'_> {
         let n = b.g.take(last);
         b.g.kernel_and_pad(&self.kern, n, i);
         if b.g.uni {
-            b.cache.append(&b.g, n, i, lo);
+            // The pairs above i (a tail: the buffer is in ascending j) for
+            // pass B.
+            let g = &b.g;
+            let real = g.m.min(n).min(CAP);
+            let split = g.j[..real].partition_point(|&j| (j as usize) < i);
+            b.cache.j.extend_from_slice(&g.j[split..real]);
+            b.cache.gf.extend_from_slice(&g.gf[split..real]);
         }
         // Pair by pair in lane groups, each group's terms added to the lanes
         // (pair k to lane k mod 4, as one pass over the list puts it).
@@ -1231,8 +1117,7 @@ impl ForceInputs<'_> {
                 lo,
                 hi: 0,
             };
-            let pre = (cached && own.uniform).then(|| cache.below_of(i - lo));
-            self.run::<AVX>(i, &own, &list[..n_below], &mut s, b, &mut none, pre);
+            self.run::<AVX>(i, &own, &list[..n_below], &mut s, b, &mut none, None);
             let k = i - lo;
             rows[k] = s.acc;
             rank[k] = s.rank;
@@ -1375,13 +1260,10 @@ impl ForceInputs<'_> {
         (b.g.uni, b.g.uni_inv_h) = (own.uniform, inv_hi);
         let mut lanes = s.acc.to_lanes();
         let mut kept = 0;
-        let mut rest = entries;
-        while !rest.is_empty() {
+        for chunk in entries.chunks(SUB) {
             if b.g.m > CAP - SUB {
                 self.flush::<AVX>(b, own, (s, &mut lanes), sc, false);
             }
-            let (chunk, tail) = rest.split_at(rest.len().min(CAP - b.g.m));
-            rest = tail;
             let m0 = b.g.m;
             if own.uniform {
                 // All of the same primary: SPH pairs only.
@@ -1435,21 +1317,16 @@ impl ForceInputs<'_> {
         b.g.cached = true;
         b.g.need_w = self.use_art || self.xsph_eps != 0.0;
         let mut lanes = s.acc.to_lanes();
-        let len = js.len().min(gfs.len());
-        let (mut js_rest, mut gf_rest) = (&js[..len], &gfs[..len]);
-        while !js_rest.is_empty() {
+        for (jc, gc) in js.chunks(SUB).zip(gfs.chunks(SUB)) {
             if b.g.m > CAP - SUB {
                 self.flush::<AVX>(b, own, (s, &mut lanes), sc, false);
             }
-            let take = js_rest.len().min(CAP - b.g.m);
-            let ((jc, jt), (gc, gt)) = (js_rest.split_at(take), gf_rest.split_at(take));
             b.g.fill_cached::<AVX>(jc, gc, self.x, xi);
-            (js_rest, gf_rest) = (jt, gt);
         }
         self.flush::<AVX>(b, own, (s, &mut lanes), sc, true);
         b.g.cached = false;
         s.acc = Rows::from_lanes(&lanes);
-        s.rank += len as u32;
+        s.rank += js.len() as u32;
     }
 
     /// Walls, dt and the totals of particle i from its complete sums.
