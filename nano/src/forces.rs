@@ -264,7 +264,7 @@ impl SphModel {
                     sig[5] * ir2,
                 ];
                 *ra = artificial_stress(&sig, r, eps);
-                *on = ra.iter().any(|&e| e != 0.0) as u32;
+                *on = ra.iter().any(|&e| e != 0.0);
             });
     }
 
@@ -302,27 +302,22 @@ impl SphModel {
             uniform: &self.uniform,
         };
         let blk = self.pair_block.max(1);
-        self.pair_cache_ok = false;
-        self.pair_cache
-            .resize_with(n.div_ceil(blk), Default::default);
         // Blocks of particles in parallel, each in order; the failure with
         // the lowest index, if any (a min over unique indices is independent
         // of scheduling; no per-step array).
-        let bad = (
+        (
             self.rho_new.par_chunks_mut(blk),
             self.h_new.par_chunks_mut(blk),
             self.state_new.par_chunks_mut(blk),
             self.balsara.par_chunks_mut(blk),
-            self.pair_cache.par_iter_mut(),
         )
             .into_par_iter()
             .enumerate()
-            .filter_map(|(bi, (rho_c, h_c, st_c, bal_c, cache))| {
+            .filter_map(|(bi, (rho_c, h_c, st_c, bal_c))| {
                 let lo = bi * blk;
                 let mut first: Option<Bad> = None;
                 RATE_SCRATCH.with(|cell| {
                     let pb = &mut *cell.borrow_mut();
-                    std::mem::swap(&mut pb.cache, cache);
                     pairs.block(lo, lo + rho_c.len(), pb, |i, sums| {
                         let k = i - lo;
                         let cause = rate_update(
@@ -347,14 +342,10 @@ impl SphModel {
                             first = cause.map(|cause| Bad { particle: i, cause });
                         }
                     });
-                    std::mem::swap(&mut pb.cache, cache);
                 });
                 first
             })
-            .min_by_key(|b| b.particle);
-        // Pass B may reuse the pairs' ∇W only with pass A's h (constant h).
-        self.pair_cache_ok = bad.is_none() && !p.variable_h;
-        bad
+            .min_by_key(|b| b.particle)
     }
 
     /// Pass B on the trial state: writes a_new, a_art, a_con, a_wall, heat,
@@ -413,10 +404,6 @@ impl SphModel {
         .iter()
         .all(|&l| l == n));
         let blk = self.pair_block.max(1);
-        let use_cache =
-            std::mem::take(&mut self.pair_cache_ok) && self.pair_cache.len() == n.div_ceil(blk);
-        self.pair_cache
-            .resize_with(n.div_ceil(blk), Default::default);
         // No XSPH array without XSPH: each block gets an empty slice.
         let mut xs_blocks: Vec<&mut [[f64; 3]]> = if self.xsph.is_empty() {
             (0..n.div_ceil(blk)).map(|_| Default::default()).collect()
@@ -430,18 +417,15 @@ impl SphModel {
             self.a_wall.par_chunks_mut(blk),
             self.heat.par_chunks_mut(blk),
             xs_blocks.par_iter_mut(),
-            self.pair_cache.par_iter_mut(),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(bi, (ai, aart, acon, awall, heat, xs, cache))| {
+            .map(|(bi, (ai, aart, acon, awall, heat, xs))| {
                 let lo = bi * blk;
                 // (min dt, its particle, pairs) of the block, in order.
                 let mut red = (f64::INFINITY, usize::MAX, 0u64);
                 FORCE_SCRATCH.with(|cell| {
                     let pb = &mut *cell.borrow_mut();
-                    std::mem::swap(&mut pb.cache, cache);
-                    pb.use_cache = use_cache;
                     pairs.block(lo, lo + ai.len(), pb, |i, f| {
                         let k = i - lo;
                         let Some(f) = f else {
@@ -466,7 +450,6 @@ impl SphModel {
                         }
                         red = min_dt(red, (f.dt, i, f.pairs));
                     });
-                    std::mem::swap(&mut pb.cache, cache);
                 });
                 red
             })

@@ -180,25 +180,6 @@ impl CubicSpline {
     ) {
         block_any(m, self.dim, self.sigma, r2, inv_h, w, gf)
     }
-
-    /// As [`eval_block_inline`](Self::eval_block_inline) with one 1/h for
-    /// every pair (the same operations lane by lane, so the same bits).
-    #[inline(always)]
-    pub fn eval_block_uniform_inline<const B: usize>(
-        &self,
-        m: usize,
-        r2: &[f64; B],
-        inv_h: f64,
-        w: &mut [f64; B],
-        gf: &mut [f64; B],
-    ) {
-        let ih = &[inv_h; 1];
-        match self.dim {
-            1 => block_dim_g::<1, B, 1>(m, self.sigma, r2, ih, w, gf),
-            2 => block_dim_g::<2, B, 1>(m, self.sigma, r2, ih, w, gf),
-            _ => block_dim_g::<3, B, 1>(m, self.sigma, r2, ih, w, gf),
-        }
-    }
 }
 
 #[inline(always)]
@@ -210,51 +191,8 @@ fn block_dim<const D: usize, const B: usize>(
     w: &mut [f64; B],
     gf: &mut [f64; B],
 ) {
-    block_dim_g::<D, B, B>(m, sigma, r2, inv_h, w, gf)
-}
-
-impl CubicSpline {
-    /// W alone of the first `m` pairs given r² and one 1/h (the same
-    /// operations as [`eval_block_inline`](Self::eval_block_inline), so the
-    /// same bits).
-    #[inline(always)]
-    pub fn eval_w_uniform_inline<const B: usize>(
-        &self,
-        m: usize,
-        r2: &[f64; B],
-        ih: f64,
-        w: &mut [f64; B],
-    ) {
-        let n = match self.dim {
-            1 => self.sigma * ih,
-            2 => self.sigma * ih * ih,
-            _ => self.sigma * ih * ih * ih,
-        };
-        for k in 0..m.min(B) {
-            let q = r2[k].sqrt() * ih;
-            let t = (2.0 - q).max(0.0);
-            let f = if q <= 1.0 {
-                1.0 - 1.5 * q * q + 0.75 * q * q * q
-            } else {
-                0.25 * t * t * t
-            };
-            w[k] = n * f;
-        }
-    }
-}
-
-/// The block kernel with 1/h per pair (`H` = B) or one for all (`H` = 1).
-#[inline(always)]
-fn block_dim_g<const D: usize, const B: usize, const H: usize>(
-    m: usize,
-    sigma: f64,
-    r2: &[f64; B],
-    inv_h: &[f64; H],
-    w: &mut [f64; B],
-    gf: &mut [f64; B],
-) {
     for k in 0..m.min(B) {
-        let ih = inv_h[if H == 1 { 0 } else { k % H }];
+        let ih = inv_h[k];
         let n = match D {
             1 => sigma * ih,
             2 => sigma * ih * ih,

@@ -203,8 +203,7 @@ pub struct SphModel {
     /// Artificial stress R (already divided by ρ²).
     pub(crate) rart: Vec<Sym6>,
     /// R ≠ 0.
-    /// (1, else 0: a u32, so that the pair loops gather four at once).
-    pub(crate) art_on: Vec<u32>,
+    pub(crate) art_on: Vec<bool>,
     // Trial buffers of a step.
     pub(crate) x_new: Vec<[f64; 3]>,
     pub(crate) v_new: Vec<[f64; 3]>,
@@ -248,11 +247,6 @@ pub struct SphModel {
     /// Particles per block of the pair passes (`forces::PAIR_BLOCK`; the
     /// results do not depend on it).
     pub(crate) pair_block: usize,
-    /// Pass A's ∇W factors of the upper pairs of uniform particles, per
-    /// block, and whether they describe the state pass B is about to use
-    /// (set by a successful pass A, consumed by the next pass B).
-    pub(crate) pair_cache: Vec<crate::pairs::PairCache>,
-    pub(crate) pair_cache_ok: bool,
 }
 
 impl SphModel {
@@ -315,12 +309,11 @@ impl SphModel {
             + 2 * size_of::<PointState>()
             + 2 * size_of::<Sym6>()
             + 11 * size_of::<f64>() // rho, h, mass, dx0, radius, c, rho_new, h_new, heat, reach, balsara
-            + 5 * size_of::<u32>() // mat, id, body, primary, art_on
-            + 2 * size_of::<bool>(); // active, uniform
+            + 4 * size_of::<u32>()
+            + 3 * size_of::<bool>(); // active, uniform, art_on
                                      // Only with XSPH or variable h.
         let optional = v3 * self.xsph.capacity() + size_of::<f64>() * self.h_coef.capacity();
-        let cache: usize = self.pair_cache.iter().map(|c| c.heap_bytes()).sum();
-        n * per + optional + self.nl.heap_bytes() + cache
+        n * per + optional + self.nl.heap_bytes()
     }
 
     /// Total momentum, kg·m/s.

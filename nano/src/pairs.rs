@@ -83,15 +83,6 @@ struct Geom {
     m: usize,
     /// Leading slots that are pads (see `start_run`).
     pads: usize,
-    /// The particle is uniform (its whole list shares its h): every
-    /// buffered pair has 1/h̄ = `uni_inv_h` and the uniform filter stores no
-    /// `inv_h` (otherwise `inv_h` holds it pair by pair).
-    uni: bool,
-    uni_inv_h: f64,
-    /// The buffered pairs came with their ∇W factor from pass A's cache
-    /// (`gf` filled, W computed at the flush only if `need_w`).
-    cached: bool,
-    need_w: bool,
     j: [u32; CAP],
     dx: [f64; CAP],
     dy: [f64; CAP],
@@ -107,10 +98,6 @@ impl Geom {
         Geom {
             m: 0,
             pads: 0,
-            uni: false,
-            uni_inv_h: 1.0,
-            cached: false,
-            need_w: true,
             j: [0; CAP],
             dx: [0.0; CAP],
             dy: [0.0; CAP],
@@ -138,16 +125,6 @@ impl Geom {
         self.m += keep as usize;
     }
 
-    /// 1/h̄ of pair k.
-    #[inline(always)]
-    fn inv_h_of(&self, k: usize) -> f64 {
-        if self.uni {
-            self.uni_inv_h
-        } else {
-            self.inv_h[k]
-        }
-    }
-
     /// Separation of pair k.
     #[inline(always)]
     fn d(&self, k: usize) -> [f64; 3] {
@@ -173,9 +150,6 @@ impl Geom {
     /// starts at +0 is never −0).
     #[inline(always)]
     fn kernel_and_pad(&mut self, kern: &CubicSpline, n: usize, pad_j: usize) {
-        if self.cached {
-            return self.pad_cached(kern, n, pad_j);
-        }
         let real = self.m.min(n);
         for k in real..n.min(CAP) {
             self.j[k] = pad_j as u32;
@@ -185,68 +159,11 @@ impl Geom {
             self.r2[k] = 1.0;
             self.inv_h[k] = 1.0;
         }
-        if self.uni {
-            // The pads' kernel (r² = 1 at the particle's h) is zeroed below.
-            kern.eval_block_uniform_inline(n, &self.r2, self.uni_inv_h, &mut self.w, &mut self.gf);
-        } else {
-            kern.eval_block_inline(n, &self.r2, &self.inv_h, &mut self.w, &mut self.gf);
-        }
+        kern.eval_block_inline(n, &self.r2, &self.inv_h, &mut self.w, &mut self.gf);
         // The run's leading pads (see `start_run`) also add exact zeros.
         for k in (0..self.pads.min(real)).chain(real..n.min(CAP)) {
             self.w[k] = 0.0;
             self.gf[k] = 0.0;
-        }
-    }
-
-    /// As [`kernel_and_pad`](Self::kernel_and_pad) for cached pairs: their
-    /// ∇W factor is there, W is computed only if needed (the same
-    /// operations as the full kernel, so the same bits).
-    #[inline(always)]
-    fn pad_cached(&mut self, kern: &CubicSpline, n: usize, pad_j: usize) {
-        let real = self.m.min(n);
-        for k in real..n.min(CAP) {
-            self.j[k] = pad_j as u32;
-            self.dx[k] = 0.0;
-            self.dy[k] = 0.0;
-            self.dz[k] = 0.0;
-            self.r2[k] = 1.0;
-        }
-        if self.need_w {
-            kern.eval_w_uniform_inline(n, &self.r2, self.uni_inv_h, &mut self.w);
-        }
-        for k in (0..self.pads.min(real)).chain(real..n.min(CAP)) {
-            self.w[k] = 0.0;
-            self.gf[k] = 0.0;
-        }
-    }
-
-    /// Append cached pairs (neighbours `js` with ∇W factors `gfs`) of i at
-    /// `xi`: separation and r² as the filter computes them. The caller
-    /// keeps m + js.len() <= CAP.
-    #[inline(always)]
-    fn fill_cached<const AVX: bool>(
-        &mut self,
-        js: &[u32],
-        gfs: &[f64],
-        x: &[[f64; 3]],
-        xi: [f64; 3],
-    ) {
-        let len = js.len().min(gfs.len());
-        assert!(self.m + len <= CAP);
-        #[cfg(target_arch = "x86_64")]
-        if AVX {
-            // SAFETY: AVX2 is on (`AVX`); the j are < n (see `at`).
-            unsafe { self.fill_cached_avx2(&js[..len], &gfs[..len], x, xi) };
-            return;
-        }
-        for (&j, &gf) in js[..len].iter().zip(&gfs[..len]) {
-            // SAFETY: j < n (see `at`).
-            let xj = unsafe { at(x, j as usize) };
-            let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            let s = self.m % CAP;
-            self.gf[s] = gf;
-            self.push(true, j as usize, d, r2, self.uni_inv_h);
         }
     }
 
@@ -273,12 +190,7 @@ impl Geom {
             self.dy[t] = self.dy[k];
             self.dz[t] = self.dz[k];
             self.r2[t] = self.r2[k];
-        }
-        if self.cached {
-            self.gf.copy_within(done..m, 0);
-        }
-        if !self.uni {
-            self.inv_h.copy_within(done..m, 0);
+            self.inv_h[t] = self.inv_h[k];
         }
         self.m = m - done;
     }
@@ -343,10 +255,7 @@ impl Geom {
 const KEEP64: [[i32; 8]; 16] = keep_tables().0;
 /// `KEEP32[m]`: the same for four u32 lanes (first four entries).
 #[cfg(target_arch = "x86_64")]
-pub(crate) const KEEP32: [[i32; 8]; 16] = keep_tables().1;
-/// `KEEP_N[m]`: the lanes set in m.
-#[cfg(target_arch = "x86_64")]
-pub(crate) const KEEP_N: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
+const KEEP32: [[i32; 8]; 16] = keep_tables().1;
 
 const fn keep_tables() -> ([[i32; 8]; 16], [[i32; 8]; 16]) {
     let (mut t64, mut t32) = ([[0i32; 8]; 16], [[0i32; 8]; 16]);
@@ -395,14 +304,13 @@ impl Geom {
             _mm256_set1_pd(xi[1]),
             _mm256_set1_pd(xi[2]),
         );
-        let lim = _mm256_set1_pd(four_h2);
-        // Room for every entry (the caller's bound; checked once, as the
-        // stores below are unchecked). A local m: the stores through raw
-        // pointers could alias the field.
-        let mut m = self.m;
-        assert!(m + chunk.len() <= CAP);
+        let (lim, ih) = (_mm256_set1_pd(four_h2), _mm256_set1_pd(inv_hi));
         let mut groups = chunk.chunks_exact(LANES);
         for q in &mut groups {
+            let m = self.m;
+            // Room for four whole lanes (the caller's bound; checked, as the
+            // stores below are unchecked).
+            assert!(m + LANES <= CAP);
             let jv = _mm_loadu_si128(q.as_ptr() as *const __m128i);
             let j3 = _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv);
             let d0 = _mm256_sub_pd(xi0, _mm256_i32gather_pd::<8>(base, j3));
@@ -421,14 +329,14 @@ impl Geom {
             _mm256_storeu_pd(self.dy.as_mut_ptr().add(m), front(d1));
             _mm256_storeu_pd(self.dz.as_mut_ptr().add(m), front(d2));
             _mm256_storeu_pd(self.r2.as_mut_ptr().add(m), front(r2));
+            _mm256_storeu_pd(self.inv_h.as_mut_ptr().add(m), ih);
             let jf = _mm256_permutevar8x32_epi32(_mm256_castsi128_si256(jv), p32);
             _mm_storeu_si128(
                 self.j.as_mut_ptr().add(m) as *mut __m128i,
                 _mm256_castsi256_si128(jf),
             );
-            m += KEEP_N[keep] as usize;
+            self.m = m + keep.count_ones() as usize;
         }
-        self.m = m;
         for &j in groups.remainder() {
             let j = j as usize;
             let xj = at(x, j);
@@ -436,94 +344,6 @@ impl Geom {
             let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
             self.push(r2 < four_h2, j, d, r2, inv_hi);
         }
-    }
-}
-
-impl Geom {
-    /// [`fill_cached`](Self::fill_cached) four pairs at a time.
-    ///
-    /// # Safety
-    /// AVX2 is present; the j are < `x.len()`; m + js.len() <= CAP.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    unsafe fn fill_cached_avx2(&mut self, js: &[u32], gfs: &[f64], x: &[[f64; 3]], xi: [f64; 3]) {
-        use std::arch::x86_64::*;
-        debug_assert!(3 * x.len() < i32::MAX as usize && self.m + js.len() <= CAP);
-        let base = x.as_ptr() as *const f64;
-        let (xi0, xi1, xi2) = (
-            _mm256_set1_pd(xi[0]),
-            _mm256_set1_pd(xi[1]),
-            _mm256_set1_pd(xi[2]),
-        );
-        let mut m = self.m;
-        let mut k = 0;
-        while k + LANES <= js.len() {
-            let jv = _mm_loadu_si128(js.as_ptr().add(k) as *const __m128i);
-            let j3 = _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv);
-            let d0 = _mm256_sub_pd(xi0, _mm256_i32gather_pd::<8>(base, j3));
-            let d1 = _mm256_sub_pd(xi1, _mm256_i32gather_pd::<8>(base.add(1), j3));
-            let d2 = _mm256_sub_pd(xi2, _mm256_i32gather_pd::<8>(base.add(2), j3));
-            let r2 = _mm256_add_pd(
-                _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
-                _mm256_mul_pd(d2, d2),
-            );
-            _mm256_storeu_pd(self.dx.as_mut_ptr().add(m), d0);
-            _mm256_storeu_pd(self.dy.as_mut_ptr().add(m), d1);
-            _mm256_storeu_pd(self.dz.as_mut_ptr().add(m), d2);
-            _mm256_storeu_pd(self.r2.as_mut_ptr().add(m), r2);
-            _mm256_storeu_pd(
-                self.gf.as_mut_ptr().add(m),
-                _mm256_loadu_pd(gfs.as_ptr().add(k)),
-            );
-            _mm_storeu_si128(self.j.as_mut_ptr().add(m) as *mut __m128i, jv);
-            m += LANES;
-            k += LANES;
-        }
-        self.m = m;
-        for (&j, &gf) in js[k..].iter().zip(&gfs[k..]) {
-            let xj = at(x, j as usize);
-            let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
-            let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-            self.gf[self.m % CAP] = gf;
-            self.push(true, j as usize, d, r2, self.uni_inv_h);
-        }
-    }
-}
-
-/// Pass A's ∇W factors of the pairs inside the support above each uniform
-/// particle of one block (their h and positions are pass B's), so that
-/// pass B need not filter those lists nor evaluate the kernel again.
-#[derive(Debug, Default)]
-pub(crate) struct PairCache {
-    /// Per particle of the block: where its pairs begin (one more entry).
-    start: Vec<u32>,
-    j: Vec<u32>,
-    gf: Vec<f64>,
-}
-
-impl PairCache {
-    fn clear(&mut self) {
-        self.start.clear();
-        self.start.push(0);
-        self.j.clear();
-        self.gf.clear();
-    }
-
-    /// The cached pairs of the block's k-th particle.
-    #[inline]
-    fn of(&self, k: usize) -> (&[u32], &[f64]) {
-        let (a, b) = (self.start[k] as usize, self.start[k + 1] as usize);
-        (&self.j[a..b], &self.gf[a..b])
-    }
-
-    /// Particles it holds.
-    pub fn len(&self) -> usize {
-        self.start.len().saturating_sub(1)
-    }
-
-    pub fn heap_bytes(&self) -> usize {
-        4 * (self.start.capacity() + self.j.capacity()) + 8 * self.gf.capacity()
     }
 }
 
@@ -544,17 +364,11 @@ pub(crate) struct RateInputs<'a> {
 /// Scratch of one task of pass A.
 pub(crate) struct RateBlock {
     g: Geom,
-    /// The block's pair cache, filled as the block is swept (swapped in
-    /// by the caller).
-    pub cache: PairCache,
 }
 
 impl RateBlock {
     pub fn new() -> Self {
-        RateBlock {
-            g: Geom::new(),
-            cache: PairCache::default(),
-        }
+        RateBlock { g: Geom::new() }
     }
 }
 
@@ -594,33 +408,6 @@ impl Scatter<'_> {
         let r = self.rank[k];
         self.rows[k].add(r as usize, t);
         self.rank[k] = r + 1;
-    }
-}
-
-/// `sc.add(j, t)` for each neighbour j in `js` with its terms in `fj`, in
-/// AVX registers and out of line (inside the pair loops its pointers
-/// were reloaded from the stack for every pair).
-///
-/// # Safety
-/// AVX2 is present.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline(never)]
-unsafe fn scatter_avx2(sc: &mut Scatter, js: &[u32], fj: &[[f64; 4]]) {
-    use std::arch::x86_64::*;
-    let len = sc.rows.len().min(sc.rank.len());
-    let (rows, rank, lo) = (sc.rows.as_mut_ptr(), sc.rank.as_mut_ptr(), sc.lo);
-    for (&j, t) in js.iter().zip(fj) {
-        let k = (j as usize).wrapping_sub(lo);
-        assert!(k < len);
-        let r = *rank.add(k);
-        // Lane r mod 4 of j's rows (as `Rows::add`).
-        let p = (*rows.add(k)).0[r as usize % LANES].as_mut_ptr();
-        _mm256_storeu_pd(
-            p,
-            _mm256_add_pd(_mm256_loadu_pd(p), _mm256_loadu_pd(t.as_ptr())),
-        );
-        *rank.add(k) = r + 1;
     }
 }
 
@@ -699,16 +486,12 @@ impl RateInputs<'_> {
         b: &mut RateBlock,
         mut out: impl FnMut(usize, Option<Rates>),
     ) {
-        b.cache.clear();
         for i in lo..hi {
             if !self.active[i] {
-                b.cache.start.push(b.cache.j.len() as u32);
                 out(i, None);
                 continue;
             }
             let s = self.gather::<AVX>(i, b);
-            assert!(b.cache.j.len() < u32::MAX as usize);
-            b.cache.start.push(b.cache.j.len() as u32);
             let mut l = [[0.0; 3]; 3];
             for (a, row) in l.iter_mut().enumerate() {
                 for (c, e) in row.iter_mut().enumerate() {
@@ -736,7 +519,6 @@ impl RateInputs<'_> {
         let mut lanes = [F4([0.0; LANES]); 10];
         b.g.m = 0;
         b.g.pads = 0;
-        (b.g.uni, b.g.uni_inv_h) = (uniform, inv_hi);
         for chunk in self.nl.of(i).chunks(SUB) {
             if b.g.m > CAP - SUB {
                 self.flush::<AVX>(i, b, vi, &mut lanes, false);
@@ -758,15 +540,6 @@ impl RateInputs<'_> {
     ) {
         let n = b.g.take(last);
         b.g.kernel_and_pad(&self.kern, n, i);
-        if b.g.uni {
-            // The pairs above i (a tail: the buffer is in ascending j) for
-            // pass B.
-            let g = &b.g;
-            let real = g.m.min(n).min(CAP);
-            let split = g.j[..real].partition_point(|&j| (j as usize) < i);
-            b.cache.j.extend_from_slice(&g.j[split..real]);
-            b.cache.gf.extend_from_slice(&g.gf[split..real]);
-        }
         // Pair by pair in lane groups, each group's terms added to the lanes
         // (pair k to lane k mod 4, as one pass over the list puts it).
         let g = &b.g;
@@ -890,8 +663,7 @@ pub(crate) struct ForceInputs<'a> {
     pub sr: &'a [Sym6],
     /// Artificial stress R/ρ².
     pub rart: &'a [Sym6],
-    /// R ≠ 0 (1, else 0).
-    pub art_on: &'a [u32],
+    pub art_on: &'a [bool],
     pub active: &'a [bool],
     pub nl: &'a NeighbourList,
     /// Particles whose whole list shares their primary and h.
@@ -927,10 +699,6 @@ pub(crate) struct ForceBlock {
     rows: Vec<Rows<4>>,
     rank: Vec<u32>,
     seq: Vec<Seq>,
-    /// Pass A's pair cache of the block (swapped in by the caller) and
-    /// whether it describes this state (else unused).
-    pub cache: PairCache,
-    pub use_cache: bool,
 }
 
 impl ForceBlock {
@@ -952,8 +720,6 @@ impl ForceBlock {
             rows: Vec::new(),
             rank: Vec::new(),
             seq: Vec::new(),
-            cache: PairCache::default(),
-            use_cache: false,
         }
     }
 }
@@ -1088,8 +854,6 @@ impl ForceInputs<'_> {
         mut out: impl FnMut(usize, Option<ForceOut>),
     ) {
         let len = hi - lo;
-        let cache = std::mem::take(&mut b.cache);
-        let cached = b.use_cache && cache.len() == len;
         let (mut rows, mut rank, mut seq) = (
             std::mem::take(&mut b.rows),
             std::mem::take(&mut b.rank),
@@ -1117,7 +881,7 @@ impl ForceInputs<'_> {
                 lo,
                 hi: 0,
             };
-            self.run::<AVX>(i, &own, &list[..n_below], &mut s, b, &mut none, None);
+            self.run::<AVX>(i, &own, &list[..n_below], &mut s, b, &mut none);
             let k = i - lo;
             rows[k] = s.acc;
             rank[k] = s.rank;
@@ -1152,12 +916,10 @@ impl ForceInputs<'_> {
                 lo,
                 hi,
             };
-            let pre = (cached && own.uniform).then(|| cache.of(k));
-            self.run::<AVX>(i, &own, self.nl.upper_of(i), &mut s, b, &mut sc, pre);
+            self.run::<AVX>(i, &own, self.nl.upper_of(i), &mut s, b, &mut sc);
             out(i, Some(self.finish(i, &own, &s)));
         }
         (b.rows, b.rank, b.seq) = (rows, rank, seq);
-        b.cache = cache;
     }
 
     /// (1 − ν²)/E of particle i's material.
@@ -1179,7 +941,7 @@ impl ForceInputs<'_> {
             bal: self.bal[i],
             sr: self.sr[i],
             ra: self.rart[i],
-            art: self.art_on[i] != 0,
+            art: self.art_on[i],
             dx0: self.dx0[i],
             inv_w_dp: 1.0 / self.kern.w(self.dx0[i], hi),
             uniform: self.uniform[i],
@@ -1231,9 +993,7 @@ impl ForceInputs<'_> {
 
     /// Add the pairs of i with the list entries `entries` to its sums `s`
     /// (SPH pairs with neighbours in the scatter range also to theirs;
-    /// contacts only to i's). `pre`: the pairs inside the support among
-    /// `entries` with their ∇W factors, from pass A (i uniform).
-    #[allow(clippy::too_many_arguments)]
+    /// contacts only to i's).
     #[inline(always)]
     fn run<const AVX: bool>(
         &self,
@@ -1243,11 +1003,7 @@ impl ForceInputs<'_> {
         s: &mut ForceSums,
         b: &mut ForceBlock,
         sc: &mut Scatter,
-        pre: Option<(&[u32], &[f64])>,
     ) {
-        if let Some((js, gfs)) = pre {
-            return self.run_cached::<AVX>(i, own, (js, gfs), s, b, sc);
-        }
         if entries.is_empty() {
             return;
         }
@@ -1257,7 +1013,6 @@ impl ForceInputs<'_> {
         let inv_hi = 1.0 / hi;
         let pi = primary[i];
         start_run(&mut b.g, i, s.rank);
-        (b.g.uni, b.g.uni_inv_h) = (own.uniform, inv_hi);
         let mut lanes = s.acc.to_lanes();
         let mut kept = 0;
         for chunk in entries.chunks(SUB) {
@@ -1294,39 +1049,6 @@ impl ForceInputs<'_> {
         self.flush::<AVX>(b, own, (s, &mut lanes), sc, true);
         s.acc = Rows::from_lanes(&lanes);
         s.rank += kept as u32;
-    }
-
-    /// [`run`](Self::run) over pass A's cached pairs: no filter and no ∇W.
-    /// A run without pairs adds nothing (its pads add zeros).
-    #[inline(always)]
-    fn run_cached<const AVX: bool>(
-        &self,
-        i: usize,
-        own: &Own,
-        (js, gfs): (&[u32], &[f64]),
-        s: &mut ForceSums,
-        b: &mut ForceBlock,
-        sc: &mut Scatter,
-    ) {
-        if js.is_empty() {
-            return;
-        }
-        let xi = self.x[i];
-        start_run(&mut b.g, i, s.rank);
-        (b.g.uni, b.g.uni_inv_h) = (true, 1.0 / own.h);
-        b.g.cached = true;
-        b.g.need_w = self.use_art || self.xsph_eps != 0.0;
-        let mut lanes = s.acc.to_lanes();
-        for (jc, gc) in js.chunks(SUB).zip(gfs.chunks(SUB)) {
-            if b.g.m > CAP - SUB {
-                self.flush::<AVX>(b, own, (s, &mut lanes), sc, false);
-            }
-            b.g.fill_cached::<AVX>(jc, gc, self.x, xi);
-        }
-        self.flush::<AVX>(b, own, (s, &mut lanes), sc, true);
-        b.g.cached = false;
-        s.acc = Rows::from_lanes(&lanes);
-        s.rank += js.len() as u32;
     }
 
     /// Walls, dt and the totals of particle i from its complete sums.
@@ -1405,20 +1127,9 @@ impl ForceInputs<'_> {
         #[cfg(not(target_arch = "x86_64"))]
         self.terms_any(b, own, n, pads, real, lanes);
         // The neighbours' terms, each into its next lane.
-        let n_sc = scatter_count(&b.g, pads, real, sc.hi).min(CAP);
-        let (js, fj) = (&b.g.j[pads.min(n_sc)..n_sc], &b.fj[pads.min(n_sc)..n_sc]);
-        #[cfg(target_arch = "x86_64")]
-        if AVX {
-            // SAFETY: AVX2 is on (`AVX`).
-            unsafe { scatter_avx2(sc, js, fj) };
-        } else {
-            for (&j, t) in js.iter().zip(fj) {
-                sc.add(j, t);
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        for (&j, t) in js.iter().zip(fj) {
-            sc.add(j, t);
+        let n_sc = scatter_count(&b.g, pads, real, sc.hi);
+        for k in pads..n_sc {
+            sc.add(b.g.j[k], &b.fj[k]);
         }
         if self.use_art {
             #[cfg(target_arch = "x86_64")]
@@ -1733,13 +1444,12 @@ impl ForceInputs<'_> {
         let mut k0 = pads / LANES * LANES;
         while k0 < real {
             let js = g.j4(k0);
-            let jv = _mm_loadu_si128(js.as_ptr() as *const __m128i);
-            // Skip the group when neither side has R (the j are < n).
-            let on = _mm_i32gather_epi32::<4>(self.art_on.as_ptr() as *const i32, jv);
-            if !own.art && _mm_testz_si128(on, on) == 1 {
+            let any = own.art || js.iter().any(|&j| at(self.art_on, j as usize));
+            if !any {
                 k0 += LANES;
                 continue;
             }
+            let jv = _mm_loadu_si128(js.as_ptr() as *const __m128i);
             let j6 = _mm_slli_epi32::<1>(_mm_add_epi32(_mm_slli_epi32::<1>(jv), jv));
             let mut rs = [zero; 6];
             let mut nz = _mm256_setzero_pd();
@@ -1771,7 +1481,7 @@ impl ForceInputs<'_> {
             _mm256_storeu_pd(dx0s.as_mut_ptr(), dx0j);
             for (l, f) in fr.iter_mut().enumerate() {
                 if live[l] && samem & (1 << l) == 0 {
-                    let (k, inv_h) = (k0 + l, g.inv_h_of(k0 + l));
+                    let (k, inv_h) = (k0 + l, g.inv_h[k0 + l]);
                     let dp = 0.5 * (own.dx0 + dx0s[l]);
                     *f =
                         CubicSpline::shape(g.r2[k].sqrt() * inv_h) / CubicSpline::shape(dp * inv_h);
@@ -1837,7 +1547,7 @@ impl ForceInputs<'_> {
             let j = b.g.j[k] as usize;
             // Skip the (48-byte) load of R_j when both are zero.
             // SAFETY: j < n (see `at`).
-            if !(own.art || unsafe { at(self.art_on, j) } != 0) {
+            if !(own.art || unsafe { at(self.art_on, j) }) {
                 continue;
             }
             // SAFETY: j < n (see `at`).
@@ -1853,7 +1563,7 @@ impl ForceInputs<'_> {
             if rs.iter().all(|&e| e == 0.0) {
                 continue;
             }
-            let (w, hj, inv_h) = (b.g.w[k], b.h[k], b.g.inv_h_of(k));
+            let (w, hj, inv_h) = (b.g.w[k], b.h[k], b.g.inv_h[k]);
             // f = W(r)/W(Δp): with i's spacing and h (the usual case)
             // 1/W(Δp) is i's own constant.
             let fr = if dx0j == own.dx0 && hj == own.h {

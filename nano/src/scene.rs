@@ -382,7 +382,7 @@ impl SceneBuilder {
             c: z1.clone(),
             sr: vec![[0.0; 6]; n],
             rart: vec![[0.0; 6]; n],
-            art_on: vec![0; n],
+            art_on: vec![false; n],
             x_new: z3.clone(),
             v_new: z3.clone(),
             a_new: z3.clone(),
@@ -415,8 +415,6 @@ impl SceneBuilder {
             pairs: 0,
             profile: std::env::var_os("NANO_PROFILE").is_some(),
             pair_block: crate::forces::PAIR_BLOCK,
-            pair_cache: Vec::new(),
-            pair_cache_ok: false,
         };
         m.refresh_forces();
         Ok(m)
