@@ -55,6 +55,10 @@ pub struct NeighbourList {
     reach_one: Option<f64>,
     reach_n: usize,
     pub builds: u64,
+    /// Rebuild checks since the build, and the mean displacements of the
+    /// last two (they predict the next one's centre).
+    checks: u32,
+    mean_hist: [[f64; 3]; 2],
 }
 
 /// Particles per part of the displacement sums (fixed, so the sums do not
@@ -85,14 +89,15 @@ fn bucket(c: [i64; 3], mask: usize) -> usize {
 fn scan(
     out: &mut [u32],
     js: &[u32],
-    xb: &[[f64; 3]],
+    xb: [&[f64]; 3],
     xi: [f64; 3],
     i: usize,
     lim2: impl Fn(usize) -> f64,
 ) -> usize {
     let mut t = 0;
-    for (k, (&j, xj)) in js.iter().zip(xb).enumerate() {
-        let d = [xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]];
+    let n = js.len().min(xb[0].len()).min(xb[1].len()).min(xb[2].len());
+    for (k, &j) in js[..n].iter().enumerate() {
+        let d = [xi[0] - xb[0][k], xi[1] - xb[1][k], xi[2] - xb[2][k]];
         let keep = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < lim2(k)) & (j as usize != i);
         // t <= k < out.len(): always a slot.
         if let Some(slot) = out.get_mut(t) {
@@ -101,6 +106,79 @@ fn scan(
         t += keep as usize;
     }
     t
+}
+
+/// True when the AVX2 scan can run here.
+#[inline]
+fn have_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// As [`scan`] with one limit, four candidates at a time: r² in lanes (the
+/// scalar operations in the scalar order, without FMA, so the same test),
+/// the kept indices moved to the front of each group by a permute table.
+///
+/// # Safety
+/// AVX2 is present.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn scan_avx2(
+    out: &mut [u32],
+    js: &[u32],
+    xb: [&[f64]; 3],
+    xi: [f64; 3],
+    i: usize,
+    lim2: f64,
+) -> usize {
+    use crate::pairs::{KEEP32, KEEP_N};
+    use std::arch::x86_64::*;
+    let n = js.len().min(xb[0].len()).min(xb[1].len()).min(xb[2].len());
+    // Every group's four-lane store at t <= k lands inside `out`.
+    assert!(out.len() >= n);
+    let (xi0, xi1, xi2) = (
+        _mm256_set1_pd(xi[0]),
+        _mm256_set1_pd(xi[1]),
+        _mm256_set1_pd(xi[2]),
+    );
+    // i < u32::MAX (see `build_active`): as i32 it has j's bits.
+    let (lim, me) = (_mm256_set1_pd(lim2), _mm_set1_epi32(i as u32 as i32));
+    let mut t = 0;
+    let mut k = 0;
+    while k + 4 <= n {
+        // SAFETY: k + 4 <= n, so the four loads from each of xb[..] and js
+        // are in bounds, and the store at t <= k writes out[t..t + 4], inside
+        // `out` (its length is at least n).
+        unsafe {
+            let d0 = _mm256_sub_pd(xi0, _mm256_loadu_pd(xb[0].as_ptr().add(k)));
+            let d1 = _mm256_sub_pd(xi1, _mm256_loadu_pd(xb[1].as_ptr().add(k)));
+            let d2 = _mm256_sub_pd(xi2, _mm256_loadu_pd(xb[2].as_ptr().add(k)));
+            let r2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
+                _mm256_mul_pd(d2, d2),
+            );
+            let jv = _mm_loadu_si128(js.as_ptr().add(k) as *const __m128i);
+            let near = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, lim)) as usize;
+            let other = !(_mm_movemask_ps(_mm_castsi128_ps(_mm_cmpeq_epi32(jv, me))) as usize);
+            let keep = near & other & 15;
+            let p32 = _mm256_loadu_si256(KEEP32[keep].as_ptr() as *const __m256i);
+            let jf = _mm256_permutevar8x32_epi32(_mm256_castsi128_si256(jv), p32);
+            _mm_storeu_si128(
+                out.as_mut_ptr().add(t) as *mut __m128i,
+                _mm256_castsi256_si128(jf),
+            );
+            t += KEEP_N[keep] as usize;
+        }
+        k += 4;
+    }
+    let rest = [&xb[0][k..n], &xb[1][k..n], &xb[2][k..n]];
+    t + scan(&mut out[t..], &js[k..n], rest, xi, i, |_| lim2)
 }
 
 impl NeighbourList {
@@ -145,7 +223,7 @@ impl NeighbourList {
 
     /// True when the list must be rebuilt for positions `x` and `cutoff`
     /// (and, if given, per-particle reaches).
-    pub fn needs_rebuild(&self, x: &[[f64; 3]], cutoff: f64, reach: Option<&[f64]>) -> bool {
+    pub fn needs_rebuild(&mut self, x: &[[f64; 3]], cutoff: f64, reach: Option<&[f64]>) -> bool {
         if self.x_build.len() != x.len() {
             return true;
         }
@@ -164,49 +242,54 @@ impl NeighbourList {
             };
         }
         // A common translation does not change pair distances, so measure
-        // displacements relative to the mean one: |d_i − d_j| ≤ 2 max |d_k − d̄|.
+        // displacements d_k relative to a centre c: |d_i − d_j| ≤ 2 max |d_k − c|
+        // for any c. c is the mean displacement predicted from the last two
+        // checks (one pass over the particles; this one's mean, summed in
+        // fixed parts, predicts the next).
         let (xb, x0) = (&self.x_build, self.x_ref);
-        let disp = |k: usize| {
-            let b = xb[k];
-            [
-                x[k][0] - (x0[0] + b[0] as f64),
-                x[k][1] - (x0[1] + b[1] as f64),
-                x[k][2] - (x0[2] + b[2] as f64),
-            ]
+        let c = match self.checks {
+            0 => [0.0; 3],
+            1 => self.mean_hist[1],
+            _ => std::array::from_fn(|k| 2.0 * self.mean_hist[1][k] - self.mean_hist[0][k]),
         };
-        let n = x.len().max(1) as f64;
-        let parts: Vec<[f64; 3]> = (0..x.len().div_ceil(SUM_PART))
-            .into_par_iter()
-            .map(|p| {
-                let mut s = [0.0; 3];
-                for k in p * SUM_PART..((p + 1) * SUM_PART).min(x.len()) {
-                    let d = disp(k);
-                    for c in 0..3 {
-                        s[c] += d[c] / n;
+        let parts: Vec<([f64; 3], f64)> = x
+            .par_chunks(SUM_PART)
+            .zip(xb.par_chunks(SUM_PART))
+            .map(|(xp, bp)| {
+                let (mut s, mut m) = ([0.0; 3], 0.0f64);
+                for (p, b) in xp.iter().zip(bp) {
+                    let d = [
+                        p[0] - (x0[0] + b[0] as f64),
+                        p[1] - (x0[1] + b[1] as f64),
+                        p[2] - (x0[2] + b[2] as f64),
+                    ];
+                    let e = [d[0] - c[0], d[1] - c[1], d[2] - c[2]];
+                    // (A NaN d_k makes the sum NaN: caught below.)
+                    m = m.max(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]);
+                    for k in 0..3 {
+                        s[k] += d[k];
                     }
                 }
-                s
+                (s, m)
             })
             .collect();
-        let mut mean = [0.0; 3];
-        for p in parts {
-            for c in 0..3 {
-                mean[c] += p[c];
+        // In part order: the same sums and max for any thread count.
+        let (mut sum, mut max_d2) = ([0.0; 3], 0.0f64);
+        let mut finite = true;
+        for (s, m) in parts {
+            for k in 0..3 {
+                sum[k] += s[k];
             }
+            max_d2 = max_d2.max(m);
+            finite &= m.is_finite();
         }
-        // A max is exact, so the parallel reduction is deterministic.
-        let max_d2 = (0..x.len())
-            .into_par_iter()
-            .with_min_len(SUM_PART)
-            .map(|k| {
-                let a = disp(k);
-                let d = [a[0] - mean[0], a[1] - mean[1], a[2] - mean[2]];
-                d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-            })
-            .reduce(|| 0.0, f64::max);
-        // Each stored coordinate is within x_err of the true one, and so the
-        // mean displacement: allow 2·√3·x_err on every |d_k − d̄|.
-        2.0 * (max_d2.sqrt() + 3.5 * self.x_err) + grow > self.skin || !max_d2.is_finite()
+        let inv_n = 1.0 / x.len().max(1) as f64;
+        self.mean_hist = [self.mean_hist[1], sum.map(|s| s * inv_n)];
+        self.checks = self.checks.saturating_add(1);
+        finite &= sum.iter().all(|s| s.is_finite());
+        // Each stored coordinate is within x_err of the true one: allow
+        // √3·x_err (with margin) on every |d_k − c|.
+        2.0 * (max_d2.sqrt() + 3.5 * self.x_err) + grow > self.skin || !finite
     }
 
     /// Build lists of all pairs closer than `cutoff + skin` in `dim` dimensions
@@ -258,23 +341,35 @@ impl NeighbourList {
         // Stable counting sort by bucket: counts, then starts, then each
         // particle placed at its bucket's cursor (which ends at the next
         // bucket's start, so shifting by one gives the starts back).
+        // Each live particle's bucket (u32::MAX: not live), in parallel.
+        let bk: Vec<u32> = x
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| {
+                if live(i) {
+                    bucket(cell_of(p, inv), mask) as u32
+                } else {
+                    u32::MAX
+                }
+            })
+            .collect();
         let mut bstart = vec![0u32; nb + 1];
-        for (i, p) in x.iter().enumerate() {
-            if live(i) {
-                bstart[bucket(cell_of(p, inv), mask) + 1] += 1;
+        for &b in &bk {
+            if b != u32::MAX {
+                bstart[b as usize + 1] += 1;
             }
         }
         for b in 0..nb {
             bstart[b + 1] += bstart[b];
         }
         let mut sorted = vec![0u32; bstart[nb] as usize];
-        for (i, p) in x.iter().enumerate() {
-            if live(i) {
-                let b = bucket(cell_of(p, inv), mask);
-                sorted[bstart[b] as usize] = i as u32;
-                bstart[b] += 1;
+        for (i, &b) in bk.iter().enumerate() {
+            if b != u32::MAX {
+                sorted[bstart[b as usize] as usize] = i as u32;
+                bstart[b as usize] += 1;
             }
         }
+        drop(bk);
         for b in (1..=nb).rev() {
             bstart[b] = bstart[b - 1];
         }
@@ -291,7 +386,8 @@ impl NeighbourList {
         // Positions and reaches in bucket order: the scans read them in
         // sequence. With one reach for every live particle (the usual case)
         // the pair limit is one number.
-        let xs: Vec<[f64; 3]> = sorted.par_iter().map(|&j| x[j as usize]).collect();
+        let xs: [Vec<f64>; 3] =
+            std::array::from_fn(|c| sorted.par_iter().map(|&j| x[j as usize][c]).collect());
         let same_reach = reach.and_then(|r| {
             let mut live_r = sorted.iter().map(|&j| r[j as usize]);
             let r0 = live_r.next()?;
@@ -311,6 +407,7 @@ impl NeighbourList {
             (Some(_), None) => None,
         };
         let chunks = n.div_ceil(CHUNK);
+        let avx = have_avx2();
         self.start.clear();
         self.start.resize(n + chunks, 0);
         self.upper.clear();
@@ -326,7 +423,10 @@ impl NeighbourList {
             .map(|(ch, (start, upper))| {
                 let lo = ch * CHUNK;
                 let hi = (lo + CHUNK).min(n);
-                let mut seen = [usize::MAX; 27];
+                // The buckets of the cell last seen, each once (consecutive
+                // particles often share a cell).
+                let (mut seen, mut nseen) = ([usize::MAX; 27], 0);
+                let mut last_cell = None;
                 BUILD_SCRATCH.with(|cell| {
                     let (list, cand) = &mut *cell.borrow_mut();
                     list.clear();
@@ -341,22 +441,31 @@ impl NeighbourList {
                         let xi = x[i];
                         let ri = reach.map_or(0.0, |r| r[i]);
                         let ci = cell_of(&xi, inv);
-                        let mut nseen = 0;
-                        let mut m = 0;
-                        for off in &offsets {
-                            let b = bucket([ci[0] + off[0], ci[1] + off[1], ci[2] + off[2]], mask);
-                            if seen[..nseen].contains(&b) {
-                                continue;
+                        if last_cell != Some(ci) {
+                            last_cell = Some(ci);
+                            nseen = 0;
+                            for off in &offsets {
+                                let c = [ci[0] + off[0], ci[1] + off[1], ci[2] + off[2]];
+                                let b = bucket(c, mask);
+                                if !seen[..nseen].contains(&b) {
+                                    seen[nseen] = b;
+                                    nseen += 1;
+                                }
                             }
-                            seen[nseen] = b;
-                            nseen += 1;
+                        }
+                        let mut m = 0;
+                        for &b in &seen[..nseen] {
                             let (p0, p1) = (bstart[b] as usize, bstart[b + 1] as usize);
                             if cand.len() < m + (p1 - p0) {
                                 cand.resize(m + (p1 - p0), 0);
                             }
                             let out = &mut cand[m..m + (p1 - p0)];
-                            let (js, xb) = (&sorted[p0..p1], &xs[p0..p1]);
+                            let js = &sorted[p0..p1];
+                            let xb = [&xs[0][p0..p1], &xs[1][p0..p1], &xs[2][p0..p1]];
                             let t = match uniform_lim2 {
+                                #[cfg(target_arch = "x86_64")]
+                                // SAFETY: AVX2 is present (`avx`).
+                                Some(l2) if avx => unsafe { scan_avx2(out, js, xb, xi, i, l2) },
                                 Some(l2) => scan(out, js, xb, xi, i, |_| l2),
                                 None => scan(out, js, xb, xi, i, |k| pair_lim2(ri, rs[p0 + k])),
                             };
@@ -422,6 +531,8 @@ impl NeighbourList {
             }
         }
         self.builds += 1;
+        self.checks = 0;
+        self.mean_hist = [[0.0; 3]; 2];
     }
 }
 
@@ -475,5 +586,52 @@ mod tests {
             assert_eq!(nl.mean_len(), total as f64 / n as f64);
         }
         println!("neighbour lists: {checked} entries of 2 x {n} particles equal brute force (tol: exact)");
+    }
+
+    /// The AVX2 scan keeps exactly the candidates the scalar one keeps:
+    /// every length mod 4, the particle itself among them, pairs on the limit.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_scan_equals_scalar_scan() {
+        if !have_avx2() {
+            println!("AVX2 scan: no AVX2 here, not tested");
+            return;
+        }
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut cases, mut kept) = (0, 0);
+        for len in 0..40 {
+            for _ in 0..50 {
+                let xi = [next(), next(), next()];
+                // i = 7 is the candidate k = 3 (when there is one).
+                let i = 7;
+                let js: Vec<u32> = (0..len).map(|k| 2 * k + k % 2).collect();
+                let xb: [Vec<f64>; 3] =
+                    std::array::from_fn(|_| (0..len).map(|_| 2.0 * next()).collect());
+                // The limit is candidate 2's r² (on the limit: not kept).
+                let lim2 = if len > 2 {
+                    let d: [f64; 3] = std::array::from_fn(|c| xi[c] - xb[c][2]);
+                    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+                } else {
+                    0.7
+                };
+                let xs = [&xb[0][..], &xb[1][..], &xb[2][..]];
+                let (mut a, mut b) = (vec![0u32; len as usize], vec![0u32; len as usize]);
+                let ta = scan(&mut a, &js, xs, xi, i, |_| lim2);
+                // SAFETY: AVX2 is present (checked above).
+                let tb = unsafe { scan_avx2(&mut b, &js, xs, xi, i, lim2) };
+                assert_eq!((ta, &a[..ta]), (tb, &b[..tb]), "length {len}");
+                cases += 1;
+                kept += ta;
+            }
+        }
+        println!(
+            "AVX2 scan: {cases} candidate sets, {kept} kept, equal to the scalar scan (tol: exact)"
+        );
     }
 }

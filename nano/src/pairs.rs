@@ -255,7 +255,10 @@ impl Geom {
 const KEEP64: [[i32; 8]; 16] = keep_tables().0;
 /// `KEEP32[m]`: the same for four u32 lanes (first four entries).
 #[cfg(target_arch = "x86_64")]
-const KEEP32: [[i32; 8]; 16] = keep_tables().1;
+pub(crate) const KEEP32: [[i32; 8]; 16] = keep_tables().1;
+/// `KEEP_N[m]`: the lanes set in m (a table: no POPCNT in the AVX2 build).
+#[cfg(target_arch = "x86_64")]
+pub(crate) const KEEP_N: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
 
 const fn keep_tables() -> ([[i32; 8]; 16], [[i32; 8]; 16]) {
     let (mut t64, mut t32) = ([[0i32; 8]; 16], [[0i32; 8]; 16]);
@@ -305,12 +308,14 @@ impl Geom {
             _mm256_set1_pd(xi[2]),
         );
         let (lim, ih) = (_mm256_set1_pd(four_h2), _mm256_set1_pd(inv_hi));
+        // Room for every entry (the caller's bound; checked once, as the
+        // stores below are unchecked: each group's four lanes land at m <=
+        // self.m + its first entry's index). A local m: the stores through
+        // raw pointers could alias the field.
+        let mut m = self.m;
+        assert!(m + chunk.len() <= CAP);
         let mut groups = chunk.chunks_exact(LANES);
         for q in &mut groups {
-            let m = self.m;
-            // Room for four whole lanes (the caller's bound; checked, as the
-            // stores below are unchecked).
-            assert!(m + LANES <= CAP);
             let jv = _mm_loadu_si128(q.as_ptr() as *const __m128i);
             let j3 = _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv);
             let d0 = _mm256_sub_pd(xi0, _mm256_i32gather_pd::<8>(base, j3));
@@ -335,8 +340,9 @@ impl Geom {
                 self.j.as_mut_ptr().add(m) as *mut __m128i,
                 _mm256_castsi256_si128(jf),
             );
-            self.m = m + keep.count_ones() as usize;
+            m += KEEP_N[keep] as usize;
         }
+        self.m = m;
         for &j in groups.remainder() {
             let j = j as usize;
             let xj = at(x, j);
@@ -408,6 +414,37 @@ impl Scatter<'_> {
         let r = self.rank[k];
         self.rows[k].add(r as usize, t);
         self.rank[k] = r + 1;
+    }
+}
+
+/// `sc.add(j, t)` for each neighbour j in `js` with its terms in `fj`, in
+/// AVX registers and out of line (inlined into the pair loops, its pointers
+/// were reloaded from the stack for every pair). The same additions lane by
+/// lane, so the same bits.
+///
+/// # Safety
+/// AVX2 is present.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline(never)]
+unsafe fn scatter_avx2(sc: &mut Scatter, js: &[u32], fj: &[[f64; 4]]) {
+    use std::arch::x86_64::*;
+    let len = sc.rows.len().min(sc.rank.len());
+    let (rows, rank, lo) = (sc.rows.as_mut_ptr(), sc.rank.as_mut_ptr(), sc.lo);
+    for (&j, t) in js.iter().zip(fj) {
+        let k = (j as usize).wrapping_sub(lo);
+        assert!(k < len);
+        // SAFETY: k < the lengths of `rows` and `rank` (checked above), and
+        // the lane r mod 4 of j's rows holds four f64 (as `Rows::add`).
+        unsafe {
+            let r = *rank.add(k);
+            let p = (*rows.add(k)).0[r as usize % LANES].as_mut_ptr();
+            _mm256_storeu_pd(
+                p,
+                _mm256_add_pd(_mm256_loadu_pd(p), _mm256_loadu_pd(t.as_ptr())),
+            );
+            *rank.add(k) = r + 1;
+        }
     }
 }
 
@@ -1127,9 +1164,20 @@ impl ForceInputs<'_> {
         #[cfg(not(target_arch = "x86_64"))]
         self.terms_any(b, own, n, pads, real, lanes);
         // The neighbours' terms, each into its next lane.
-        let n_sc = scatter_count(&b.g, pads, real, sc.hi);
-        for k in pads..n_sc {
-            sc.add(b.g.j[k], &b.fj[k]);
+        let n_sc = scatter_count(&b.g, pads, real, sc.hi).min(CAP);
+        let (js, fj) = (&b.g.j[pads.min(n_sc)..n_sc], &b.fj[pads.min(n_sc)..n_sc]);
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: AVX2 is on (`AVX`).
+            unsafe { scatter_avx2(sc, js, fj) };
+        } else {
+            for (&j, t) in js.iter().zip(fj) {
+                sc.add(j, t);
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        for (&j, t) in js.iter().zip(fj) {
+            sc.add(j, t);
         }
         if self.use_art {
             #[cfg(target_arch = "x86_64")]
