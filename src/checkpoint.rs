@@ -172,9 +172,20 @@ pub fn write(
 }
 
 /// Read one checkpoint; any defect is an error naming the file.
+/// The sum is checked, then the file is read once in a child process
+/// (crate::isolate) before this process reads it.
 pub fn read(path: &Path) -> Result<Checkpoint, String> {
     let e = |m: String| format!("{}: not a valid checkpoint: {m}", path.display());
     verify_sum(path).map_err(e)?;
+    crate::isolate::trial_read(path, crate::isolate::UNTRUSTED, || {
+        read_in_process(path).map(|_| ())
+    })?;
+    read_in_process(path)
+}
+
+/// Read a checkpoint without the checks of `read`: for the fuzzer.
+pub fn read_in_process(path: &Path) -> Result<Checkpoint, String> {
+    let e = |m: String| format!("{}: not a valid checkpoint: {m}", path.display());
     let f = hdf5::File::open(path).map_err(|x| e(x.to_string()))?;
     let len = crate::output::h5::file_len(path).map_err(|x| e(x.to_string()))?;
     let complete: u8 = f

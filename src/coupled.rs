@@ -838,9 +838,27 @@ pub struct HandshakeReader {
 }
 
 impl HandshakeReader {
+    /// Open sub-domain `k` of a recording a user hands to replay: the sum
+    /// is checked, then the whole sub-domain is read once in a child process
+    /// (crate::isolate) before this process reads it.
     pub fn open(path: &Path, k: usize) -> Result<Self, String> {
         crate::checkpoint::verify_sum(path)
             .map_err(|m| format!("{}: not a valid recording: {m}", path.display()))?;
+        crate::isolate::trial_read(path, crate::isolate::UNTRUSTED, || {
+            Self::read_through(path, k)
+        })?;
+        Self::open_in_process(path, k)
+    }
+
+    /// Read every segment of sub-domain `k`, for the trial and the fuzzer.
+    pub fn read_through(path: &Path, k: usize) -> Result<(), String> {
+        let mut reader = Self::open_in_process(path, k)?;
+        while reader.next_segment()?.is_some() {}
+        Ok(())
+    }
+
+    /// Open without the checks of `open`: only for files known to be good.
+    pub fn open_in_process(path: &Path, k: usize) -> Result<Self, String> {
         let f = |e: hdf5::Error| format!("{}: {e}", path.display());
         let file = hdf5::File::open(path).map_err(f)?;
         let len = file_len(path).map_err(f)?;

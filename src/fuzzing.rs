@@ -40,17 +40,14 @@ pub fn fields_bytes(data: &[u8], dir: &Path) {
 
 /// Read arbitrary bytes as a recorded `handshake.h5` (the reader replay uses):
 /// open each sub-domain and stream every recorded segment.
-/// The bytes get a matching `.sum`, as a crafted file could, so the fuzzer
-/// reaches the reading behind the checksum that stops damaged files.
+/// In process and past the `.sum` check (a crafted file can carry a
+/// matching sum), so the fuzzer explores libhdf5 itself; replay reads such a
+/// file in a child process first (crate::isolate).
 pub fn handshake_bytes(data: &[u8], scratch: &Path) {
-    if std::fs::write(scratch, data).is_err() || crate::checkpoint::write_sum(scratch).is_err() {
-        return;
-    }
-    for k in 0..2 {
-        let Ok(mut reader) = crate::coupled::HandshakeReader::open(scratch, k) else {
-            continue;
-        };
-        while let Ok(Some(_)) = reader.next_segment() {}
+    if std::fs::write(scratch, data).is_ok() {
+        for k in 0..2 {
+            let _ = crate::coupled::HandshakeReader::read_through(scratch, k);
+        }
     }
 }
 

@@ -9,6 +9,7 @@ pub mod checkpoint;
 pub mod converge;
 pub mod coupled;
 pub mod fuzzing;
+pub mod isolate;
 pub mod metrics;
 pub mod output;
 pub mod plot;

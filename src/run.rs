@@ -241,12 +241,8 @@ pub fn resume(mut scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunErro
         .map_err(|e| RunError::Input(format!("{}: cannot resume: {e}", copy.display())))?;
     std::fs::copy(&copy, opts.out.join("fields.h5.partial"))
         .map_err(|e| RunError::Input(format!("{}: {e}", copy.display())))?;
-    let writer = FieldWriter::reopen(&opts.out, ck.state.frames_written).map_err(|e| {
-        RunError::Input(format!(
-            "{}: cannot resume: {e}",
-            opts.out.join("fields.h5.partial").display()
-        ))
-    })?;
+    let writer = FieldWriter::reopen_checked(&opts.out, ck.state.frames_written)
+        .map_err(|e| RunError::Input(format!("cannot resume: {e}")))?;
     let history = History::reopen(&opts.out, ck.state.history_rows).map_err(|e| {
         RunError::Input(format!(
             "{}: cannot resume: {e}",

@@ -223,7 +223,39 @@ fn coupled_impact_runs_replays_bitwise_and_refuses_a_bad_handshake_file() {
     assert_eq!(out.status.code(), Some(2));
     assert!(e.contains(bad.join("handshake.h5").to_str().unwrap()));
     assert!(e.contains("damaged or truncated"), "{e}");
+    // A crafted handshake file with a matching sum, on which libhdf5 1.10
+    // crashes (found by fuzz/run): the trial read in a child process turns
+    // the crash into exit 2 naming the file.
+    let crafted = dir.join("crafted");
+    std::fs::create_dir_all(&crafted).unwrap();
+    std::fs::copy(run.join("run.json"), crafted.join("run.json")).unwrap();
+    let h5 = crafted.join("handshake.h5");
+    std::fs::write(&h5, gunzip("handshake_segv_group_btree.h5.gz")).unwrap();
+    splat::checkpoint::write_sum(&h5).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_splat"))
+        .args(["replay", crafted.to_str().unwrap(), "--subdomain", "0"])
+        .args(["--out", dir.join("r3").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    println!(
+        "crafted handshake.h5: exit {:?}: {}",
+        out.status.code(),
+        e.trim()
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(e.contains(h5.to_str().unwrap()) && e.contains("not a readable HDF5 file"));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+fn gunzip(name: &str) -> Vec<u8> {
+    use std::io::Read;
+    let gz = std::fs::read(root().join("tests/fuzz_regressions/libhdf5").join(name)).unwrap();
+    let mut out = Vec::new();
+    flate2::read::GzDecoder::new(&gz[..])
+        .read_to_end(&mut out)
+        .unwrap();
+    out
 }
 
 fn momentum_change(st: &splat::coupled::CoupledState) -> f64 {

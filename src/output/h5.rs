@@ -127,6 +127,25 @@ impl FieldWriter {
         })
     }
 
+    /// `reopen` for a resume: the reopen is first tried on a copy in a child
+    /// process (crate::isolate), so a crafted file cannot crash the run.
+    pub fn reopen_checked(dir: &Path, keep: usize) -> Result<Self, String> {
+        let partial = dir.join("fields.h5.partial");
+        let trial_dir = dir.join(".reopen-trial");
+        let named = |e: String| format!("{}: {e}", partial.display());
+        let trial = crate::isolate::trial_read(&partial, crate::isolate::UNTRUSTED, || {
+            std::fs::create_dir_all(&trial_dir).map_err(|e| named(e.to_string()))?;
+            std::fs::copy(&partial, trial_dir.join("fields.h5.partial"))
+                .map_err(|e| named(e.to_string()))?;
+            Self::reopen(&trial_dir, keep)
+                .map(|_| ())
+                .map_err(|e| named(e.to_string()))
+        });
+        let _ = std::fs::remove_dir_all(&trial_dir);
+        trial?;
+        Self::reopen(dir, keep).map_err(|e| named(e.to_string()))
+    }
+
     /// Reopen a partial file to continue a run: frames from `keep` on (written
     /// after the checkpoint) are removed.
     pub fn reopen(dir: &Path, keep: usize) -> H5Result<Self> {
