@@ -20,15 +20,7 @@ pub fn cpu_model() -> String {
 
 /// Resident memory now (VmRSS), bytes.
 fn rss_bytes() -> u64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|v| v.parse::<u64>().ok())
-        })
-        .map_or(0, |kb| kb * 1024)
+    nano::bench::proc_status_bytes("VmRSS")
 }
 
 /// One benchmarked solver: FE (per element) or SPH (per particle).

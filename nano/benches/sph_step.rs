@@ -34,15 +34,7 @@ fn cpu_seconds() -> f64 {
 /// Resident memory now (VmRSS), bytes (Linux /proc; 0 elsewhere): the
 /// growth over building the model is what `splat bench` reports per particle.
 fn rss_bytes() -> u64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmRSS:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|v| v.parse::<u64>().ok())
-        })
-        .map_or(0, |kb| kb * 1024)
+    nano::bench::proc_status_bytes("VmRSS")
 }
 
 /// FNV-1a over the bits of the state a step produces.

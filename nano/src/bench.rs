@@ -50,3 +50,31 @@ pub fn bench_model(n_particles: usize) -> SphModel {
     b.add_surface(Box::new(Wall::floor(0.0, 1e13, 0.3)));
     b.build().expect("bench model")
 }
+
+/// A memory figure of this process from /proc/self/status ("VmRSS" now,
+/// "VmHWM" the peak), bytes; 0 where there is no /proc.
+pub fn proc_status_bytes(key: &str) -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.strip_prefix(key).is_some_and(|r| r.starts_with(':')))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
+        .map_or(0, |kb| kb * 1024)
+}
+
+#[cfg(test)]
+mod proc_status_tests {
+    #[test]
+    fn resident_and_peak_memory_are_read() {
+        let (now, peak) = (
+            super::proc_status_bytes("VmRSS"),
+            super::proc_status_bytes("VmHWM"),
+        );
+        println!("VmRSS {now} B, VmHWM {peak} B (tol: 0 < now <= peak)");
+        assert!(now > 0 && peak >= now);
+        assert_eq!(super::proc_status_bytes("VmRS"), 0);
+    }
+}
