@@ -197,55 +197,47 @@ fn coupled_impact_runs_replays_bitwise_and_refuses_a_bad_handshake_file() {
     assert!(r["windows"].as_u64().unwrap() > 50);
     // A truncated handshake file (with the sum of the whole one): exit 2
     // naming the file, refused by the checksum before HDF5 opens it.
-    let bad = dir.join("bad");
-    std::fs::create_dir_all(&bad).unwrap();
-    std::fs::copy(run.join("run.json"), bad.join("run.json")).unwrap();
-    std::fs::copy(run.join("handshake.h5.sum"), bad.join("handshake.h5.sum")).unwrap();
     let bytes = std::fs::read(run.join("handshake.h5")).unwrap();
-    std::fs::write(bad.join("handshake.h5"), &bytes[..bytes.len() / 2]).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_splat"))
-        .args([
-            "replay",
-            bad.to_str().unwrap(),
-            "--subdomain",
-            "0",
-            "--out",
-            dir.join("r2").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    let e = String::from_utf8_lossy(&out.stderr);
-    println!(
-        "truncated handshake.h5: exit {:?}: {}",
-        out.status.code(),
-        e.trim()
-    );
-    assert_eq!(out.status.code(), Some(2));
+    let bad = dir.join("bad");
+    let e = replay_refuses(&run, &bad, &bytes[..bytes.len() / 2], false, "truncated");
     assert!(e.contains(bad.join("handshake.h5").to_str().unwrap()));
     assert!(e.contains("damaged or truncated"), "{e}");
     // A crafted handshake file with a matching sum, on which libhdf5 1.10
     // crashes (found by fuzz/run): the trial read in a child process turns
     // the crash into exit 2 naming the file.
     let crafted = dir.join("crafted");
-    std::fs::create_dir_all(&crafted).unwrap();
-    std::fs::copy(run.join("run.json"), crafted.join("run.json")).unwrap();
-    let h5 = crafted.join("handshake.h5");
-    std::fs::write(&h5, gunzip("handshake_segv_group_btree.h5.gz")).unwrap();
-    splat::checkpoint::write_sum(&h5).unwrap();
+    let bytes = gunzip("handshake_segv_group_btree.h5.gz");
+    let e = replay_refuses(&run, &crafted, &bytes, true, "crafted");
+    assert!(e.contains(crafted.join("handshake.h5").to_str().unwrap()));
+    assert!(e.contains("not a readable HDF5 file"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `splat replay` of a run directory holding `run`'s run.json and these
+/// handshake bytes (with their own sum, or with the sum of `run`'s file):
+/// asserts exit 2 and returns stderr.
+fn replay_refuses(run: &Path, dir: &Path, h5: &[u8], own_sum: bool, what: &str) -> String {
+    std::fs::create_dir_all(dir).unwrap();
+    std::fs::copy(run.join("run.json"), dir.join("run.json")).unwrap();
+    std::fs::write(dir.join("handshake.h5"), h5).unwrap();
+    if own_sum {
+        splat::checkpoint::write_sum(&dir.join("handshake.h5")).unwrap();
+    } else {
+        std::fs::copy(run.join("handshake.h5.sum"), dir.join("handshake.h5.sum")).unwrap();
+    }
     let out = Command::new(env!("CARGO_BIN_EXE_splat"))
-        .args(["replay", crafted.to_str().unwrap(), "--subdomain", "0"])
-        .args(["--out", dir.join("r3").to_str().unwrap()])
+        .args(["replay", dir.to_str().unwrap(), "--subdomain", "0"])
+        .args(["--out", dir.join("replay").to_str().unwrap()])
         .output()
         .unwrap();
-    let e = String::from_utf8_lossy(&out.stderr);
+    let e = String::from_utf8_lossy(&out.stderr).into_owned();
     println!(
-        "crafted handshake.h5: exit {:?}: {}",
+        "{what} handshake.h5: exit {:?}: {}",
         out.status.code(),
         e.trim()
     );
     assert_eq!(out.status.code(), Some(2));
-    assert!(e.contains(h5.to_str().unwrap()) && e.contains("not a readable HDF5 file"));
-    std::fs::remove_dir_all(&dir).ok();
+    e
 }
 
 fn gunzip(name: &str) -> Vec<u8> {

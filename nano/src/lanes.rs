@@ -7,6 +7,20 @@ use std::ops::{Add, AddAssign, Div, Mul, Sub};
 /// Lane count.
 pub(crate) const LANES: usize = 4;
 
+/// True when the AVX2 builds of the pair loops and the list scan can run
+/// here (each has a scalar fallback with the same results).
+#[inline]
+pub(crate) fn have_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct F4(pub [f64; LANES]);
 

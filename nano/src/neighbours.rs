@@ -108,19 +108,6 @@ fn scan(
     t
 }
 
-/// True when the AVX2 scan can run here.
-#[inline]
-fn have_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// As [`scan`] with one limit, four candidates at a time: r² in lanes (the
 /// scalar operations in the scalar order, without FMA, so the same test),
 /// the kept indices moved to the front of each group by a permute table.
@@ -407,7 +394,7 @@ impl NeighbourList {
             (Some(_), None) => None,
         };
         let chunks = n.div_ceil(CHUNK);
-        let avx = have_avx2();
+        let avx = crate::lanes::have_avx2();
         self.start.clear();
         self.start.resize(n + chunks, 0);
         self.upper.clear();
@@ -593,7 +580,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_scan_equals_scalar_scan() {
-        if !have_avx2() {
+        if !crate::lanes::have_avx2() {
             println!("AVX2 scan: no AVX2 here, not tested");
             return;
         }

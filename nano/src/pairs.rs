@@ -65,19 +65,6 @@ unsafe fn at<T: Copy>(a: &[T], j: usize) -> T {
     *a.get_unchecked(j)
 }
 
-/// True when the AVX2 build of the pair loops can run here.
-#[inline]
-fn have_avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
-}
-
 /// Geometry of the buffered pairs of particle i.
 struct Geom {
     m: usize,
@@ -496,7 +483,7 @@ impl RateInputs<'_> {
         out: impl FnMut(usize, Option<Rates>),
     ) {
         #[cfg(target_arch = "x86_64")]
-        if have_avx2() {
+        if crate::lanes::have_avx2() {
             // SAFETY: the CPU supports AVX2 (checked just above).
             return unsafe { self.block_avx2(lo, hi, b, out) };
         }
@@ -863,7 +850,7 @@ impl ForceInputs<'_> {
         out: impl FnMut(usize, Option<ForceOut>),
     ) {
         #[cfg(target_arch = "x86_64")]
-        if have_avx2() {
+        if crate::lanes::have_avx2() {
             // SAFETY: the CPU supports AVX2 (checked just above).
             return unsafe { self.block_avx2(lo, hi, b, out) };
         }
