@@ -3,6 +3,7 @@
 //!
 //! - [`mesh`]: the mesh type and meshers (half-disc, graded substrate, rectangle);
 //! - [`element`]: the one-point quad kernels (rates, forces, hourglass, dt);
+//! - [`conduction`]: implicit heat conduction within each body (optional);
 //! - [`contact`]: frictionless penalty node-to-segment contact;
 //! - [`solver`]: [`AxiModel`], the central-difference driver ([`crate::FeModel`]);
 //! - [`scenes`]: ready-made specs (sphere on substrate, Taylor bar, plate column).
@@ -32,12 +33,14 @@
 //! conditions (`fixed_nodes`, `rigid_walls`, `symmetry`, `non_reflecting`,
 //! `prescribed`), `contact_pairs` and `params`.
 
+pub mod conduction;
 pub mod contact;
 pub mod element;
 pub mod mesh;
 pub mod scenes;
 pub mod solver;
 
+pub use conduction::{ConductionSpec, ConductionStats};
 pub use mesh::AxiMesh;
 pub use scenes::{bench_model, plate_column, taylor_bar, SphereImpact};
 pub use solver::{AxiModel, AxiModelSpec, BodySpec, Line, PrescribedVelocity, RigidWall};

@@ -10,6 +10,7 @@
 //!    x^{n+1}, hourglass, element dt;
 //! 4. checks (nothing is committed on failure), erosion, gather, commit.
 
+use super::conduction::{Conduction, ConductionSpec, ConductionStats};
 use super::contact::{detect, resolve, ContactPair, ContactScratch, Surface};
 use super::element::{
     bulk_viscosity, char_length, char_length_lanes, element_dt, geometry, geometry_lanes,
@@ -88,6 +89,8 @@ pub struct AxiModelSpec {
     /// Pairs of body indices in frictionless kinematic contact.
     pub contact_pairs: Vec<(u32, u32)>,
     pub params: Params,
+    /// Implicit heat conduction within each body (None: adiabatic).
+    pub conduction: Option<ConductionSpec>,
 }
 
 impl AxiModelSpec {
@@ -106,14 +109,15 @@ impl AxiModelSpec {
             prescribed: vec![],
             contact_pairs: vec![],
             params: Params::default(),
+            conduction: None,
         }
     }
 }
 
 /// Per-element state carried between steps.
 #[derive(Debug, Clone, Copy, Default)]
-struct ElemState {
-    pt: PointState,
+pub(super) struct ElemState {
+    pub(super) pt: PointState,
     /// Volume per radian.
     vol: f64,
     /// Sound speed at the last update (at its density m/V and energy).
@@ -220,6 +224,7 @@ pub struct AxiModel {
     eroded_mass: f64,
     /// Wall time spent in (external forces, node pass, element pass, gather), s.
     phase_time: [f64; 4],
+    conduction: Option<Conduction>,
 }
 
 impl AxiModel {
@@ -235,6 +240,7 @@ impl AxiModel {
             prescribed,
             contact_pairs,
             params,
+            conduction,
         } = spec;
         mesh.check()?;
         let (nn, ne) = (mesh.nodes.len(), mesh.elems.len());
@@ -405,6 +411,10 @@ impl AxiModel {
             ..Default::default()
         };
         let dt_next = params.dt_safety * dt_min;
+        let materials: Vec<&Material> = bodies.iter().map(|b| &b.material).collect();
+        let conduction = conduction
+            .map(|c| Conduction::new(c, &elems, &elem_body, &materials, &emass))
+            .transpose()?;
         let mut model = AxiModel {
             node_body,
             csr_start,
@@ -447,6 +457,7 @@ impl AxiModel {
             account,
             eroded_mass: 0.0,
             phase_time: [0.0; 4],
+            conduction,
             prepared: bodies
                 .iter()
                 .map(|b| PreparedMaterial::new(&b.material))
@@ -522,6 +533,16 @@ impl AxiModel {
 
     pub fn params(&self) -> &Params {
         &self.params
+    }
+
+    /// Set element `e`'s temperature (e.g. an initial temperature field).
+    pub fn set_temperature(&mut self, e: usize, temp: f64) {
+        self.st[e].pt.temp = temp;
+    }
+
+    /// What heat conduction has done (None: the model is adiabatic).
+    pub fn conduction_stats(&self) -> Option<ConductionStats> {
+        self.conduction.as_ref().map(|c| c.stats())
     }
 
     /// Run until `t_end` (or the first error).
@@ -1539,6 +1560,10 @@ impl FeModel for AxiModel {
         a.contact -= w_contact;
         a.boundary += w_wall - w_damp;
         a.external_work += w_ext;
+        if let Some(c) = self.conduction.as_mut() {
+            let (x, st) = (&self.x, &mut self.st);
+            a.internal += c.after_step(dt, t_new, x, &self.elems, &self.eroded, &self.vol0, st)?;
+        }
         Ok(())
     }
 
@@ -1624,6 +1649,11 @@ impl FeModel for AxiModel {
             ],
         );
         b.put_u64("axi.steps", vec![self.steps]);
+        if let Some(c) = &self.conduction {
+            let (since, elapsed) = c.clock();
+            b.put_u64("axi.conduction_steps", vec![since as u64]);
+            b.put_f64("axi.conduction_time", vec![elapsed]);
+        }
         b.put_u64(
             "axi.eroded",
             self.eroded.iter().map(|&e| e as u64).collect(),
@@ -1642,6 +1672,10 @@ impl FeModel for AxiModel {
         let sc = b.f64("axi.scalars", 13)?;
         let steps = b.u64("axi.steps", 1)?[0];
         let eroded: Vec<bool> = b.u64("axi.eroded", ne)?.iter().map(|&e| e != 0).collect();
+        if let Some(c) = self.conduction.as_mut() {
+            let since = b.u64("axi.conduction_steps", 1)?[0] as u32;
+            c.set_clock(since, b.f64("axi.conduction_time", 1)?[0]);
+        }
         for (s, c) in self.st.iter_mut().zip(el.chunks_exact(ELEM_STATE_LEN)) {
             s.pt = PointState::from_values(c);
             s.vol = c[13];
