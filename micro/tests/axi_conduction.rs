@@ -362,6 +362,17 @@ fn conduction_conserves_energy_on_a_skewed_mesh() {
         s.heat_moved,
         s.worst_residual
     );
+    // Two-point fluxes make backward Euler monotone: no new extremes.
+    let range = |t: &[f64]| {
+        t.iter()
+            .fold((f64::MAX, f64::MIN), |r, &v| (r.0.min(v), r.1.max(v)))
+    };
+    let (r0, r1) = (range(&t0), range(&t1));
+    println!(
+        "  maximum principle: temperatures {:.3}..{:.3} K within the initial {:.3}..{:.3} K",
+        r1.0, r1.1, r0.0, r0.1
+    );
+    assert!(r1.0 >= r0.0 && r1.1 <= r0.1);
     assert_eq!(s.solves, 50);
     assert!(change > 10.0, "conduction did not move heat");
     assert!(s.worst_imbalance < 1e-12);
@@ -417,6 +428,48 @@ fn impact_with_conduction_is_bitwise_for_1_and_2_threads() {
     );
     assert!(same);
     assert!(err < 1e-2);
+}
+
+#[test]
+fn restart_mid_interval_is_bitwise() {
+    // Save 30 steps in (2 steps into a conduction interval of 7), restore
+    // into a fresh model and run both to 100 steps.
+    let spec = || {
+        let mut s = SphereImpact::new(
+            library_material("paper.fe"),
+            library_material("paper.al2024"),
+            20e-6,
+            600.0,
+        );
+        s.elems_per_radius = 6;
+        let mut spec = s.spec();
+        spec.conduction = Some(ConductionSpec { every_steps: 7 });
+        spec
+    };
+    let fingerprint = |m: &AxiModel| -> Vec<u64> {
+        (0..m.elements().len())
+            .flat_map(|e| [m.point(e).temp.to_bits(), m.point(e).e_int.to_bits()])
+            .chain(m.positions().iter().map(|p| p[1].to_bits()))
+            .collect()
+    };
+    let mut a = AxiModel::new(spec()).unwrap();
+    for _ in 0..30 {
+        a.step().unwrap();
+    }
+    let blob = a.save_state().unwrap();
+    for _ in 30..100 {
+        a.step().unwrap();
+    }
+    let mut b = AxiModel::new(spec()).unwrap();
+    b.restore_state(&blob).unwrap();
+    for _ in 30..100 {
+        b.step().unwrap();
+    }
+    let same = fingerprint(&a) == fingerprint(&b);
+    println!(
+        "restart: saved at step 30 (conduction every 7), 100 steps: restored run equals uninterrupted bitwise: {same}"
+    );
+    assert!(same);
 }
 
 #[test]
@@ -503,4 +556,43 @@ fn conduction_cost() {
             );
         }
     });
+}
+
+/// What conduction does to a 500 m/s impact (defaults of `SphereImpact`,
+/// 20 elements per radius) over 40 ns: peak temperatures and the energy
+/// account, adiabatic and with a conduction solve every 10 and 50 steps.
+/// Run with `cargo test -p micro --release --test axi_conduction -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn impact_peak_temperature() {
+    for every in [None, Some(50), Some(10)] {
+        let s = SphereImpact::new(
+            library_material("paper.fe"),
+            library_material("paper.al2024"),
+            20e-6,
+            500.0,
+        );
+        let mut spec = s.spec();
+        spec.conduction = every.map(|every_steps| ConductionSpec { every_steps });
+        let mut m = AxiModel::new(spec).unwrap();
+        m.run_to(40e-9).unwrap();
+        let peak = |body: u32| {
+            (0..m.elements().len())
+                .filter(|&e| m.elem_body()[e] == body)
+                .map(|e| m.point(e).temp)
+                .fold(f64::MIN, f64::max)
+        };
+        let st = m.conduction_stats();
+        println!(
+            "impact 500 m/s, 40 ns, {} elements, {} steps, conduction {every:?}: peak T particle {:.1} K, substrate {:.1} K; energy error {:.2e}; solves {}, worst imbalance {:.1e}, conduction wall {:.3} s",
+            m.elements().len(),
+            m.steps(),
+            peak(0),
+            peak(1),
+            m.energy().error_rel(),
+            st.map_or(0, |s| s.solves),
+            st.map_or(0.0, |s| s.worst_imbalance),
+            st.map_or(0.0, |s| s.wall_time),
+        );
+    }
 }
