@@ -535,7 +535,8 @@ fn conduction_cost() {
             let mut m = AxiModel::new(spec).unwrap();
             let ne = m.elements().len();
             m.step().unwrap();
-            let first = m.conduction_stats().unwrap().wall_time;
+            let s0 = m.conduction_stats().unwrap();
+            let first = s0.wall_time;
             let steps = if ne > 10_000 { 10 } else { 100 };
             let t0 = std::time::Instant::now();
             for _ in 0..steps {
@@ -546,12 +547,13 @@ fn conduction_cost() {
             let per_solve = (st.wall_time - first) / steps as f64;
             let mech = total - (st.wall_time - first);
             println!(
-                "conduction cost: {ne} elements ({} unknowns, {} symbolic factorisations): first solve (with symbolic) {:.1} ms, then {:.2} ms per solve = {:.0} ns per element per solve; mechanics {:.0} ns per element-step (1 thread)",
+                "conduction cost: {ne} elements ({} unknowns, {} symbolic factorisations): first solve (with symbolic) {:.1} ms, then {:.2} ms per solve = {:.0} ns per element per solve ({:.0} % numeric factorisation); mechanics {:.0} ns per element-step (1 thread)",
                 st.unknowns,
                 st.symbolic_factorisations,
                 first * 1e3,
                 per_solve * 1e3,
                 per_solve * 1e9 / ne as f64,
+                100.0 * (st.factor_time - s0.factor_time) / (st.wall_time - first),
                 mech * 1e9 / (steps as f64 * ne as f64)
             );
         }

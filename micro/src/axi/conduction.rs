@@ -70,6 +70,8 @@ pub struct ConductionStats {
     pub worst_residual: f64,
     /// Wall time in conduction (assembly, factorisation, solve, update), s.
     pub wall_time: f64,
+    /// Of which the numeric Cholesky factorisations, s.
+    pub factor_time: f64,
 }
 
 /// A face between two elements of one conducting body: the elements and the
@@ -443,6 +445,7 @@ impl Conduction {
         let pattern =
             SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
         let a = SparseColMatRef::new(pattern, &self.values);
+        let clock = std::time::Instant::now();
         let stack = MemStack::new(&mut self.mem);
         let llt = sym
             .factorize_numeric_llt::<f64>(
@@ -455,6 +458,7 @@ impl Conduction {
                 Default::default(),
             )
             .map_err(|e| format!("conduction: Cholesky factorisation failed: {e:?}"))?;
+        self.stats.factor_time += clock.elapsed().as_secs_f64();
         self.x.copy_from_slice(&self.rhs);
         let stack = MemStack::new(&mut self.mem);
         llt.solve_in_place_with_conj(
