@@ -181,6 +181,12 @@ pub struct SolverInput {
     /// this many times the steps its first step promised (end_time / first
     /// dt): a time step that has shrunk far but not to the collapse ratio.
     pub step_budget: Option<f64>,
+    /// Implicit heat conduction within each body (axisymmetric FE only);
+    /// absent or false: adiabatic, as the seed.
+    pub conduction: Option<bool>,
+    /// Mechanical steps per conduction solve (default
+    /// `scene::DEFAULT_CONDUCTION_EVERY`).
+    pub conduction_every_steps: Option<u32>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

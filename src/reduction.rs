@@ -6,6 +6,10 @@ use std::collections::BTreeMap;
 use crate::case::{Geometry, Kind, LoadedCase};
 
 /// Fourier number above which conduction over a length matters in the run.
+/// Measured (tests/model_reduction.rs): below it the mechanical metrics move
+/// by < 1e-3 with conduction, but the peak interface temperature by ~1.2 %
+/// even at Fo = 0.03, since the hottest elements are sheared far thinner
+/// than the finest element the number is taken over.
 pub const FOURIER_MATTERS: f64 = 0.1;
 
 fn geometry_name(g: Geometry) -> &'static str {
@@ -87,10 +91,13 @@ pub fn decisions(lc: &LoadedCase, plan: &mut BTreeMap<String, String>) {
             }
         }
         if let Some((fo_r, fo_e, name)) = worst {
-            let verdict = match (fo_r < FOURIER_MATTERS, fo_e < FOURIER_MATTERS) {
-                (true, true) => "adiabatic, as the seed: heat stays where plastic work makes it",
-                (true, false) => "adiabatic, as the seed: heat stays where it is made at the particle scale, but at the finest element conduction would smooth the interface temperature peaks, which are therefore upper bounds",
-                _ => "WARNING: conduction matters at the particle scale and splat does not model it",
+            let on = lc.case.solver.conduction == Some(true);
+            let verdict = match (on, fo_r < FOURIER_MATTERS, fo_e < FOURIER_MATTERS) {
+                (true, _, true) => "implicit conduction within each body (solver.conduction = true), though the Fourier number says adiabatic would do",
+                (true, _, false) => "implicit conduction within each body (solver.conduction = true): it smooths the interface temperature peaks at the finest elements",
+                (false, true, true) => "adiabatic, as the seed: heat stays where plastic work makes it",
+                (false, true, false) => "adiabatic, as the seed: heat stays where it is made at the particle scale, but at the finest element conduction smooths the interface temperature peaks, which are therefore upper bounds; solver.conduction = true models it (axisymmetric FE)",
+                (false, false, _) => "WARNING: adiabatic, but conduction matters at the particle scale: set solver.conduction = true (axisymmetric FE)",
             };
             plan.insert(
                 "decision_conduction".into(),

@@ -160,9 +160,33 @@ pub struct Assembled {
     pub sample_every_step: bool,
 }
 
+/// Mechanical steps per conduction solve when the case does not say: ~0.8 ns
+/// at case resolution, a sixth of the diffusion time of the finest Al 2024
+/// element (0.5 um), so backward Euler's first-order error is small; on the
+/// seed's 500 m/s impact every 50 and every 10 steps give peak temperatures
+/// within 1 K (micro/tests/axi_conduction.rs), and a solve costs about 5 to
+/// 10 mechanical steps.
+pub const DEFAULT_CONDUCTION_EVERY: u32 = 50;
+
+/// The conduction an axisymmetric model is built with (None: adiabatic).
+fn conduction(case: &Case) -> Option<micro::axi::ConductionSpec> {
+    let s = &case.solver;
+    (s.conduction == Some(true)).then(|| micro::axi::ConductionSpec {
+        every_steps: s.conduction_every_steps.unwrap_or(DEFAULT_CONDUCTION_EVERY),
+    })
+}
+
 pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     let case = &lc.case;
     let bad = |field: &str, msg: String| CaseError::new(lc.file(), field, msg);
+    let fe_axi = case.geometry == Geometry::Axisymmetric
+        && !matches!(case.kind, Kind::AgglomerateImpact | Kind::Coupled);
+    if conduction(case).is_some() && !fe_axi {
+        return Err(bad(
+            "solver.conduction",
+            "heat conduction is modelled by the axisymmetric FE solver only; allowed: false, or true with geometry = \"axisymmetric\" (or \"auto\" where the scene is axisymmetric) in an FE case".into(),
+        ));
+    }
     let a = match (case.kind, case.geometry) {
         (Kind::Impact, Geometry::Axisymmetric) => impact_axi(lc)?,
         (Kind::Impact, g) => impact_hex(lc, g)?,
@@ -275,6 +299,7 @@ fn impact_axi(lc: &LoadedCase) -> Result<Assembled, CaseError> {
     }
     spec.contact_pairs = vec![(0, 1)];
     spec.params = params(case);
+    spec.conduction = conduction(case);
     let model =
         AxiModel::new(spec).map_err(|e| CaseError::new(lc.file(), "mesh", e.to_string()))?;
     let mut plan = plan_base(
@@ -436,7 +461,7 @@ fn taylor_axi(lc: &LoadedCase) -> Result<Assembled, CaseError> {
     let case = &lc.case;
     let b = case.bar.as_ref().unwrap();
     let m = lc.material(&b.material, "bar.material")?;
-    let spec = micro::axi::scenes::taylor_bar(
+    let mut spec = micro::axi::scenes::taylor_bar(
         m,
         b.radius.0,
         b.length.0,
@@ -446,6 +471,7 @@ fn taylor_axi(lc: &LoadedCase) -> Result<Assembled, CaseError> {
         b.temperature.0,
         params(case),
     );
+    spec.conduction = conduction(case);
     let model =
         AxiModel::new(spec).map_err(|e| CaseError::new(lc.file(), "mesh", e.to_string()))?;
     Ok(Assembled {
@@ -582,6 +608,7 @@ fn column(lc: &LoadedCase, g: Geometry) -> Result<Assembled, CaseError> {
                 }];
             }
             spec.params = p;
+            spec.conduction = conduction(case);
             let zs = spec
                 .mesh
                 .elems

@@ -118,6 +118,9 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
     if let Some(v) = s.step_budget {
         c.range("solver.step_budget", v, 1.0, 1e6, "")?;
     }
+    if let Some(v) = s.conduction_every_steps {
+        c.count("solver.conduction_every_steps", v as usize, 1, 100_000)?;
+    }
     if let Some(v) = s.bulk_q_linear {
         c.range("solver.bulk_q_linear", v, 0.0, 2.0, "")?;
     }

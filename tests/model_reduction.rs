@@ -121,3 +121,65 @@ fn symmetry_planes_against_the_full_3d_model() {
         &tight,
     );
 }
+
+/// Conduction by its Fourier number (the plan's `decision_conduction`):
+/// where Fo over the finest element is below `FOURIER_MATTERS` (0.1) the
+/// adiabatic model is within 1 % of the conducting one on the mechanical
+/// metrics, and within 2 % on the peak interface temperature (a one-element
+/// value in elements sheared thinner than the finest size; 1.2 % measured
+/// at Fo = 0.03 and 0.055); where Fo is far above,
+/// conduction changes the peak interface temperature by more than 1 %, so
+/// the adiabatic default is a choice (the seed's), not a free reduction.
+#[test]
+fn adiabatic_against_conduction_by_the_fourier_number() {
+    let alpha = 121.0 / (2780.0 * 875.0); // paper.al2024: k / (rho c_p)
+    for (tag, fine, end, across) in [("lowfo", 3.0e-6, 10e-9, 12), ("highfo", 1.25e-6, 50e-9, 16)] {
+        let fo = alpha * end / (fine * fine);
+        let sets = [
+            format!("particle.elements_across={across}"),
+            format!("substrate.fine_size={fine:e}"),
+            format!("end_time={end:e}"),
+        ];
+        let with = |on: bool| {
+            let mut v: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+            v.push(if on {
+                "solver.conduction=true"
+            } else {
+                "solver.conduction=false"
+            });
+            run(&format!("red_cond_{tag}_{on}"), &v)
+        };
+        let (adiabatic, conducting) = (with(false), with(true));
+        let t = |s: &serde_json::Value| metric(s, "max_interface_temperature_k");
+        let dt_rel = (t(&adiabatic) - t(&conducting)).abs() / t(&conducting);
+        println!(
+            "Fo over the finest element {fo:.3}: peak interface T adiabatic {:.1} K, conducting {:.1} K, change {dt_rel:.3e}",
+            t(&adiabatic),
+            t(&conducting)
+        );
+        if fo < splat::reduction::FOURIER_MATTERS {
+            let all = [
+                "flattening_ratio",
+                "area_ratio",
+                "mean_plastic_strain",
+                "max_plastic_strain",
+                "crater_depth_m",
+                "compression_ratio",
+            ];
+            compare(
+                "adiabatic vs conduction (Fo < 0.1)",
+                &adiabatic,
+                &conducting,
+                &all,
+            );
+            assert!(
+                dt_rel <= 0.02,
+                "peak interface T changes by {dt_rel:.3e} (tol 2e-2)"
+            );
+        } else {
+            let e = conducting["energy"]["error_rel"].as_f64().unwrap();
+            println!("  conducting run energy error {e:.2e} (tol 1e-2); peak T change {dt_rel:.3e} (expected > 1e-2)");
+            assert!(e <= 1e-2 && dt_rel > 0.01);
+        }
+    }
+}
