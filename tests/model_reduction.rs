@@ -14,6 +14,16 @@ use common::*;
 
 const CASE: &str = "cases/seed/fe_fe_single_500.toml";
 
+/// The metrics every reduction is compared on.
+const METRICS: [&str; 6] = [
+    "flattening_ratio",
+    "area_ratio",
+    "mean_plastic_strain",
+    "max_plastic_strain",
+    "crater_depth_m",
+    "compression_ratio",
+];
+
 fn run(tag: &str, sets: &[&str]) -> serde_json::Value {
     let (o, s) = run_case(CASE, &out_dir(tag), 2, sets);
     assert!(
@@ -38,14 +48,7 @@ fn compare(name: &str, reduced: &serde_json::Value, full: &serde_json::Value, ti
         cost(full, "wall_s") / cost(reduced, "wall_s").max(1e-9)
     );
     let mut worst: Vec<String> = Vec::new();
-    for k in [
-        "flattening_ratio",
-        "area_ratio",
-        "mean_plastic_strain",
-        "max_plastic_strain",
-        "crater_depth_m",
-        "compression_ratio",
-    ] {
+    for k in METRICS {
         let (r, f) = (metric(reduced, k), metric(full, k));
         let rel = (r - f).abs() / f.abs().max(1e-300);
         let tol = if tight.contains(&k) { 0.01 } else { 0.05 };
@@ -158,19 +161,11 @@ fn adiabatic_against_conduction_by_the_fourier_number() {
             t(&conducting)
         );
         if fo < splat::reduction::FOURIER_MATTERS {
-            let all = [
-                "flattening_ratio",
-                "area_ratio",
-                "mean_plastic_strain",
-                "max_plastic_strain",
-                "crater_depth_m",
-                "compression_ratio",
-            ];
             compare(
                 "adiabatic vs conduction (Fo < 0.1)",
                 &adiabatic,
                 &conducting,
-                &all,
+                &METRICS,
             );
             assert!(
                 dt_rel <= 0.02,

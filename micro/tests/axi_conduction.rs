@@ -43,18 +43,7 @@ fn centroids(m: &AxiModel) -> Vec<[f64; 2]> {
     let x = m.positions();
     m.elements()
         .iter()
-        .map(|q| {
-            let p = q.map(|i| x[i as usize]);
-            let (mut a, mut c) = (0.0, [0.0; 2]);
-            for i in 0..4 {
-                let (p0, p1) = (p[i], p[(i + 1) % 4]);
-                let w = p0[0] * p1[1] - p1[0] * p0[1];
-                a += w;
-                c[0] += (p0[0] + p1[0]) * w;
-                c[1] += (p0[1] + p1[1]) * w;
-            }
-            [c[0] / (3.0 * a), c[1] / (3.0 * a)]
-        })
+        .map(|q| micro::axi::conduction::centroid(&q.map(|i| x[i as usize])))
         .collect()
 }
 

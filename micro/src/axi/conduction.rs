@@ -500,7 +500,7 @@ fn fail(element: usize, time: f64, cause: String) -> StepError {
 }
 
 /// Area centroid of a quad (r, z).
-fn centroid(p: &[[f64; 2]; 4]) -> [f64; 2] {
+pub fn centroid(p: &[[f64; 2]; 4]) -> [f64; 2] {
     let mut a = 0.0;
     let mut c = [0.0; 2];
     for i in 0..4 {
