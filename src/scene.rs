@@ -160,13 +160,14 @@ pub struct Assembled {
     pub sample_every_step: bool,
 }
 
-/// Mechanical steps per conduction solve when the case does not say: ~0.8 ns
-/// at case resolution, a sixth of the diffusion time of the finest Al 2024
-/// element (0.5 um), so backward Euler's first-order error is small; on the
-/// seed's 500 m/s impact every 50 and every 10 steps give peak temperatures
-/// within 1 K (micro/tests/axi_conduction.rs), and a solve costs about 5 to
-/// 10 mechanical steps.
-pub const DEFAULT_CONDUCTION_EVERY: u32 = 50;
+/// Mechanical steps per conduction solve when the case does not say: ~0.16
+/// ns at case resolution. Measured on the seed's 500 m/s case at case
+/// resolution, a solve every 50 steps is not converged against every 10
+/// (mean eps_p +22 % against +12 % over adiabatic, energy error 1.9e-3
+/// against 7.3e-4), though at 20 elements per radius they agree to 1 K in
+/// peak temperature (micro/tests/axi_conduction.rs). A solve costs about
+/// 4 to 9 mechanical steps, so every 10 steps roughly doubles the cost.
+pub const DEFAULT_CONDUCTION_EVERY: u32 = 10;
 
 /// The conduction an axisymmetric model is built with (None: adiabatic).
 fn conduction(case: &Case) -> Option<micro::axi::ConductionSpec> {

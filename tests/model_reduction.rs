@@ -130,7 +130,7 @@ fn symmetry_planes_against_the_full_3d_model() {
 /// adiabatic model is within 1 % of the conducting one on the mechanical
 /// metrics, and within 2 % on the peak interface temperature (a one-element
 /// value in elements sheared thinner than the finest size; 1.2 % measured
-/// at Fo = 0.03 and 0.055); where Fo is far above,
+/// at Fo = 0.03 and 0.055 with a solve every 10 steps); where Fo is far above,
 /// conduction changes the peak interface temperature by more than 1 %, so
 /// the adiabatic default is a choice (the seed's), not a free reduction.
 #[test]
