@@ -113,6 +113,19 @@ fn limit_child(limits: Limits) {
     };
     // SAFETY: plain system calls on this process.
     unsafe {
+        // Die of the signal itself: an inherited handler (std's, or a
+        // fuzzer's crash reporter) must not turn the crash into an exit
+        // code or write reports from the child.
+        for sig in [
+            libc::SIGSEGV,
+            libc::SIGBUS,
+            libc::SIGABRT,
+            libc::SIGALRM,
+            libc::SIGFPE,
+            libc::SIGILL,
+        ] {
+            libc::signal(sig, libc::SIG_DFL);
+        }
         libc::setrlimit(libc::RLIMIT_AS, &rl);
         libc::alarm(limits.seconds);
     }

@@ -81,3 +81,28 @@ fn a_crafted_fields_file_comes_back_as_an_error_from_reopen_checked() {
     assert!(e.contains("fields.h5.partial"), "{e}");
     assert!(!dir.join(".reopen-trial").exists());
 }
+
+/// The guarded fuzz targets' entry points (the readers exactly as resume and
+/// replay call them, each input given a matching `.sum`) return on the
+/// kept SIGSEGV inputs, where the in-process targets die. The heap-growth
+/// inputs are left out: under the real 4 GiB limit each takes ~9 s.
+#[test]
+fn the_guarded_fuzz_entry_points_survive_the_kept_crashes() {
+    splat::fuzzing::quiet_hdf5();
+    let read = |name: &str| {
+        let path = scratch(&format!("guarded-{name}"));
+        gunzip(name, &path);
+        std::fs::read(&path).unwrap()
+    };
+    let btree = read("handshake_segv_group_btree.h5.gz");
+    let iteration = read("fields_segv_group_iteration.h5.gz");
+    splat::fuzzing::handshake_guarded(&btree, &scratch("guarded-handshake.h5"));
+    splat::fuzzing::checkpoint_guarded(&btree, &scratch("guarded-checkpoint.h5"));
+    let dir = scratch("guarded-fields");
+    splat::fuzzing::fields_guarded(&iteration, &dir);
+    assert!(
+        !dir.join(".reopen-trial").exists(),
+        "trial copy left behind"
+    );
+    println!("handshake, checkpoint and fields guarded entry points returned");
+}

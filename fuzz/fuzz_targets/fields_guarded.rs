@@ -1,0 +1,7 @@
+#![no_main]
+libfuzzer_sys::fuzz_target!(|data: &[u8]| {
+    splat::fuzzing::quiet_hdf5();
+    let path =
+        std::env::temp_dir().join(format!("splat-fuzz-fields-guarded-{}", std::process::id()));
+    splat::fuzzing::fields_guarded(data, &path);
+});
