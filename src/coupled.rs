@@ -496,6 +496,13 @@ pub fn state(
     subcycles: u32,
 ) -> Result<(CoupledState, BTreeMap<String, String>), CaseError> {
     let parts = crate::scene_coupled::parts(lc, 1)?;
+    if let Some(e) = parts.parent.setup_error() {
+        return Err(CaseError::new(
+            lc.file(),
+            "coupling.subdomains",
+            format!("{e}; allowed: a finer spacing or a wider handshake_width, so that every FE node in a sub-domain's handshake shell has SPH particles around it"),
+        ));
+    }
     let subcycles = if subcycles > 0 {
         subcycles
     } else {

@@ -105,6 +105,36 @@ fn bad_coupling_input_exits_2_naming_the_field() {
     assert_eq!(failures, 0);
 }
 
+/// A sub-domain whose particles are too coarse for its handshake leaves an
+/// FE node with no mass: `check` and `run` refuse it as a case error before
+/// any step (it was a numerical failure at t = 0 that wrote a state).
+#[test]
+fn a_subdomain_too_coarse_for_its_handshake_is_a_case_error() {
+    let case = root().join("cases/coupled/fe_sph_small.toml");
+    let out_dir = std::env::temp_dir().join(format!("splat_coarse_sd_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out_dir);
+    for cmd in ["check", "run"] {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_splat"));
+        c.arg(cmd)
+            .arg(&case)
+            .args(["--set", "coupling.subdomains.0.spacing=\"0.6 um\""]);
+        if cmd == "run" {
+            c.arg("--out").arg(&out_dir);
+        }
+        let out = c.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        println!("{cmd}: exit {:?}  {}", out.status.code(), err.trim());
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains("coupling.subdomains") && err.contains("has no mass"));
+        assert!(!err.contains("panicked"));
+    }
+    assert!(
+        !out_dir.join("fields.h5").exists(),
+        "a refused run wrote fields.h5"
+    );
+    let _ = std::fs::remove_dir_all(&out_dir);
+}
+
 fn small_case(sets: &[&str]) -> splat::case::LoadedCase {
     let p = root().join("cases/coupled/fe_sph_small.toml");
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();

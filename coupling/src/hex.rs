@@ -107,6 +107,12 @@ impl HexParent {
         });
     }
 
+    /// Why the weights and handshake masses leave the model unable to run
+    /// (a node with no mass), if they do: the scene reports it as a case error.
+    pub fn setup_error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
     /// Explicit per-element energy weights (0 or 1): the sub-domain regions
     /// of the coupled impact are not planar ramps.
     pub fn set_weights(&mut self, weight: Vec<f64>) {
