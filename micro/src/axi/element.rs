@@ -110,7 +110,8 @@ pub fn hourglass_velocity(gam: &[f64; 4], v: &[[f64; 2]; 4]) -> [f64; 2] {
 /// QH × critical damping.
 #[inline]
 pub fn hourglass_coefficient(qh: f64, rho: f64, c: f64, area: f64, rbar: f64) -> f64 {
-    0.25 * qh * rho * c * area.sqrt() * rbar
+    let l1 = |v: f64| Lanes([v]);
+    hourglass_coefficient_lanes(qh, l1(rho), l1(c), l1(area), l1(rbar)).0[0]
 }
 
 /// Characteristic length for the time step: area over the longest diagonal
@@ -125,11 +126,8 @@ pub fn char_length(x: &[[f64; 2]; 4], area: f64) -> f64 {
 /// Bulk viscosity (compression only): q = ρ l (q2 l ε̇v² + q1 c |ε̇v|).
 #[inline]
 pub fn bulk_viscosity(q_lin: f64, q_quad: f64, rho: f64, c: f64, l: f64, vol_rate: f64) -> f64 {
-    if vol_rate < 0.0 {
-        rho * l * (q_quad * l * vol_rate * vol_rate - q_lin * c * vol_rate)
-    } else {
-        0.0
-    }
+    let l1 = |v: f64| Lanes([v]);
+    bulk_viscosity_lanes(q_lin, q_quad, l1(rho), l1(c), l1(l), l1(vol_rate)).0[0]
 }
 
 /// Largest bulk-viscosity length, in element thicknesses A/d_max: 2√2, so
@@ -145,18 +143,13 @@ pub const Q_LENGTH_PER_THICKNESS: f64 = 2.0 * std::f64::consts::SQRT_2;
 /// one step would be many times the kinetic energy of the motion making it.
 #[inline]
 pub fn viscosity_length(area: f64, char_len: f64) -> f64 {
-    area.sqrt().min(Q_LENGTH_PER_THICKNESS * char_len)
+    viscosity_length_lanes(Lanes([area]), Lanes([char_len])).0[0]
 }
 
 /// Stable step of one element: l / (Q + √(Q² + c²)), Q = q1 c + q2 l |ε̇v| (compression).
 #[inline]
 pub fn element_dt(q_lin: f64, q_quad: f64, c: f64, l: f64, vol_rate: f64) -> f64 {
-    let qv = if vol_rate < 0.0 {
-        q_lin * c + q_quad * l * (-vol_rate)
-    } else {
-        0.0
-    };
-    l / (qv + (qv * qv + c * c).sqrt())
+    element_dt_lanes(q_lin, q_quad, Lanes([c]), Lanes([l]), Lanes([vol_rate])).0[0]
 }
 
 /// Lumped-mass weights ∫ N_a r dA (per radian; they sum to V). 2×2 Gauss is
@@ -319,4 +312,67 @@ pub fn char_length_lanes<const W: usize>(
     let d13 = c * c + d * d;
     let m = Lanes(std::array::from_fn(|l| d02.0[l].max(d13.0[l]).sqrt()));
     area / m
+}
+
+/// [`bulk_viscosity`] on lanes.
+#[inline(always)]
+pub fn bulk_viscosity_lanes<const W: usize>(
+    q_lin: f64,
+    q_quad: f64,
+    rho: Lanes<W>,
+    c: Lanes<W>,
+    l: Lanes<W>,
+    vol_rate: Lanes<W>,
+) -> Lanes<W> {
+    let (q1, q2) = (Lanes::splat(q_lin), Lanes::splat(q_quad));
+    let q = rho * l * (q2 * l * vol_rate * vol_rate - q1 * c * vol_rate);
+    Lanes(std::array::from_fn(|k| {
+        if vol_rate.0[k] < 0.0 {
+            q.0[k]
+        } else {
+            0.0
+        }
+    }))
+}
+
+/// [`viscosity_length`] on lanes.
+#[inline(always)]
+pub fn viscosity_length_lanes<const W: usize>(area: Lanes<W>, char_len: Lanes<W>) -> Lanes<W> {
+    Lanes(std::array::from_fn(|k| {
+        area.0[k].sqrt().min(Q_LENGTH_PER_THICKNESS * char_len.0[k])
+    }))
+}
+
+/// [`hourglass_coefficient`] on lanes.
+#[inline(always)]
+pub fn hourglass_coefficient_lanes<const W: usize>(
+    qh: f64,
+    rho: Lanes<W>,
+    c: Lanes<W>,
+    area: Lanes<W>,
+    rbar: Lanes<W>,
+) -> Lanes<W> {
+    let sqrt_a = Lanes(std::array::from_fn(|k| area.0[k].sqrt()));
+    Lanes::splat(0.25 * qh) * rho * c * sqrt_a * rbar
+}
+
+/// [`element_dt`] on lanes.
+#[inline(always)]
+pub fn element_dt_lanes<const W: usize>(
+    q_lin: f64,
+    q_quad: f64,
+    c: Lanes<W>,
+    l: Lanes<W>,
+    vol_rate: Lanes<W>,
+) -> Lanes<W> {
+    let q = Lanes::splat(q_lin) * c + Lanes::splat(q_quad) * l * (-vol_rate);
+    let qv = Lanes(std::array::from_fn(|k| {
+        if vol_rate.0[k] < 0.0 {
+            q.0[k]
+        } else {
+            0.0
+        }
+    }));
+    let root = qv * qv + c * c;
+    l / (qv + Lanes(std::array::from_fn(|k| root.0[k].sqrt())))
 }

@@ -13,9 +13,9 @@
 use super::conduction::{Conduction, ConductionSpec, ConductionStats};
 use super::contact::{detect, resolve, ContactPair, ContactScratch, Surface};
 use super::element::{
-    bulk_viscosity, char_length, char_length_lanes, element_dt, geometry, geometry_lanes,
-    hourglass_coefficient, hourglass_gamma_lanes, hourglass_velocity_lanes, mass_weights,
-    rates_lanes, stress_forces_lanes, viscosity_length, GeomLanes,
+    bulk_viscosity_lanes, char_length, char_length_lanes, element_dt, element_dt_lanes, geometry,
+    geometry_lanes, hourglass_coefficient_lanes, hourglass_gamma_lanes, hourglass_velocity_lanes,
+    mass_weights, rates_lanes, stress_forces_lanes, viscosity_length_lanes, GeomLanes,
 };
 use super::mesh::{boundary_edges, AxiMesh};
 use crate::hex::element::Lanes;
@@ -31,6 +31,9 @@ const CHUNK_E: usize = 512;
 const CHUNK_N: usize = 1024;
 const FIX_R: u8 = 1;
 const FIX_Z: u8 = 2;
+/// Bit of `fix` for a node of the non-reflecting boundary: only these have
+/// a non-zero `f_ext` (contact is kinematic), so only these read it.
+const DAMPED: u8 = 4;
 
 /// One body: its material, initial velocity (v_r, v_z) and temperature.
 #[derive(Debug, Clone)]
@@ -114,22 +117,40 @@ impl AxiModelSpec {
     }
 }
 
-/// Per-element state carried between steps.
+/// Per-element state carried between steps. Two cache lines exactly
+/// (aligned), so that the element pass writes whole new states with
+/// streaming stores: no read-for-ownership of lines it overwrites anyway.
 #[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(64))]
 pub(super) struct ElemState {
     pub(super) pt: PointState,
     /// Volume per radian.
     vol: f64,
     /// Sound speed at the last update (at its density m/V and energy).
     c: f64,
+    /// Stable dt of the last step (before the safety factor; infinite for
+    /// an element that does not set the step), s.
+    dt: f64,
 }
 
-/// What the element pass produces for one element.
-#[derive(Debug, Clone, Copy, Default)]
-struct ElemOut {
-    dt: f64,
-    hg_power: f64,
-    flag: u8,
+const _: () = assert!(std::mem::size_of::<ElemState>() == 128);
+
+impl ElemState {
+    const ZERO: ElemState = ElemState {
+        pt: PointState {
+            s: [0.0; 6],
+            p: 0.0,
+            eps_p: 0.0,
+            eps_dot_p: 0.0,
+            temp: 0.0,
+            damage: 0.0,
+            e_int: 0.0,
+            yield_stress: 0.0,
+        },
+        vol: 0.0,
+        c: 0.0,
+        dt: 0.0,
+    };
 }
 
 /// Floats per element in a checkpoint: deviator (6), p, εp, ε̇p, T, D, E, σy,
@@ -186,14 +207,16 @@ pub struct AxiModel {
     x_new: Vec<[f64; 2]>,
     v_new: Vec<[f64; 2]>,
     mass: Vec<f64>,
+    /// `FIX_R`, `FIX_Z` (held directions) and `DAMPED` bits.
     fix: Vec<u8>,
     on_axis: Vec<bool>,
-    f_int: Vec<[f64; 2]>,
+    /// Non-reflecting boundary forces (zero elsewhere).
     f_ext: Vec<[f64; 2]>,
     node_contact: Vec<bool>,
     st: Vec<ElemState>,
     st_new: Vec<ElemState>,
-    eout: Vec<ElemOut>,
+    /// What the last element pass found wrong with each element (`FLAG_*`, 0: nothing).
+    eflag: Vec<u8>,
     /// Element nodal forces (stress + hourglass), per radian, at x^{n+1}.
     eforce: Vec<[[f64; 2]; 4]>,
     emass: Vec<f64>,
@@ -314,6 +337,7 @@ impl AxiModel {
                 pt: PointState::new(body.temperature),
                 vol: g.vol,
                 c,
+                dt: f64::INFINITY,
             });
             emass.push(m);
             vol0.push(g.vol);
@@ -395,6 +419,9 @@ impl AxiModel {
             .filter(|(_, c)| c.iter().any(|&x| x != 0.0))
             .map(|(i, c)| (i as u32, *c))
             .collect();
+        for &(n, _) in &dampers {
+            fix[n as usize] |= DAMPED;
+        }
         let pairs = contact_pairs
             .iter()
             .map(|&(a, b)| ContactPair {
@@ -427,12 +454,11 @@ impl AxiModel {
             mass,
             fix,
             on_axis,
-            f_int: vec![[0.0; 2]; nn],
             f_ext: vec![[0.0; 2]; nn],
             node_contact: vec![false; nn],
             st_new: st.clone(),
             st,
-            eout: vec![ElemOut::default(); ne],
+            eflag: vec![0; ne],
             eforce: vec![[[0.0; 2]; 4]; ne],
             emass,
             node_mass_share,
@@ -494,7 +520,8 @@ impl AxiModel {
     }
 
     /// Accumulated wall time of the step phases: external forces (contact,
-    /// boundaries), node pass, element pass, force gather; seconds.
+    /// boundaries), node pass (with the force gather), element pass, checks
+    /// and erosion; seconds.
     pub fn phase_times(&self) -> [f64; 4] {
         self.phase_time
     }
@@ -606,15 +633,13 @@ impl AxiModel {
         w
     }
 
+    /// Node pass: gathers each node's internal force from the element forces
+    /// of the last step (fixed adjacency order), then v^{n+1/2}, x^{n+1}.
     fn node_pass(&mut self, dt: f64, dt_avg: f64) {
-        let (x, v, f_int, f_ext, mass, fix) = (
-            &self.x,
-            &self.v,
-            &self.f_int,
-            &self.f_ext,
-            &self.mass,
-            &self.fix,
-        );
+        let (x, v, f_ext, mass, fix) = (&self.x, &self.v, &self.f_ext, &self.mass, &self.fix);
+        let (start, entry) = (&self.csr_start, &self.csr_entry);
+        // Entry 4 e + a is element e's force on its corner a.
+        let eforce = self.eforce.as_flattened();
         self.x_new
             .par_chunks_mut(CHUNK_N)
             .zip(self.v_new.par_chunks_mut(CHUNK_N))
@@ -626,17 +651,31 @@ impl AxiModel {
                 let mut ke = 0.0;
                 let mut bad = None;
                 let old = x[r.clone()].iter().zip(&v[r.clone()]);
-                let force = f_int[r.clone()].iter().zip(&f_ext[r.clone()]);
+                let bounds = start[base..base + xn.len() + 1].windows(2);
                 let node = mass[r.clone()].iter().zip(&fix[r]);
                 let new = xn.iter_mut().zip(vn.iter_mut());
-                for (k, ((((xo, vo), (fi, fe)), (&m, &fx)), (xk, vk))) in
-                    old.zip(force).zip(node).zip(new).enumerate()
+                for (k, ((((xo, vo), w), (&m, &fx)), (xk, vk))) in
+                    old.zip(bounds).zip(node).zip(new).enumerate()
                 {
                     let mut u = *vo;
                     if m > 0.0 {
+                        let mut fi = [0.0; 2];
+                        for &en in &entry[w[0] as usize..w[1] as usize] {
+                            // SAFETY: the entries are 4 e + a of elements e
+                            // of the mesh, built with `eforce` in `AxiModel::new`.
+                            let fe = unsafe { *eforce.get_unchecked(en as usize) };
+                            fi[0] += fe[0];
+                            fi[1] += fe[1];
+                        }
+                        // The sum started at +0 is never −0, so adding a zero
+                        // f_ext would change nothing: only boundary nodes do.
+                        if fx & DAMPED != 0 {
+                            let fe = f_ext[base + k];
+                            fi = [fi[0] + fe[0], fi[1] + fe[1]];
+                        }
                         let inv = dt_avg / m;
-                        u[0] += (fi[0] + fe[0]) * inv;
-                        u[1] += (fi[1] + fe[1]) * inv;
+                        u[0] += fi[0] * inv;
+                        u[1] += fi[1] * inv;
                     }
                     if fx & FIX_R != 0 {
                         u[0] = 0.0;
@@ -719,16 +758,16 @@ impl AxiModel {
         let avx2 = crate::hex::solver::lanes_avx2();
         self.st_new
             .par_chunks_mut(CHUNK_E)
-            .zip(self.eout.par_chunks_mut(CHUNK_E))
+            .zip(self.eflag.par_chunks_mut(CHUNK_E))
             .zip(self.eforce.par_chunks_mut(CHUNK_E))
             .zip(self.caches.par_chunks_mut(CHUNK_E))
             .zip(self.epart.par_iter_mut())
             .enumerate()
-            .for_each(|(c, ((((stn, out), fout), cache), part))| {
+            .for_each(|(c, ((((stn, flag), fout), cache), part))| {
                 let mut chunk = AxiChunk {
                     base: c * CHUNK_E,
                     stn,
-                    out,
+                    flag,
                     fout,
                     cache,
                 };
@@ -745,28 +784,22 @@ impl AxiModel {
             });
     }
 
-    fn gather(&mut self) {
-        let (start, entry) = (&self.csr_start, &self.csr_entry);
-        // Entry 4 e + a is element e's force on its corner a.
+    /// Each node's internal force from the element forces, summed in the
+    /// node pass's order (for checkpoints).
+    fn internal_forces(&self) -> Vec<[f64; 2]> {
         let eforce = self.eforce.as_flattened();
-        self.f_int
-            .par_chunks_mut(CHUNK_N)
-            .enumerate()
-            .for_each(|(c, f)| {
-                let base = c * CHUNK_N;
-                let bounds = start[base..base + f.len() + 1].windows(2);
-                for (fk, w) in f.iter_mut().zip(bounds) {
-                    let mut s = [0.0; 2];
-                    for &en in &entry[w[0] as usize..w[1] as usize] {
-                        // SAFETY: the entries are 4 e + a of elements e of
-                        // the mesh, built with `eforce` in `AxiModel::new`.
-                        let fe = unsafe { *eforce.get_unchecked(en as usize) };
-                        s[0] += fe[0];
-                        s[1] += fe[1];
-                    }
-                    *fk = s;
+        self.csr_start
+            .windows(2)
+            .map(|w| {
+                let mut s = [0.0; 2];
+                for &en in &self.csr_entry[w[0] as usize..w[1] as usize] {
+                    let fe = eforce[en as usize];
+                    s[0] += fe[0];
+                    s[1] += fe[1];
                 }
-            });
+                s
+            })
+            .collect()
     }
 
     /// Remove element `e` (state `st_new`, velocities `v_new`): book its energy and mass.
@@ -786,10 +819,8 @@ impl AxiModel {
         self.account.eroded += ke + self.st_new[e].pt.e_int * self.vol0[e];
         self.eroded_mass += self.emass[e];
         self.eroded[e] = true;
-        self.eout[e] = ElemOut {
-            dt: f64::INFINITY,
-            ..Default::default()
-        };
+        self.st_new[e].dt = f64::INFINITY;
+        self.eflag[e] = 0;
         self.eforce[e] = [[0.0; 2]; 4];
         self.surfaces_dirty = true;
         ke
@@ -823,7 +854,7 @@ struct AxiElemCtx<'a> {
 struct AxiChunk<'a> {
     base: usize,
     stn: &'a mut [ElemState],
-    out: &'a mut [ElemOut],
+    flag: &'a mut [u8],
     fout: &'a mut [[[f64; 2]; 4]],
     cache: &'a mut [PointCache],
 }
@@ -872,11 +903,8 @@ fn axi_chunk<const W: usize, const AVX: bool>(
         while k < len && nb < BATCH_BLOCKS {
             let e = ch.base + k;
             if ctx.eroded[e] {
-                ch.stn[k] = ctx.st[e];
-                ch.out[k] = ElemOut {
-                    dt: f64::INFINITY,
-                    ..Default::default()
-                };
+                put_state::<AVX>(&mut ch.stn[k], &ctx.st[e]);
+                ch.flag[k] = 0;
                 ch.fout[k] = [[0.0; 2]; 4];
             } else {
                 idx[n] = k;
@@ -900,11 +928,28 @@ fn axi_chunk<const W: usize, const AVX: bool>(
         for b in &mut batch[..nb] {
             update_block::<W, AVX>(ctx, ch, b);
         }
-        for b in &batch[..nb] {
-            finish_block(ctx, ch, b, &mut acc);
+        for b in &mut batch[..nb] {
+            finish_block::<W, AVX>(ctx, ch, b, &mut acc);
         }
     }
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        // SAFETY: AVX is set only after the run-time AVX2 check.
+        unsafe { avx::fence() };
+    }
     acc
+}
+
+/// `*dst = *src`, with streaming stores when `AVX` (set only on AVX2 CPUs).
+#[inline(always)]
+fn put_state<const AVX: bool>(dst: &mut ElemState, src: &ElemState) {
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        // SAFETY: AVX is set only after the run-time AVX2 check.
+        unsafe { avx::stream_state(dst, src) };
+        return;
+    }
+    *dst = *src;
 }
 
 /// A block of the element pass between its passes.
@@ -934,6 +979,9 @@ struct BlockPrep<const W: usize> {
     c: Lanes<W>,
     failed: [bool; W],
     live: [bool; W],
+    /// New states (stored whole into the chunk by the last pass) and flags.
+    new: [ElemState; W],
+    flag: [u8; W],
 }
 
 impl<const W: usize> BlockPrep<W> {
@@ -965,8 +1013,16 @@ impl<const W: usize> BlockPrep<W> {
             c: z,
             failed: [false; W],
             live: [false; W],
+            new: [ElemState::ZERO; W],
+            flag: [0; W],
         }
     };
+}
+
+/// Lanes from a per-lane function.
+#[inline(always)]
+fn lanes<const W: usize>(f: impl Fn(usize) -> f64) -> Lanes<W> {
+    Lanes(std::array::from_fn(f))
 }
 
 /// Node coordinates at the start and end of the step and mid-step
@@ -1029,8 +1085,36 @@ fn gather_nodes<const W: usize, const AVX: bool>(
 
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use super::{AxiElemCtx, Lanes, NodeLanes};
+    use super::{AxiElemCtx, ElemState, Lanes, NodeLanes};
     use std::arch::x86_64::*;
+
+    /// `*dst = *src` with streaming stores: the two lines are written whole
+    /// without being read first. The chunk kernel fences (`fence`) before
+    /// another thread may read `dst`.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn stream_state(dst: &mut ElemState, src: &ElemState) {
+        let d = dst as *mut ElemState as *mut f64;
+        let s = src as *const ElemState as *const f64;
+        for g in 0..4 {
+            // SAFETY: both are 128 bytes; d is 64-byte aligned (repr align).
+            unsafe { _mm256_stream_pd(d.add(4 * g), _mm256_loadu_pd(s.add(4 * g))) };
+        }
+    }
+
+    /// Orders this thread's streaming stores before its later stores (the
+    /// signal that hands the data to another thread).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn fence() {
+        _mm_sfence();
+    }
 
     /// [`super::gather_nodes`] for `W` = 4: each node's (r, z) is one
     /// 16-byte load; lanes 0 and 2 share a register, 1 and 3 another, and
@@ -1107,34 +1191,35 @@ fn prepare_block<const W: usize, const AVX: bool>(
     b.idx = std::array::from_fn(|l| idx[if l < n { l } else { 0 }]);
     b.n = n;
     b.qh = hourglass_velocity_lanes(&gam, &vr, &vz);
-    for l in 0..n {
-        let e = base + idx[l];
-        let old = &ctx.st[e];
-        b.rho_old.0[l] = ctx.emass[e] / old.vol;
-        let rho_new = ctx.emass[e] / gn.vol.0[l];
-        b.rho_new.0[l] = rho_new;
-        // √A, or for a sliver a few thicknesses (see `viscosity_length`).
-        let l_q = viscosity_length(gn.area.0[l], le.0[l]);
-        b.q.0[l] = bulk_viscosity(
-            p.bulk_q_linear,
-            p.bulk_q_quadratic,
-            rho_new,
-            old.c,
-            l_q,
-            vol_rate.0[l],
-        );
-        // The decay rate of the hourglass modes per unit a_h (see `finish_block`).
-        let mut rate = -0.0;
-        for a in 0..4 {
-            // SAFETY: every connectivity entry is a node index (checked by
-            // `AxiMesh::check` when the model was built).
-            let m = unsafe { *ctx.mass.get_unchecked(conn[l][a] as usize) };
-            if m > 0.0 {
-                rate += gam[a].0[l] * gam[a].0[l] / m;
-            }
-        }
-        b.hg_rate.0[l] = rate;
+    // Per-lane scalars on lanes (lanes past `n` repeat lane 0; their values
+    // are never used): each lane the lone-element operations in order.
+    let old: [&ElemState; W] = std::array::from_fn(|l| &ctx.st[elem(l)]);
+    let emass = lanes(|l| ctx.emass[elem(l)]);
+    b.rho_old = emass / lanes(|l| old[l].vol);
+    let rho_new = emass / gn.vol;
+    b.rho_new = rho_new;
+    // √A, or for a sliver a few thicknesses (see `viscosity_length`).
+    let l_q = viscosity_length_lanes(gn.area, le);
+    b.q = bulk_viscosity_lanes(
+        p.bulk_q_linear,
+        p.bulk_q_quadratic,
+        rho_new,
+        lanes(|l| old[l].c),
+        l_q,
+        vol_rate,
+    );
+    // The decay rate of the hourglass modes per unit a_h (see
+    // `finish_block`): Σ γ_a²/m_a over the nodes with mass (a skipped node
+    // adds −0, which changes no sum).
+    let mut rate = Lanes::<W>::splat(-0.0);
+    for a in 0..4 {
+        // SAFETY: every connectivity entry is a node index (checked by
+        // `AxiMesh::check` when the model was built).
+        let m = lanes(|l| unsafe { *ctx.mass.get_unchecked(conn[l][a] as usize) });
+        let t = gam[a] * gam[a] / m;
+        rate = rate + lanes(|l| if m.0[l] > 0.0 { t.0[l] } else { -0.0 });
     }
+    b.hg_rate = rate;
     b.area_mid = gm.area;
     b.gam = gam;
     b.le = le;
@@ -1162,18 +1247,15 @@ fn update_block<const W: usize, const AVX: bool>(
         let old = &ctx.st[e];
         b.live[l] = false;
         if !(gn.area.0[l] > 0.0 && gn.rbar.0[l] > 0.0 && b.area_mid.0[l] > 0.0) {
-            ch.out[k] = ElemOut {
-                dt: f64::INFINITY,
-                hg_power: 0.0,
-                flag: if gn.area.0[l].is_finite() {
-                    FLAG_INVERTED
-                } else {
-                    FLAG_NONFINITE
-                },
+            b.flag[l] = if gn.area.0[l].is_finite() {
+                FLAG_INVERTED
+            } else {
+                FLAG_NONFINITE
             };
             ch.fout[k] = [[0.0; 2]; 4];
-            ch.stn[k] = ElemState {
+            b.new[l] = ElemState {
                 vol: gn.vol.0[l],
+                dt: f64::INFINITY,
                 ..*old
             };
             continue;
@@ -1200,11 +1282,13 @@ fn update_block<const W: usize, const AVX: bool>(
             &mut cache,
         );
         ch.cache[k] = cache;
-        ch.stn[k] = ElemState {
+        b.new[l] = ElemState {
             pt,
             vol: gn.vol.0[l],
             // The sound speed comes with the update: no need to hold a stale one.
             c,
+            // Set by `finish_block`.
+            dt: f64::INFINITY,
         };
         let s = pt.stress();
         b.sig[0].0[l] = s[0] - q;
@@ -1298,12 +1382,12 @@ fn update_block_elastic<const W: usize>(
         return false;
     };
     for l in 0..W {
-        let k = b.idx[l];
         let pt = &pts[l];
-        ch.stn[k] = ElemState {
+        b.new[l] = ElemState {
             pt: *pt,
             vol: gn.vol.0[l],
             c: c[l],
+            dt: f64::INFINITY,
         };
         let q = b.q.0[l];
         b.sig[0].0[l] = (pt.s[0] - pt.p) - q;
@@ -1321,33 +1405,30 @@ fn update_block_elastic<const W: usize>(
 /// a block.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn finish_block<const W: usize>(
+fn finish_block<const W: usize, const AVX: bool>(
     ctx: &AxiElemCtx,
     ch: &mut AxiChunk,
-    b: &BlockPrep<W>,
+    b: &mut BlockPrep<W>,
     acc: &mut ElemPartial,
 ) {
     let (p, dt, gn) = (ctx.p, ctx.dt, &b.gn);
-    let mut ah_l = Lanes::<W>::splat(0.0);
-    for l in 0..b.n {
-        let mut ah = hourglass_coefficient(
-            p.hourglass,
-            b.rho_new.0[l],
-            b.c.0[l],
-            gn.area.0[l],
-            gn.rbar.0[l],
-        );
-        // The viscous hourglass force is explicit: its mode decays at the rate
-        // a_h Σ γ_a²/m_a, and central differences are stable only while that
-        // rate times dt stays below 2. A distorted element (large γ) or a light
-        // corner node can push it past, and the mode then grows each step. Hold
-        // the damping at the explicit limit (with a margin) instead.
-        let rate = b.hg_rate.0[l];
-        if ah * rate * dt > HG_RATE_LIMIT {
-            ah = HG_RATE_LIMIT / (rate * dt);
-        }
-        ah_l.0[l] = ah;
-    }
+    let ah = hourglass_coefficient_lanes(p.hourglass, b.rho_new, b.c, gn.area, gn.rbar);
+    // The viscous hourglass force is explicit: its mode decays at the rate
+    // a_h Σ γ_a²/m_a, and central differences are stable only while that
+    // rate times dt stays below 2. A distorted element (large γ) or a light
+    // corner node can push it past, and the mode then grows each step. Hold
+    // the damping at the explicit limit (with a margin) instead.
+    let dt_l = Lanes::splat(dt);
+    let (over, cap) = (
+        ah * b.hg_rate * dt_l,
+        Lanes::splat(HG_RATE_LIMIT) / (b.hg_rate * dt_l),
+    );
+    let n = b.n;
+    let ah_l = lanes::<W>(|l| match () {
+        _ if l >= n => 0.0,
+        _ if over.0[l] > HG_RATE_LIMIT => cap.0[l],
+        _ => ah.0[l],
+    });
     let (gam, qh) = (&b.gam, &b.qh);
     let mut f = stress_forces_lanes(gn, &b.sig);
     for a in 0..4 {
@@ -1356,53 +1437,49 @@ fn finish_block<const W: usize>(
         f[a][1] = f[a][1] - g * qh[1];
     }
     let hg_power = ah_l * (qh[0] * qh[0] + qh[1] * qh[1]);
+    let dt_e = element_dt_lanes(p.bulk_q_linear, p.bulk_q_quadratic, b.c, b.le, b.vol_rate);
     for l in 0..b.n {
         let k = b.idx[l];
         let e = ch.base + k;
+        // An inverted element (not live) keeps its flag, dt = ∞ and no power.
+        let mut power = 0.0;
+        let st = &mut b.new[l];
         if b.live[l] {
-            let mut o = ElemOut {
-                dt: element_dt(
-                    p.bulk_q_linear,
-                    p.bulk_q_quadratic,
-                    b.c.0[l],
-                    b.le.0[l],
-                    b.vol_rate.0[l],
-                ),
-                hg_power: hg_power.0[l],
-                flag: 0,
-            };
+            let mut flag = 0;
+            st.dt = dt_e.0[l];
+            power = hg_power.0[l];
             let fk = &mut ch.fout[k];
             for a in 0..4 {
                 fk[a] = [f[a][0].0[l], f[a][1].0[l]];
             }
-            let st = &ch.stn[k];
             // One sum catches any NaN or infinity among the checked values.
             let probe = st.pt.p
                 + st.pt.e_int
                 + st.pt.s.iter().sum::<f64>()
-                + o.dt
+                + st.dt
                 + fk.iter().flatten().sum::<f64>();
             if !probe.is_finite() {
-                o.flag = FLAG_NONFINITE;
-                o.dt = f64::INFINITY;
-                o.hg_power = 0.0;
+                flag = FLAG_NONFINITE;
+                st.dt = f64::INFINITY;
+                power = 0.0;
                 *fk = [[0.0; 2]; 4];
             } else if b.failed[l] && p.erosion {
-                o.flag = FLAG_FAILED;
+                flag = FLAG_FAILED;
             }
-            ch.out[k] = o;
+            b.flag[l] = flag;
         }
         // Every live element (inverted ones too) in element order.
-        let o = &ch.out[k];
-        if o.flag != 0 && acc.first_flag == usize::MAX {
+        if b.flag[l] != 0 && acc.first_flag == usize::MAX {
             acc.first_flag = e;
         }
-        if o.dt < acc.dt_min {
-            acc.dt_min = o.dt;
+        if st.dt < acc.dt_min {
+            acc.dt_min = st.dt;
             acc.dt_arg = e;
         }
-        acc.hg_power += o.hg_power;
-        acc.internal += ch.stn[k].pt.e_int * ctx.vol0[e];
+        acc.hg_power += power;
+        acc.internal += st.pt.e_int * ctx.vol0[e];
+        ch.flag[k] = b.flag[l];
+        put_state::<AVX>(&mut ch.stn[k], st);
     }
 }
 
@@ -1470,7 +1547,7 @@ impl FeModel for AxiModel {
         let mut to_erode: Vec<(usize, bool)> = Vec::new();
         if first_flag != usize::MAX {
             for e in first_flag..self.elems.len() {
-                let flag = self.eout[e].flag;
+                let flag = self.eflag[e];
                 if flag == 0 {
                     continue;
                 }
@@ -1503,9 +1580,9 @@ impl FeModel for AxiModel {
             // Recompute dt without the eroded elements.
             let eroding: Vec<usize> = to_erode.iter().map(|t| t.0).collect();
             dt_min = f64::INFINITY;
-            for (e, o) in self.eout.iter().enumerate() {
-                if o.dt < dt_min && !self.eroded[e] && eroding.binary_search(&e).is_err() {
-                    dt_min = o.dt;
+            for (e, s) in self.st_new.iter().enumerate() {
+                if s.dt < dt_min && !self.eroded[e] && eroding.binary_search(&e).is_err() {
+                    dt_min = s.dt;
                     dt_arg = e;
                 }
             }
@@ -1540,12 +1617,10 @@ impl FeModel for AxiModel {
                 .sum();
         }
         let t5 = clock.elapsed().as_secs_f64();
-        self.gather();
-        let t6 = clock.elapsed().as_secs_f64();
         self.phase_time[0] += t1 + (t3 - t2);
         self.phase_time[1] += t2 - t1;
         self.phase_time[2] += t4 - t3;
-        self.phase_time[3] += t6 - t5;
+        self.phase_time[3] += t5 - t4;
         std::mem::swap(&mut self.x, &mut self.x_new);
         std::mem::swap(&mut self.v, &mut self.v_new);
         std::mem::swap(&mut self.st, &mut self.st_new);
@@ -1619,7 +1694,7 @@ impl FeModel for AxiModel {
         let flat = |v: &[[f64; 2]]| v.iter().flatten().copied().collect::<Vec<f64>>();
         b.put_f64("axi.x", flat(&self.x));
         b.put_f64("axi.v", flat(&self.v));
-        b.put_f64("axi.f_int", flat(&self.f_int));
+        b.put_f64("axi.f_int", flat(&self.internal_forces()));
         b.put_f64("axi.mass", self.mass.clone());
         let mut el = Vec::with_capacity(ELEM_STATE_LEN * self.st.len());
         for (s, &m) in self.st.iter().zip(&self.emass) {
@@ -1683,7 +1758,6 @@ impl FeModel for AxiModel {
         }
         self.x = x;
         self.v = v;
-        self.f_int = f_int;
         self.mass = mass;
         self.eroded = eroded;
         self.time = sc[0];
@@ -1702,9 +1776,15 @@ impl FeModel for AxiModel {
             initial: sc[12],
         };
         self.steps = steps;
-        for (e, f) in self.eforce.iter_mut().enumerate() {
-            if self.eroded[e] {
-                *f = [[0.0; 2]; 4];
+        // The next node pass gathers the element forces: each node's saved
+        // force sits in its first adjacency entry, zeros elsewhere, so the
+        // gather sums it back bitwise (x + 0 = x; a gathered sum is never −0).
+        self.eforce.iter_mut().for_each(|f| *f = [[0.0; 2]; 4]);
+        let eforce = self.eforce.as_flattened_mut();
+        for (n, f) in f_int.iter().enumerate() {
+            let (a, b) = (self.csr_start[n] as usize, self.csr_start[n + 1] as usize);
+            if a < b {
+                eforce[self.csr_entry[a] as usize] = *f;
             }
         }
         for f in &mut self.f_ext {
