@@ -181,12 +181,43 @@ pub struct SolverInput {
     /// this many times the steps its first step promised (end_time / first
     /// dt): a time step that has shrunk far but not to the collapse ratio.
     pub step_budget: Option<f64>,
-    /// Implicit heat conduction within each body (axisymmetric FE only);
-    /// absent or false: adiabatic, as the seed.
-    pub conduction: Option<bool>,
+    /// Implicit heat conduction within each body (axisymmetric FE only):
+    /// true, false (adiabatic, as the seed) or "auto" (the default: on where
+    /// the Fourier number says it matters, `reduction::conduction_matters`).
+    pub conduction: Option<Conduction>,
     /// Mechanical steps per conduction solve (default
     /// `scene::DEFAULT_CONDUCTION_EVERY`).
     pub conduction_every_steps: Option<u32>,
+}
+
+/// `solver.conduction`: a switch, or "auto" for the model plan to decide.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Conduction {
+    Off,
+    On,
+    Auto,
+}
+
+impl<'de> Deserialize<'de> for Conduction {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Switch;
+        impl serde::de::Visitor<'_> for Switch {
+            type Value = Conduction;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("true, false or \"auto\"")
+            }
+            fn visit_bool<E: serde::de::Error>(self, on: bool) -> Result<Conduction, E> {
+                Ok(if on { Conduction::On } else { Conduction::Off })
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<Conduction, E> {
+                match v {
+                    "auto" => Ok(Conduction::Auto),
+                    _ => Err(E::invalid_value(serde::de::Unexpected::Str(v), &self)),
+                }
+            }
+        }
+        d.deserialize_any(Switch)
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 
-use crate::case::{Geometry, Kind, LoadedCase};
+use crate::case::{Conduction, Geometry, Kind, LoadedCase};
 
 /// Fourier number above which conduction over a length matters in the run.
 /// Measured (tests/model_reduction.rs): below it the mechanical metrics move
@@ -11,6 +11,81 @@ use crate::case::{Geometry, Kind, LoadedCase};
 /// even at Fo = 0.03, since the hottest elements are sheared far thinner
 /// than the finest element the number is taken over.
 pub const FOURIER_MATTERS: f64 = 0.1;
+
+/// Fourier numbers α·t_end/L² of an impact case, in the body where they are
+/// largest: over the particle radius and over the finest element.
+pub struct Fourier {
+    pub over_radius: f64,
+    pub over_finest: f64,
+    pub body: &'static str,
+}
+
+/// None for scenes without a particle and a substrate, or without
+/// conductivities.
+pub fn fourier(lc: &LoadedCase) -> Option<Fourier> {
+    let c = &lc.case;
+    let (s, p) = (c.substrate.as_ref()?, c.particle.as_ref()?);
+    let mut worst: Option<Fourier> = None;
+    for (key, body) in [(&p.material, "particle"), (&s.material, "substrate")] {
+        let Some(m) = lc.library.get(key) else {
+            continue;
+        };
+        let Some(k) = m.conductivity else { continue };
+        let alpha = k / (m.density * m.specific_heat);
+        let f = Fourier {
+            over_radius: alpha * c.end_time.0 / (0.5 * p.diameter.0).powi(2),
+            over_finest: alpha * c.end_time.0 / s.fine_size.0.powi(2),
+            body,
+        };
+        if worst.as_ref().is_none_or(|w| f.over_radius > w.over_radius) {
+            worst = Some(f);
+        }
+    }
+    worst
+}
+
+/// Whether conduction changes the results (the peak interface temperature
+/// first) by more than the reductions allow: `solver.conduction = "auto"`
+/// turns it on then.
+pub fn conduction_matters(lc: &LoadedCase) -> bool {
+    fourier(lc).is_some_and(|f| f.over_finest >= FOURIER_MATTERS)
+}
+
+/// A time in ns with the digits that matter (50, 0.25).
+fn ns_short(t: f64) -> String {
+    let ns = t * 1e9;
+    if ns >= 10.0 {
+        format!("{ns:.0}")
+    } else {
+        format!("{}", (ns * 100.0).round() / 100.0)
+    }
+}
+
+fn conduction_line(lc: &LoadedCase, f: &Fourier) -> String {
+    let mode = lc.case.solver.conduction.unwrap_or(Conduction::Auto);
+    let on = crate::scene::conduction_on(lc);
+    let (matters_r, matters_e) = (
+        f.over_radius >= FOURIER_MATTERS,
+        f.over_finest >= FOURIER_MATTERS,
+    );
+    let verdict = match (mode, on) {
+        (Conduction::Auto, true) => "implicit conduction within each body (auto: it smooths the interface temperature peaks at the finest elements); override with solver.conduction = false (adiabatic, as the seed)",
+        (Conduction::On, _) if !matters_e => "implicit conduction within each body (solver.conduction = true), though the Fourier number says adiabatic would do",
+        (Conduction::On, _) => "implicit conduction within each body (solver.conduction = true): it smooths the interface temperature peaks at the finest elements",
+        (Conduction::Auto, false) if !matters_e => "adiabatic (auto): heat stays where plastic work makes it; override with solver.conduction = true",
+        (Conduction::Auto, false) => "WARNING: adiabatic, though conduction matters at the finest elements: only the axisymmetric FE solver models it (geometry = \"axisymmetric\"), so the interface temperature peaks are upper bounds",
+        (Conduction::Off, _) if !matters_e => "adiabatic (solver.conduction = false), as the Fourier number allows",
+        (Conduction::Off, _) if !matters_r => "adiabatic (solver.conduction = false, as the seed): heat stays where it is made at the particle scale, but at the finest element conduction smooths the interface temperature peaks, which are therefore upper bounds; \"auto\" or true models it (axisymmetric FE)",
+        (Conduction::Off, _) => "WARNING: adiabatic (solver.conduction = false), but conduction matters at the particle scale",
+    };
+    format!(
+        "{verdict} (Fourier number over {} ns in the {}: {:.3} over the particle radius, {:.2} over the finest element; conduction matters above {FOURIER_MATTERS})",
+        ns_short(lc.case.end_time.0),
+        f.body,
+        f.over_radius,
+        f.over_finest
+    )
+}
 
 fn geometry_name(g: Geometry) -> &'static str {
     match g {
@@ -76,36 +151,8 @@ pub fn decisions(lc: &LoadedCase, plan: &mut BTreeMap<String, String>) {
             };
             plan.insert("decision_substrate".into(), line);
         }
-        // Conduction: Fourier numbers over the particle radius and the finest element.
-        let mut worst: Option<(f64, f64, String)> = None;
-        for (key, name) in [(&p.material, "particle"), (&s.material, "substrate")] {
-            let Some(m) = lc.library.get(key) else {
-                continue;
-            };
-            let Some(k) = m.conductivity else { continue };
-            let alpha = k / (m.density * m.specific_heat);
-            let fo_r = alpha * t_end / (0.5 * p.diameter.0).powi(2);
-            let fo_e = alpha * t_end / s.fine_size.0.powi(2);
-            if worst.as_ref().is_none_or(|w| fo_r > w.0) {
-                worst = Some((fo_r, fo_e, name.to_string()));
-            }
-        }
-        if let Some((fo_r, fo_e, name)) = worst {
-            let on = lc.case.solver.conduction == Some(true);
-            let verdict = match (on, fo_r < FOURIER_MATTERS, fo_e < FOURIER_MATTERS) {
-                (true, _, true) => "implicit conduction within each body (solver.conduction = true), though the Fourier number says adiabatic would do",
-                (true, _, false) => "implicit conduction within each body (solver.conduction = true): it smooths the interface temperature peaks at the finest elements",
-                (false, true, true) => "adiabatic, as the seed: heat stays where plastic work makes it",
-                (false, true, false) => "adiabatic, as the seed: heat stays where it is made at the particle scale, but at the finest element conduction smooths the interface temperature peaks, which are therefore upper bounds; solver.conduction = true models it (axisymmetric FE)",
-                (false, false, _) => "WARNING: adiabatic, but conduction matters at the particle scale: set solver.conduction = true (axisymmetric FE)",
-            };
-            plan.insert(
-                "decision_conduction".into(),
-                format!(
-                    "{verdict} (Fourier number over {:.0} ns in the {name}: {fo_r:.3} over the particle radius, {fo_e:.2} over the finest element; conduction matters above {FOURIER_MATTERS})",
-                    t_end * 1e9
-                ),
-            );
+        if let Some(f) = fourier(lc) {
+            plan.insert("decision_conduction".into(), conduction_line(lc, &f));
         }
     }
     let sph = match c.kind {

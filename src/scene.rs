@@ -1,7 +1,7 @@
 //! From a case to a runnable model: meshes, bodies, boundaries, metrics and
 //! the model plan that `splat check` prints.
 
-use crate::case::{Case, CaseError, Geometry, Kind, LoadedCase, StrengthOverride};
+use crate::case::{Case, CaseError, Conduction, Geometry, Kind, LoadedCase, StrengthOverride};
 use crate::metrics::{MetricKind, MetricsTracker};
 use crate::run::{BuiltScene, Probe};
 use crate::sim::{fe, Simulation};
@@ -169,20 +169,39 @@ pub struct Assembled {
 /// 4 to 9 mechanical steps, so every 10 steps roughly doubles the cost.
 pub const DEFAULT_CONDUCTION_EVERY: u32 = 10;
 
+/// Whether the case's model is the axisymmetric FE solver, the only one
+/// that models heat conduction.
+pub fn is_fe_axi(case: &Case) -> bool {
+    case.geometry == Geometry::Axisymmetric
+        && !matches!(case.kind, Kind::AgglomerateImpact | Kind::Coupled)
+}
+
+/// Whether the model is built with conduction: as the case says, or with
+/// "auto" (the default) where the solver has it and the Fourier number over
+/// the finest element says it matters.
+pub fn conduction_on(lc: &LoadedCase) -> bool {
+    match lc.case.solver.conduction.unwrap_or(Conduction::Auto) {
+        Conduction::On => true,
+        Conduction::Off => false,
+        Conduction::Auto => is_fe_axi(&lc.case) && crate::reduction::conduction_matters(lc),
+    }
+}
+
 /// The conduction an axisymmetric model is built with (None: adiabatic).
-fn conduction(case: &Case) -> Option<micro::axi::ConductionSpec> {
-    let s = &case.solver;
-    (s.conduction == Some(true)).then(|| micro::axi::ConductionSpec {
-        every_steps: s.conduction_every_steps.unwrap_or(DEFAULT_CONDUCTION_EVERY),
+fn conduction(lc: &LoadedCase) -> Option<micro::axi::ConductionSpec> {
+    conduction_on(lc).then(|| micro::axi::ConductionSpec {
+        every_steps: lc
+            .case
+            .solver
+            .conduction_every_steps
+            .unwrap_or(DEFAULT_CONDUCTION_EVERY),
     })
 }
 
 pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     let case = &lc.case;
     let bad = |field: &str, msg: String| CaseError::new(lc.file(), field, msg);
-    let fe_axi = case.geometry == Geometry::Axisymmetric
-        && !matches!(case.kind, Kind::AgglomerateImpact | Kind::Coupled);
-    if conduction(case).is_some() && !fe_axi {
+    if case.solver.conduction == Some(Conduction::On) && !is_fe_axi(case) {
         return Err(bad(
             "solver.conduction",
             "heat conduction is modelled by the axisymmetric FE solver only; allowed: false, or true with geometry = \"axisymmetric\" (or \"auto\" where the scene is axisymmetric) in an FE case".into(),
@@ -300,7 +319,7 @@ fn impact_axi(lc: &LoadedCase) -> Result<Assembled, CaseError> {
     }
     spec.contact_pairs = vec![(0, 1)];
     spec.params = params(case);
-    spec.conduction = conduction(case);
+    spec.conduction = conduction(lc);
     let model =
         AxiModel::new(spec).map_err(|e| CaseError::new(lc.file(), "mesh", e.to_string()))?;
     let mut plan = plan_base(
@@ -472,7 +491,7 @@ fn taylor_axi(lc: &LoadedCase) -> Result<Assembled, CaseError> {
         b.temperature.0,
         params(case),
     );
-    spec.conduction = conduction(case);
+    spec.conduction = conduction(lc);
     let model =
         AxiModel::new(spec).map_err(|e| CaseError::new(lc.file(), "mesh", e.to_string()))?;
     Ok(Assembled {
@@ -609,7 +628,7 @@ fn column(lc: &LoadedCase, g: Geometry) -> Result<Assembled, CaseError> {
                 }];
             }
             spec.params = p;
-            spec.conduction = conduction(case);
+            spec.conduction = conduction(lc);
             let zs = spec
                 .mesh
                 .elems

@@ -178,3 +178,34 @@ fn adiabatic_against_conduction_by_the_fourier_number() {
         }
     }
 }
+
+/// `solver.conduction = "auto"`, the default: on exactly where the model
+/// has conduction (axisymmetric FE) and the Fourier number over the finest
+/// element is at least `FOURIER_MATTERS`; the plan says which and why.
+#[test]
+fn auto_conduction_follows_the_fourier_number_and_the_solver() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let decide = |sets: &[&str]| {
+        let mut all = vec!["solver.conduction=\"auto\"".to_string()];
+        all.extend(sets.iter().map(|s| s.to_string()));
+        let lc = splat::case::load_case(Some(&root.join(CASE)), &all).unwrap();
+        let fo = splat::reduction::fourier(&lc).unwrap().over_finest;
+        let mut plan = std::collections::BTreeMap::new();
+        splat::reduction::decisions(&lc, &mut plan);
+        let line = plan["decision_conduction"].clone();
+        (splat::scene::conduction_on(&lc), fo, line)
+    };
+    let limit = splat::reduction::FOURIER_MATTERS;
+    for (sets, expect_on) in [
+        (&[][..], true),
+        (&["end_time=\"0.25 ns\""][..], false),
+        (&["geometry=\"quarter\""][..], false),
+    ] {
+        let (on, fo, line) = decide(sets);
+        println!("{sets:?}: Fo over the finest element {fo:.3} (matters >= {limit}): conduction {on}; {line}");
+        assert_eq!(on, expect_on, "{sets:?}: {line}");
+        assert_eq!(on, line.contains("implicit conduction"), "{line}");
+    }
+    let (_, _, line) = decide(&["geometry=\"quarter\""]);
+    assert!(line.contains("WARNING"), "{line}");
+}
