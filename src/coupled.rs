@@ -496,13 +496,6 @@ pub fn state(
     subcycles: u32,
 ) -> Result<(CoupledState, BTreeMap<String, String>), CaseError> {
     let parts = crate::scene_coupled::parts(lc, 1)?;
-    if let Some(e) = parts.parent.setup_error() {
-        return Err(CaseError::new(
-            lc.file(),
-            "coupling.subdomains",
-            format!("{e}; allowed: a finer spacing or a wider handshake_width, so that every FE node in a sub-domain's handshake shell has SPH particles around it"),
-        ));
-    }
     let subcycles = if subcycles > 0 {
         subcycles
     } else {
@@ -523,6 +516,14 @@ pub fn state(
         .collect();
     let h = Hierarchy::new(parts.parent, parts.children, subcycles, record)
         .map_err(|e| CaseError::new(lc.file(), "coupling", e.to_string()))?;
+    // Only now are the handshake masses all added to the FE nodes.
+    if let Some(e) = h.parent.setup_error() {
+        return Err(CaseError::new(
+            lc.file(),
+            "coupling.subdomains",
+            format!("{e}; allowed: a finer spacing or a wider handshake_width, so that every FE node in a sub-domain's handshake shell has SPH particles around it"),
+        ));
+    }
     let mut st = CoupledState {
         h,
         subs,
