@@ -135,6 +135,24 @@ pub(super) struct ElemState {
 
 const _: () = assert!(std::mem::size_of::<ElemState>() == 128);
 
+/// One element's nodal forces `[corner][r, z]` (stress + hourglass, per
+/// radian): one cache line (aligned), written whole with streaming stores.
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C, align(64))]
+struct ElemForce([[f64; 2]; 4]);
+
+impl ElemForce {
+    const ZERO: ElemForce = ElemForce([[0.0; 2]; 4]);
+
+    /// All forces as one list of nodal vectors (entry `4 e + corner`).
+    fn flat(f: &[ElemForce]) -> &[[f64; 2]] {
+        const { assert!(std::mem::size_of::<ElemForce>() == 64) };
+        // SAFETY: ElemForce is repr(C) around 8 doubles with no padding
+        // (64 bytes, its alignment), so the blocks are 4 · len [f64; 2].
+        unsafe { std::slice::from_raw_parts(f.as_ptr().cast(), 4 * f.len()) }
+    }
+}
+
 impl ElemState {
     const ZERO: ElemState = ElemState {
         pt: PointState {
@@ -218,7 +236,7 @@ pub struct AxiModel {
     /// What the last element pass found wrong with each element (`FLAG_*`, 0: nothing).
     eflag: Vec<u8>,
     /// Element nodal forces (stress + hourglass), per radian, at x^{n+1}.
-    eforce: Vec<[[f64; 2]; 4]>,
+    eforce: Vec<ElemForce>,
     emass: Vec<f64>,
     /// Each element's contribution to its nodes' lumped masses.
     node_mass_share: Vec<[f64; 4]>,
@@ -459,7 +477,7 @@ impl AxiModel {
             st_new: st.clone(),
             st,
             eflag: vec![0; ne],
-            eforce: vec![[[0.0; 2]; 4]; ne],
+            eforce: vec![ElemForce::default(); ne],
             emass,
             node_mass_share,
             vol0,
@@ -639,7 +657,7 @@ impl AxiModel {
         let (x, v, f_ext, mass, fix) = (&self.x, &self.v, &self.f_ext, &self.mass, &self.fix);
         let (start, entry) = (&self.csr_start, &self.csr_entry);
         // Entry 4 e + a is element e's force on its corner a.
-        let eforce = self.eforce.as_flattened();
+        let eforce = ElemForce::flat(&self.eforce);
         self.x_new
             .par_chunks_mut(CHUNK_N)
             .zip(self.v_new.par_chunks_mut(CHUNK_N))
@@ -787,7 +805,7 @@ impl AxiModel {
     /// Each node's internal force from the element forces, summed in the
     /// node pass's order (for checkpoints).
     fn internal_forces(&self) -> Vec<[f64; 2]> {
-        let eforce = self.eforce.as_flattened();
+        let eforce = ElemForce::flat(&self.eforce);
         self.csr_start
             .windows(2)
             .map(|w| {
@@ -821,7 +839,7 @@ impl AxiModel {
         self.eroded[e] = true;
         self.st_new[e].dt = f64::INFINITY;
         self.eflag[e] = 0;
-        self.eforce[e] = [[0.0; 2]; 4];
+        self.eforce[e] = ElemForce::default();
         self.surfaces_dirty = true;
         ke
     }
@@ -855,7 +873,7 @@ struct AxiChunk<'a> {
     base: usize,
     stn: &'a mut [ElemState],
     flag: &'a mut [u8],
-    fout: &'a mut [[[f64; 2]; 4]],
+    fout: &'a mut [ElemForce],
     cache: &'a mut [PointCache],
 }
 
@@ -905,7 +923,7 @@ fn axi_chunk<const W: usize, const AVX: bool>(
             if ctx.eroded[e] {
                 put_state::<AVX>(&mut ch.stn[k], &ctx.st[e]);
                 ch.flag[k] = 0;
-                ch.fout[k] = [[0.0; 2]; 4];
+                put_force::<AVX>(&mut ch.fout[k], &ElemForce::ZERO);
             } else {
                 idx[n] = k;
                 n += 1;
@@ -938,6 +956,30 @@ fn axi_chunk<const W: usize, const AVX: bool>(
         unsafe { avx::fence() };
     }
     acc
+}
+
+/// `*dst = *src`, with streaming stores when `AVX` (set only on AVX2 CPUs).
+#[inline(always)]
+fn put_force<const AVX: bool>(dst: &mut ElemForce, src: &ElemForce) {
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        // SAFETY: AVX is set only after the run-time AVX2 check.
+        unsafe { avx::stream_force(dst, src) };
+        return;
+    }
+    *dst = *src;
+}
+
+/// Lane forces `f[corner][r, z]` as one [`ElemForce`] per lane (AVX
+/// shuffles when `AVX` and `W` = 4: the same values moved).
+#[inline(always)]
+fn force_rows<const W: usize, const AVX: bool>(f: &[[Lanes<W>; 2]; 4]) -> [ElemForce; W] {
+    #[cfg(target_arch = "x86_64")]
+    if AVX && W == 4 {
+        // SAFETY: AVX is set only after the run-time AVX2 check.
+        return unsafe { avx::force_rows(f) };
+    }
+    std::array::from_fn(|l| ElemForce(std::array::from_fn(|a| [f[a][0].0[l], f[a][1].0[l]])))
 }
 
 /// `*dst = *src`, with streaming stores when `AVX` (set only on AVX2 CPUs).
@@ -1085,8 +1127,61 @@ fn gather_nodes<const W: usize, const AVX: bool>(
 
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use super::{AxiElemCtx, ElemState, Lanes, NodeLanes};
+    use super::{AxiElemCtx, ElemForce, ElemState, Lanes, NodeLanes};
     use std::arch::x86_64::*;
+
+    /// [`super::force_rows`] for `W` = 4: per pair of corners, r and z
+    /// unpacked into (r, z) pairs of lanes 0, 2 and 1, 3, then the 128-bit
+    /// halves of the two corners joined.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn force_rows<const W: usize>(f: &[[Lanes<W>; 2]; 4]) -> [ElemForce; W] {
+        assert!(W == 4);
+        let mut out = std::mem::MaybeUninit::<[ElemForce; W]>::uninit();
+        let dst = out.as_mut_ptr() as *mut f64;
+        let ld = |v: &Lanes<W>| {
+            // SAFETY: Lanes<4> is 4 contiguous doubles (repr transparent).
+            unsafe { _mm256_loadu_pd(v.0.as_ptr()) }
+        };
+        for half in 0..2 {
+            let (a, b) = (2 * half, 2 * half + 1);
+            // (r0 z0 r2 z2) and (r1 z1 r3 z3) of corners a and b.
+            let a02 = _mm256_unpacklo_pd(ld(&f[a][0]), ld(&f[a][1]));
+            let a13 = _mm256_unpackhi_pd(ld(&f[a][0]), ld(&f[a][1]));
+            let b02 = _mm256_unpacklo_pd(ld(&f[b][0]), ld(&f[b][1]));
+            let b13 = _mm256_unpackhi_pd(ld(&f[b][0]), ld(&f[b][1]));
+            let lane = [
+                _mm256_permute2f128_pd(a02, b02, 0x20),
+                _mm256_permute2f128_pd(a13, b13, 0x20),
+                _mm256_permute2f128_pd(a02, b02, 0x31),
+                _mm256_permute2f128_pd(a13, b13, 0x31),
+            ];
+            for (l, v) in lane.into_iter().enumerate() {
+                // SAFETY: lane l's corners a, b are doubles 8 l + 4 half ..+4.
+                unsafe { _mm256_storeu_pd(dst.add(8 * l + 4 * half), v) };
+            }
+        }
+        // SAFETY: all 4 × 8 doubles were stored above.
+        unsafe { out.assume_init() }
+    }
+
+    /// `*dst = *src` with streaming stores (one whole line).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) fn stream_force(dst: &mut ElemForce, src: &ElemForce) {
+        let d = dst as *mut ElemForce as *mut f64;
+        let s = src as *const ElemForce as *const f64;
+        for g in 0..2 {
+            // SAFETY: both are 64 bytes; d is 64-byte aligned (repr align).
+            unsafe { _mm256_stream_pd(d.add(4 * g), _mm256_loadu_pd(s.add(4 * g))) };
+        }
+    }
 
     /// `*dst = *src` with streaming stores: the two lines are written whole
     /// without being read first. The chunk kernel fences (`fence`) before
@@ -1252,7 +1347,6 @@ fn update_block<const W: usize, const AVX: bool>(
             } else {
                 FLAG_NONFINITE
             };
-            ch.fout[k] = [[0.0; 2]; 4];
             b.new[l] = ElemState {
                 vol: gn.vol.0[l],
                 dt: f64::INFINITY,
@@ -1438,36 +1532,41 @@ fn finish_block<const W: usize, const AVX: bool>(
     }
     let hg_power = ah_l * (qh[0] * qh[0] + qh[1] * qh[1]);
     let dt_e = element_dt_lanes(p.bulk_q_linear, p.bulk_q_quadratic, b.c, b.le, b.vol_rate);
+    // Each lane's force sum for the probe, in the order of a sum over the
+    // element's 8 values (`Iterator::sum` folds from the empty sum).
+    let mut fsum = Lanes::<W>::splat(std::iter::empty::<f64>().sum());
+    for fa in &f {
+        fsum = fsum + fa[0];
+        fsum = fsum + fa[1];
+    }
+    let rows = force_rows::<W, AVX>(&f);
     for l in 0..b.n {
         let k = b.idx[l];
         let e = ch.base + k;
-        // An inverted element (not live) keeps its flag, dt = ∞ and no power.
+        // An inverted element (not live) keeps its flag, dt = ∞, no power
+        // and no forces.
         let mut power = 0.0;
+        let mut force = &ElemForce::ZERO;
         let st = &mut b.new[l];
         if b.live[l] {
             let mut flag = 0;
             st.dt = dt_e.0[l];
             power = hg_power.0[l];
-            let fk = &mut ch.fout[k];
-            for a in 0..4 {
-                fk[a] = [f[a][0].0[l], f[a][1].0[l]];
-            }
             // One sum catches any NaN or infinity among the checked values.
-            let probe = st.pt.p
-                + st.pt.e_int
-                + st.pt.s.iter().sum::<f64>()
-                + st.dt
-                + fk.iter().flatten().sum::<f64>();
+            let probe = st.pt.p + st.pt.e_int + st.pt.s.iter().sum::<f64>() + st.dt + fsum.0[l];
             if !probe.is_finite() {
                 flag = FLAG_NONFINITE;
                 st.dt = f64::INFINITY;
                 power = 0.0;
-                *fk = [[0.0; 2]; 4];
-            } else if b.failed[l] && p.erosion {
-                flag = FLAG_FAILED;
+            } else {
+                force = &rows[l];
+                if b.failed[l] && p.erosion {
+                    flag = FLAG_FAILED;
+                }
             }
             b.flag[l] = flag;
         }
+        put_force::<AVX>(&mut ch.fout[k], force);
         // Every live element (inverted ones too) in element order.
         if b.flag[l] != 0 && acc.first_flag == usize::MAX {
             acc.first_flag = e;
@@ -1779,12 +1878,14 @@ impl FeModel for AxiModel {
         // The next node pass gathers the element forces: each node's saved
         // force sits in its first adjacency entry, zeros elsewhere, so the
         // gather sums it back bitwise (x + 0 = x; a gathered sum is never −0).
-        self.eforce.iter_mut().for_each(|f| *f = [[0.0; 2]; 4]);
-        let eforce = self.eforce.as_flattened_mut();
+        self.eforce
+            .iter_mut()
+            .for_each(|f| *f = ElemForce::default());
         for (n, f) in f_int.iter().enumerate() {
             let (a, b) = (self.csr_start[n] as usize, self.csr_start[n + 1] as usize);
             if a < b {
-                eforce[self.csr_entry[a] as usize] = *f;
+                let en = self.csr_entry[a] as usize;
+                self.eforce[en / 4].0[en % 4] = *f;
             }
         }
         for f in &mut self.f_ext {

@@ -2,7 +2,7 @@
 //! (1981) uniform-strain gradient and volume, viscous hourglass control with
 //! the FB γ vectors, bulk viscosity, and the element's stable time step.
 
-use materials::point::{update_point_cached, PointCache};
+use materials::point::{update_point_prepared, PointCache, PreparedMaterial};
 use materials::{Material, PointInput, PointState};
 
 use crate::hex::mesh::HEX_CORNERS;
@@ -514,8 +514,10 @@ pub fn update_element(
 ) {
     let conn: [u32; 8] = std::array::from_fn(|i| i as u32);
     let (xl, vl) = (gather_lanes(x, &[&conn], 1), gather_lanes(v, &[&conn], 1));
+    let pm = PreparedMaterial::new(mat);
     let inp = BlockInput::<1> {
         mats: [mat],
+        prepared: [&pm],
         vol0: [vol0],
         inv_mass: [0.0],
         old: [old],
@@ -652,6 +654,8 @@ fn max_face_area_lanes<const W: usize>(x: &[[Lanes<W>; 8]; 3]) -> Lanes<W> {
 #[derive(Debug, Clone, Copy)]
 pub struct BlockInput<'a, const W: usize> {
     pub mats: [&'a Material; W],
+    /// The same materials with their update constants computed once.
+    pub prepared: [&'a PreparedMaterial; W],
     /// Initial volumes, m³.
     pub vol0: [f64; W],
     /// Σ_I 1/m_I over each element's nodes, 1/kg, for the hourglass cap
@@ -807,8 +811,10 @@ pub fn update_block<const W: usize, const AVX: bool>(
         // The nodes moved over this step under the forces of t^n (with the
         // previous q) and t^{n+1} (with this q): book the mean, as the EOS
         // update does for the pressure, so q's work matches the nodal work.
-        let (res, c) = update_point_cached(
-            mat,
+        // (Bitwise `update_point_cached(mat, ..)`, without preparing the
+        // material's constants again for every element.)
+        let (res, c) = update_point_prepared(
+            inp.prepared[k],
             &mut st.pt,
             &PointInput {
                 d,

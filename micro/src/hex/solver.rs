@@ -16,6 +16,7 @@
 //! booked as f·(v^{n−½} + v^{n+½})/2·Δt_avg, which makes the kinetic energy
 //! balance exact for contact, boundaries and constraints.
 
+use materials::point::PreparedMaterial;
 use materials::{Material, PointState, Strength};
 use rayon::prelude::*;
 use std::mem::MaybeUninit;
@@ -178,6 +179,8 @@ pub struct HexModel {
     conn: Vec<[u32; 8]>,
     elem_body: Vec<u32>,
     mats: Vec<Material>,
+    /// Each body's material with its update constants computed once.
+    prepared: Vec<PreparedMaterial>,
     vol0: Vec<f64>,
     elems: Vec<ElemState>,
     elems_next: Vec<ElemState>,
@@ -427,6 +430,7 @@ impl HexModel {
         let mut model = HexModel {
             conn: mesh.elems.clone(),
             elem_body: spec.elem_body.clone(),
+            prepared: mats.iter().map(PreparedMaterial::new).collect(),
             mats,
             vol0,
             elems_next: elems.clone(),
@@ -813,6 +817,7 @@ impl HexModel {
             v: &self.v_next,
             conn: &self.conn,
             mats: &self.mats,
+            prepared: &self.prepared,
             body: &self.elem_body,
             vol0: &self.vol0,
             inv_mass: &self.inv_mass,
@@ -1230,6 +1235,7 @@ struct ElemCtx<'a> {
     v: &'a [[f64; 3]],
     conn: &'a [[u32; 8]],
     mats: &'a [Material],
+    prepared: &'a [PreparedMaterial],
     body: &'a [u32],
     vol0: &'a [f64],
     inv_mass: &'a [f64],
@@ -1320,6 +1326,7 @@ fn element_block<const W: usize, const AVX: bool, const MASKED: bool>(
     let (mut xs, mut vs) = (MaybeUninit::uninit(), MaybeUninit::uninit());
     let inp = BlockInput {
         mats: std::array::from_fn(|l| &ctx.mats[ctx.body[lane(l)] as usize]),
+        prepared: std::array::from_fn(|l| &ctx.prepared[ctx.body[lane(l)] as usize]),
         vol0: std::array::from_fn(|l| ctx.vol0[lane(l)]),
         inv_mass: std::array::from_fn(|l| ctx.inv_mass[lane(l)]),
         old: std::array::from_fn(|l| &ctx.old[lane(l)]),
