@@ -33,14 +33,27 @@ pub struct Checkpoint {
     pub state: LoopState,
 }
 
-/// FNV-1a 64-bit hash: enough to detect a truncated or damaged file.
-fn fnv1a64(data: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf29ce484222325;
-    for &b in data {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x100000001b3);
+/// FNV-1a 64-bit hash and length of a file: enough to detect a truncated or
+/// damaged file. Streamed, so that hashing a handshake recording of
+/// gigabytes does not hold it in memory.
+fn fnv1a64_file(path: &Path) -> std::io::Result<(u64, usize)> {
+    use std::io::Read;
+    let mut file = std::fs::File::open(path)?;
+    let mut buf = vec![0u8; 1 << 20];
+    let (mut h, mut len): (u64, usize) = (0xcbf29ce484222325, 0);
+    loop {
+        let n = match file.read(&mut buf) {
+            Ok(0) => return Ok((h, len)),
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        for &b in &buf[..n] {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x100000001b3);
+        }
+        len += n;
     }
-    h
 }
 
 fn sum_path(path: &Path) -> PathBuf {
@@ -51,8 +64,8 @@ fn sum_path(path: &Path) -> PathBuf {
 
 /// Write the `.sum` sidecar of a finished file.
 pub fn write_sum(path: &Path) -> std::io::Result<()> {
-    let data = std::fs::read(path)?;
-    let line = format!("fnv1a64 {:016x} {}\n", fnv1a64(&data), data.len());
+    let (hash, len) = fnv1a64_file(path)?;
+    let line = format!("fnv1a64 {hash:016x} {len}\n");
     crate::output::write_atomic(&sum_path(path), line.as_bytes())
 }
 
@@ -61,16 +74,15 @@ pub fn verify_sum(path: &Path) -> Result<(), String> {
     let sum = std::fs::read_to_string(sum_path(path)).map_err(|e| format!("no checksum ({e})"))?;
     let mut it = sum.split_whitespace();
     let (algo, hash, len) = (it.next(), it.next(), it.next());
-    let data = std::fs::read(path).map_err(|e| e.to_string())?;
+    let (actual, actual_len) = fnv1a64_file(path).map_err(|e| e.to_string())?;
     match (
         algo,
         hash.and_then(|h| u64::from_str_radix(h, 16).ok()),
         len.and_then(|l| l.parse::<usize>().ok()),
     ) {
-        (Some("fnv1a64"), Some(h), Some(l)) if l == data.len() && h == fnv1a64(&data) => Ok(()),
+        (Some("fnv1a64"), Some(h), Some(l)) if l == actual_len && h == actual => Ok(()),
         (Some("fnv1a64"), Some(_), Some(l)) => Err(format!(
-            "damaged or truncated ({} bytes, checksum made for {l})",
-            data.len()
+            "damaged or truncated ({actual_len} bytes, checksum made for {l})"
         )),
         _ => Err("unreadable checksum".into()),
     }

@@ -231,11 +231,16 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     // Planning figures per element- or particle-step with 2 threads on the
     // 2-core reference machine (CPU time of `splat bench` scenes, issue notes
     // 2026-12-14); the targets are lower (60 / 150 / 700 ns).
-    let ns = match (unit, f0.kind) {
+    let mut ns = match (unit, f0.kind) {
         ("particle", _) => 1000.0,
         (_, Some(CellKind::AxiQuad4)) => 85.0,
         _ => 185.0,
     };
+    // A conduction solve costs ~0.4-1.1 us per element (3.3k-108k elements,
+    // micro/tests/axi_conduction.rs), once every `every_steps` steps.
+    if let Some(c) = conduction(lc) {
+        ns += (800.0 / c.every_steps as f64).round();
+    }
     if unit == "element" {
         plan.insert("elements".into(), elements.to_string());
         plan.insert("nodes".into(), f0.coords0.len().to_string());
