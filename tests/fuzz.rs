@@ -289,7 +289,37 @@ fn fuzz_found_checkpoint_with_a_huge_element_type_is_refused() {
         Err(e) => e,
     };
     println!("refused: {err}");
-    assert!(err.contains("more data than its"), "{err}");
+    assert!(
+        err.contains("more data than its") || err.contains("byte elements"),
+        "{err}"
+    );
+}
+
+/// Found by the guarded checkpoint target (`checkpoint_guarded`): a 5 KB
+/// checkpoint whose f64 dataset claims 1,023,410,184-byte elements. libhdf5
+/// read it, allocating 1 GB in the trial's child and again in the process
+/// (1.7 s); `read_all` now refuses elements wider than splat writes.
+#[test]
+fn fuzz_found_checkpoint_with_gigabyte_elements_is_refused() {
+    fuzzing::quiet_hdf5();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fuzz-regressions");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("checkpoint_dtype_1gb_elements.h5");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        root.join("tests/fuzz_regressions/checkpoint_dtype_1gb_elements.h5"),
+        &path,
+    )
+    .unwrap();
+    splat::checkpoint::write_sum(&path).unwrap();
+    let clock = std::time::Instant::now();
+    let err = match splat::checkpoint::read(&path) {
+        Ok(_) => panic!("a corrupt checkpoint was accepted"),
+        Err(e) => e,
+    };
+    let s = clock.elapsed().as_secs_f64();
+    println!("refused in {s:.3} s (was 1.7 s and 1 GB): {err}");
+    assert!(err.contains("1023410184-byte elements"), "{err}");
 }
 
 /// A partial fields.h5 whose mesh arrays have the wrong rank: `reopen`

@@ -43,8 +43,23 @@ fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> H5Result<()> {
 pub fn read_all<T: hdf5::H5Type>(c: &hdf5::Container, file_bytes: u64) -> H5Result<Vec<T>> {
     let space = c.space()?;
     // HDF5 converts through a buffer sized by the file's element type, which
-    // a corrupt header can make huge even when the shape is small.
-    let element = std::mem::size_of::<T>().max(c.dtype()?.size());
+    // a corrupt header can make huge even when the shape is small or empty
+    // (a 5 KB checkpoint whose f64 claimed 1 GB elements made each read
+    // allocate 1 GB, found by fuzz/run's checkpoint_guarded). splat writes
+    // numbers of at most 8 bytes (flags as u8 are read as f64, so smaller
+    // is allowed), so a wider element is damage.
+    let file_element = c.dtype()?.size();
+    let widest = std::mem::size_of::<T>().max(8);
+    if file_element > widest {
+        return Err(hdf5::Error::from(
+            format!(
+                "'{}' has {file_element}-byte elements; splat writes at most {widest}",
+                c.name()
+            )
+            .as_str(),
+        ));
+    }
+    let element = std::mem::size_of::<T>().max(file_element);
     let bytes = space
         .shape()
         .iter()
