@@ -43,7 +43,8 @@ pub enum Kind {
     PlateImpact,
     /// Elastic wave in a column in uniaxial strain.
     ElasticWave,
-    /// SPH agglomerate onto a wall (state 2 stand-in) or a disperse bed (state 3).
+    /// SPH agglomerate onto the FE substrate (`[substrate]`, state 2), a
+    /// wall (its Hertz half-space stand-in) or a disperse bed (state 3).
     AgglomerateImpact,
     /// Micro FE parent with nano SPH sub-domains (see `scene_coupled`).
     Coupled,
@@ -371,7 +372,9 @@ pub struct BedInput {
 }
 
 /// A continuous substrate as an elastic half-space wall (Hertz contact with
-/// the wall material's E and ν), until the SPH–FE coupling provides the FE surface.
+/// the wall material's E and ν): the stand-in for the FE substrate
+/// (`[substrate]` in an agglomerate_impact case), kept for the DEM-limit
+/// comparison with LAMMPS (validation/).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WallInput {

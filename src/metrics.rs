@@ -32,6 +32,11 @@ pub enum MetricKind {
         r0: f64,
         spacing: f64,
     },
+    /// SPH agglomerate on the FE substrate (seed state 2): the model computes
+    /// its metrics itself at the end (`Simulation::finish_output`, with
+    /// [`agglomerate_on_surface`] and [`substrate_surface`]); the snapshots
+    /// give none.
+    AgglomerateOnFe,
 }
 
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
@@ -118,6 +123,7 @@ impl MetricsTracker {
                 );
                 out.insert("max_plastic_strain".into(), m.max_plastic_strain);
                 out.insert("mean_plastic_strain".into(), m.mean_plastic_strain);
+                out.insert("flattening_ratio".into(), flattening_ratio(p, &spec));
                 out.insert("fragment_count".into(), m.fragment_count as f64);
                 out.insert("particles".into(), m.particles as f64);
                 out.insert("neighbours_mean".into(), m.neighbours_mean);
@@ -152,7 +158,9 @@ impl MetricsTracker {
                     }
                 }
             }
-            MetricKind::Taylor { .. } | MetricKind::Agglomerate { .. } => {}
+            MetricKind::Taylor { .. }
+            | MetricKind::Agglomerate { .. }
+            | MetricKind::AgglomerateOnFe => {}
             MetricKind::Wave { gauges, shock } => {
                 for (k, (cell, _)) in gauges.iter().enumerate() {
                     let v = if shock {
@@ -275,10 +283,191 @@ impl MetricsTracker {
                     m.insert("peak_pressure_pa".into(), self.max_pressure);
                 }
             }
-            MetricKind::Agglomerate { .. } => {}
+            MetricKind::Agglomerate { .. } | MetricKind::AgglomerateOnFe => {}
         }
         m
     }
+}
+
+/// Primaries of the agglomerate body that stay in the deposit, by the rule
+/// of `nano::metrics` (a primary splashes when its centre of mass moves
+/// away from the substrate faster than `splash_speed` or lies more than
+/// `detach_distance` above the plane z = `substrate_z`), with their mass.
+fn primaries(f: &nano::ParticleFields, spec: &nano::MetricsSpec) -> BTreeMap<u32, (f64, bool)> {
+    let live = |i: usize| f.active.get(i).copied().unwrap_or(true);
+    let mut prim: BTreeMap<u32, (f64, f64, f64)> = BTreeMap::new();
+    for i in 0..f.positions.len() {
+        if f.body[i] != spec.particle_body || !live(i) {
+            continue;
+        }
+        let e = prim.entry(f.primary[i]).or_insert((0.0, 0.0, 0.0));
+        let m = f.mass[i];
+        e.0 += m;
+        e.1 += m * f.positions[i][2];
+        e.2 += m * f.velocity[i][2];
+    }
+    prim.into_iter()
+        .map(|(k, (m, mz, mv))| {
+            let splashed =
+                mv / m > spec.splash_speed || mz / m - spec.substrate_z > spec.detach_distance;
+            (k, (m, !splashed))
+        })
+        .collect()
+}
+
+/// Flattening ratio of an SPH deposit: twice the largest distance from the
+/// impact axis of a particle of a primary that stays in the deposit, over
+/// the agglomerate's initial diameter 2 R0 (as `flattening_ratio` of the FE
+/// impact, with splashed primaries left out).
+pub fn flattening_ratio(f: &nano::ParticleFields, spec: &nano::MetricsSpec) -> f64 {
+    let prim = primaries(f, spec);
+    let live = |i: usize| f.active.get(i).copied().unwrap_or(true);
+    let mut r: f64 = 0.0;
+    for (i, x) in f.positions.iter().enumerate() {
+        if f.body[i] == spec.particle_body
+            && live(i)
+            && prim.get(&f.primary[i]).is_some_and(|p| p.1)
+        {
+            r = r.max(lateral(x, false));
+        }
+    }
+    r / spec.r0
+}
+
+/// The deposit metrics of `nano::metrics::compute` (same names, same
+/// meaning) for an agglomerate on a deformable substrate whose deformed
+/// top surface lies at `height(x, y)` (`None` off the surface: the plane
+/// z = `substrate_z` there), plus `flattening_ratio`. With the plane
+/// height everywhere they equal nano's wall metrics (tests/state2_fe.rs).
+/// - area_ratio: lateral cells of edge s holding particle material less
+///   than s above the deformed surface (or below it), × s², over π R0²;
+/// - splash_fraction: as nano (per-primary centre of mass against the
+///   initial plane; the crater is far shallower than the 2 R0 detach test);
+/// - interface_layer_thickness_m: the deposit's lateral cells are cut in
+///   horizontal slabs of height s from the initial plane; a slab's particle
+///   volume is that of the particles whose centre lies in it, its substrate
+///   volume Σ over the cells of s² × the part of the slab below the
+///   *deformed* FE surface at the cell centre, so a crater the deposit
+///   fills, or a lip it overlaps, counts where a plane at z = 0 would see
+///   none; the layer is s × the number of slabs where both volume
+///   fractions exceed 10 % (the criterion of nano's bed metric).
+pub fn agglomerate_on_surface(
+    f: &nano::ParticleFields,
+    spec: &nano::MetricsSpec,
+    height: &dyn Fn(f64, f64) -> Option<f64>,
+) -> BTreeMap<String, f64> {
+    let live = |i: usize| f.active.get(i).copied().unwrap_or(true);
+    let part: Vec<usize> = (0..f.positions.len())
+        .filter(|&i| f.body[i] == spec.particle_body && live(i))
+        .collect();
+    let (s, zs) = (spec.spacing, spec.substrate_z);
+    let cell = |x: &[f64; 3]| ((x[0] / s).floor() as i64, (x[1] / s).floor() as i64);
+    let surface = |x: f64, y: f64| height(x, y).unwrap_or(zs);
+    let mut foot = std::collections::BTreeSet::new();
+    let mut cells = std::collections::BTreeSet::new();
+    for &i in &part {
+        let x = &f.positions[i];
+        cells.insert(cell(x));
+        if x[2] - surface(x[0], x[1]) < s {
+            foot.insert(cell(x));
+        }
+    }
+    let prim = primaries(f, spec);
+    let (mut m_all, mut m_splash) = (0.0, 0.0);
+    for (m, deposited) in prim.values() {
+        m_all += m;
+        if !deposited {
+            m_splash += m;
+        }
+    }
+    // Interface layer against the deformed surface.
+    let mut slabs: BTreeMap<i64, (f64, f64)> = BTreeMap::new();
+    for &i in &part {
+        let k = ((f.positions[i][2] - zs) / s).floor() as i64;
+        slabs.entry(k).or_insert((0.0, 0.0)).0 += f.volume[i];
+    }
+    let heights: Vec<f64> = cells
+        .iter()
+        .map(|&(i, j)| surface((i as f64 + 0.5) * s, (j as f64 + 0.5) * s))
+        .collect();
+    let (kmin, kmax) = match (slabs.keys().next(), slabs.keys().next_back()) {
+        (Some(&a), Some(&b)) => (a, b),
+        _ => (0, -1),
+    };
+    for k in kmin..=kmax {
+        let z0 = zs + k as f64 * s;
+        let vs: f64 = heights.iter().map(|h| s * s * (h - z0).clamp(0.0, s)).sum();
+        slabs.entry(k).or_insert((0.0, 0.0)).1 += vs;
+    }
+    let slab_vol = cells.len() as f64 * s * s * s;
+    let layers = slabs
+        .values()
+        .filter(|(vp, vs)| vp / slab_vol > 0.1 && vs / slab_vol > 0.1)
+        .count();
+    let (mut max_ep, mut sum_ep, mut sum_m) = (0.0_f64, 0.0, 0.0);
+    for &i in &part {
+        max_ep = max_ep.max(f.eps_p[i]);
+        sum_ep += f.mass[i] * f.eps_p[i];
+        sum_m += f.mass[i];
+    }
+    let pi = std::f64::consts::PI;
+    let mut out = BTreeMap::new();
+    out.insert(
+        "area_ratio".into(),
+        foot.len() as f64 * s * s / (pi * spec.r0 * spec.r0),
+    );
+    out.insert(
+        "splash_fraction".into(),
+        if m_all > 0.0 { m_splash / m_all } else { 0.0 },
+    );
+    out.insert("interface_layer_thickness_m".into(), layers as f64 * s);
+    out.insert("max_plastic_strain".into(), max_ep);
+    out.insert(
+        "mean_plastic_strain".into(),
+        if sum_m > 0.0 { sum_ep / sum_m } else { 0.0 },
+    );
+    out.insert(
+        "fragment_count".into(),
+        nano::metrics::fragment_count(f, &part, spec.link_factor) as f64,
+    );
+    out.insert("particles".into(), f.positions.len() as f64);
+    out.insert("flattening_ratio".into(), flattening_ratio(f, spec));
+    out
+}
+
+/// Metrics of an FE substrate block whose top was the plane z = 0 (its
+/// highest initial node height): `crater_depth_m`, the depth of the deepest
+/// live top node below it (as the FE impact's, without the particle-bottom
+/// fallback: the SPH particles erode no substrate), and the largest plastic
+/// strain and temperature of its live elements.
+pub fn substrate_surface(f: &Fields) -> BTreeMap<String, f64> {
+    let live = live_nodes(f);
+    let top = f
+        .coords0
+        .iter()
+        .map(|x| x[2])
+        .fold(f64::NEG_INFINITY, f64::max);
+    let tol = 1e-9 * top.abs().max(1e-6);
+    let crater = f
+        .coords0
+        .iter()
+        .zip(&f.coords)
+        .zip(&live)
+        .filter(|((x0, _), l)| **l && (x0[2] - top).abs() <= tol)
+        .map(|((_, x), _)| top - x[2])
+        .fold(0.0_f64, f64::max);
+    let (mut eps, mut t) = (0.0_f64, 0.0_f64);
+    for c in 0..f.cells.len() {
+        if !f.eroded[c] {
+            eps = eps.max(f.eps_p[c]);
+            t = t.max(f.temperature[c]);
+        }
+    }
+    let mut m = BTreeMap::new();
+    m.insert("crater_depth_m".into(), crater);
+    m.insert("substrate_max_plastic_strain".into(), eps);
+    m.insert("substrate_max_temperature_k".into(), t);
+    m
 }
 
 /// Nodes attached to at least one live (not eroded) cell.

@@ -94,7 +94,13 @@ pub fn estimate_elements(case: &Case) -> usize {
                     * 1.9
                     * (b.particles_across_primary as f64).powi(3)
             });
-            (a + b) as usize
+            // The FE substrate block of state 2, as in the FE impact.
+            let fe = case.substrate.as_ref().map_or(0.0, |s| {
+                let nr = graded_count(s.half_width.0, s.fine_size.0, s.fine_extent.0, s.growth);
+                let nz = graded_count(s.depth.0, s.fine_size.0, s.fine_extent.0, s.growth);
+                4.0 * nr as f64 * nr as f64 * nz as f64
+            });
+            (a + b + fe) as usize
         }
     }
 }

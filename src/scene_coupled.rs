@@ -624,7 +624,6 @@ pub fn full_sph(
         case.substrate.as_ref().unwrap(),
     );
     let pm = lc.material(&p.material, "particle.material")?;
-    let sm = lc.material(&s.material, "substrate.material")?;
     let input = parse(lc)?;
     let sd = input
         .subdomains
@@ -670,6 +669,36 @@ pub fn full_sph(
             inside.push(Region::Outside);
         }
     }
+    let (model, geo) = substrate_block(lc, s, 2.0 * r)?;
+    let parent = HexParent::new(model);
+    let spec = ChildSpec {
+        material: pm.clone(),
+        velocity: [0.0, 0.0, -p.velocity.0],
+        temperature: p.temperature.0,
+        spacing: dx,
+        params: nano::Params::default(),
+    };
+    let child = build_child(&points, &spec, geo)
+        .map_err(|e| bad(&format!("coupling.subdomains[{k}]"), e))?;
+    let h = coupling::Hierarchy::new(parent, vec![child], 0, false)
+        .map_err(|e| bad("coupling", e.to_string()))?;
+    Ok((h, inside))
+}
+
+/// The FE substrate of `[substrate]` on its own (seed state 2 and the
+/// full-SPH reference): the graded hex block under z = 0, non-reflecting or
+/// fixed sides and base, the case's FE solver parameters; and its top faces
+/// whose centre lies within `reach` of the impact axis in x and y, as a
+/// frictionless Hertz penalty surface for SPH particles (normal +z, the
+/// substrate's compliance, catching particles up to half a fine element
+/// below it).
+pub fn substrate_block(
+    lc: &LoadedCase,
+    s: &crate::case::SubstrateInput,
+    reach: f64,
+) -> Result<(HexModel, FaceGeometry), CaseError> {
+    let bad = |field: &str, msg: String| CaseError::new(lc.file(), field, msg);
+    let sm = lc.material(&s.material, "substrate.material")?;
     let w = s.half_width.0;
     let block = graded_block(
         [-w, w],
@@ -709,8 +738,7 @@ pub fn full_sph(
         fixed.dedup();
         spec.fixed = fixed;
     }
-    spec.params = crate::scene::params(case);
-    // Substrate top faces under the particle (and one radius around it).
+    spec.params = crate::scene::params(&lc.case);
     let tops: Vec<[u32; 4]> = {
         let nodes = &spec.mesh.nodes;
         spec.mesh
@@ -721,13 +749,12 @@ pub fn full_sph(
                     let x = nodes[n as usize];
                     [a[0] + 0.25 * x[0], a[1] + 0.25 * x[1]]
                 });
-                (0..2).all(|q| c[q].abs() <= 2.0 * r)
+                (0..2).all(|q| c[q].abs() <= reach)
             })
             .collect()
     };
     let model = HexModel::new(spec).map_err(|e| bad("mesh", e))?;
-    let x0 = model.initial_positions().to_vec();
-    let parent = HexParent::new(model);
+    let x0 = model.initial_positions();
     let el = &sm.elastic;
     let geo = FaceGeometry::from_quads(
         &tops,
@@ -736,16 +763,5 @@ pub fn full_sph(
         nano::contact::compliance(el.youngs(), el.poisson()),
         0.5 * s.fine_size.0,
     );
-    let spec = ChildSpec {
-        material: pm.clone(),
-        velocity: [0.0, 0.0, -p.velocity.0],
-        temperature: p.temperature.0,
-        spacing: dx,
-        params: nano::Params::default(),
-    };
-    let child = build_child(&points, &spec, geo)
-        .map_err(|e| bad(&format!("coupling.subdomains[{k}]"), e))?;
-    let h = coupling::Hierarchy::new(parent, vec![child], 0, false)
-        .map_err(|e| bad("coupling", e.to_string()))?;
-    Ok((h, inside))
+    Ok((model, geo))
 }

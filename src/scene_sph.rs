@@ -1,11 +1,24 @@
-//! SPH scenes: an agglomerate of primary nanoparticles onto a wall (the
-//! continuous substrate until SPH–FE coupling supplies the FE surface) or
-//! into a disperse bed of Al primaries (seed state 3).
+//! SPH scenes: an agglomerate of primary nanoparticles onto the continuous
+//! substrate (seed state 2: the micro FE hex block of `[substrate]`, or its
+//! stand-in, the Hertz elastic half-space `[wall]`) or into a disperse bed
+//! of Al primaries (seed state 3).
+//!
+//! On the FE substrate the scene is a `coupling::Hierarchy` whose FE parent
+//! is the substrate block alone and whose one SPH child is the whole
+//! agglomerate (the same particles, SPH parameters and inter-primary
+//! contact/cohesion as on the wall), with no handshake points: the two meet
+//! only through the substrate's top faces, a frictionless Hertz penalty
+//! (`coupling::surface`), whose reaction the FE receives each window.
 
 use crate::case::{CaseError, LoadedCase};
+use crate::coupled::CoupledState;
 use crate::metrics::MetricKind;
 use crate::scene::{plan_base, Assembled};
-use crate::sim::Sph;
+use crate::sim::{Simulation, Snapshot, Sph};
+use coupling::hex::HexParent;
+use coupling::sph::{SphChild, SurfaceLink};
+use coupling::surface::FaceSurface;
+use coupling::{Hierarchy, Participant};
 use nano::{Agglomerate, AgglomerateSpec, DensityMode, Fill, SceneBuilder, Shape, Wall};
 
 fn fill(across: usize) -> Fill {
@@ -17,6 +30,54 @@ fn fill(across: usize) -> Fill {
 }
 
 pub fn agglomerate_impact(lc: &LoadedCase) -> Result<Assembled, CaseError> {
+    let (model, spec, substrate_body, plan) = agglomerate_model(lc)?;
+    if let Some(sub) = &lc.case.substrate {
+        let (sim, plan) = on_fe_substrate(lc, sub, model, spec, plan)?;
+        return Ok(Assembled {
+            model: Box::new(sim),
+            metrics: MetricKind::AgglomerateOnFe,
+            plan,
+            sample_every_step: false,
+        });
+    }
+    Ok(Assembled {
+        model: Box::new(Sph(model)),
+        metrics: MetricKind::Agglomerate {
+            particle_body: 0,
+            substrate_body,
+            substrate_z: spec.substrate_z,
+            r0: spec.r0,
+            spacing: spec.spacing,
+        },
+        plan,
+        sample_every_step: false,
+    })
+}
+
+/// The seed state-2 scene of an agglomerate_impact case with `[substrate]`
+/// (what `splat run` steps), for tests and diagnostics.
+pub fn on_fe(lc: &LoadedCase) -> Result<OnFeSubstrate, CaseError> {
+    let sub = lc.case.substrate.as_ref().ok_or_else(|| {
+        CaseError::new(lc.file(), "substrate", "missing: not an FE-substrate case")
+    })?;
+    let (model, spec, _, plan) = agglomerate_model(lc)?;
+    Ok(on_fe_substrate(lc, sub, model, spec, plan)?.0)
+}
+
+/// The agglomerate (and a bed or wall, if the case has one) as an SPH model,
+/// the deposit metrics' spec, the bed's body and the plan.
+#[allow(clippy::type_complexity)]
+fn agglomerate_model(
+    lc: &LoadedCase,
+) -> Result<
+    (
+        nano::SphModel,
+        nano::MetricsSpec,
+        Option<u32>,
+        std::collections::BTreeMap<String, String>,
+    ),
+    CaseError,
+> {
     let case = &lc.case;
     let err = |field: &str, m: String| CaseError::new(lc.file(), field, m);
     let a = case.agglomerate.as_ref().expect("validated");
@@ -146,7 +207,7 @@ pub fn agglomerate_impact(lc: &LoadedCase) -> Result<Assembled, CaseError> {
             wm.elastic.youngs(),
             wm.elastic.poisson(),
         )));
-        plan.insert("substrate".into(), format!("elastic half-space wall of {} (Hertz): stands in for the FE surface until SPH-FE coupling", w.material));
+        plan.insert("substrate".into(), format!("elastic half-space wall of {} (Hertz): the stand-in for the FE substrate ([substrate])", w.material));
     }
     plan.extend(consts);
     plan.insert(
@@ -156,16 +217,197 @@ pub fn agglomerate_impact(lc: &LoadedCase) -> Result<Assembled, CaseError> {
     let model = b.build().map_err(|e| err("agglomerate", e.to_string()))?;
     let spacing = a.primary_mean_diameter.0 / a.particles_across_primary.max(1) as f64;
     plan.insert("particles".into(), model.len().to_string());
-    Ok(Assembled {
-        model: Box::new(Sph(model)),
-        metrics: MetricKind::Agglomerate {
-            particle_body: 0,
-            substrate_body,
-            substrate_z: 0.0,
-            r0,
-            spacing,
-        },
-        plan,
-        sample_every_step: false,
-    })
+    let mut spec = nano::MetricsSpec::new(0, 0.0, r0, spacing);
+    spec.substrate_body = substrate_body;
+    Ok((model, spec, substrate_body, plan))
+}
+
+/// The agglomerate `model` on the FE substrate block `sub` (see the module
+/// notes); `spec` the deposit metrics' spec.
+fn on_fe_substrate(
+    lc: &LoadedCase,
+    sub: &crate::case::SubstrateInput,
+    model: nano::SphModel,
+    spec: nano::MetricsSpec,
+    mut plan: std::collections::BTreeMap<String, String>,
+) -> Result<(OnFeSubstrate, std::collections::BTreeMap<String, String>), CaseError> {
+    // All of the block's top faces: splashed primaries land anywhere on it.
+    let (fe, mut geo) = crate::scene_coupled::substrate_block(lc, sub, f64::INFINITY)?;
+    // The crater's rim and the facets between deformed elements are convex
+    // creases: particles above them are caught by the distance to the
+    // nearest edge, not left to sink unresisted (coupling::surface).
+    geo.edge_contact = true;
+    let elements = fe.elements().len();
+    let faces = geo.tris.len() / 2;
+    let el = &model.materials()[0].elastic;
+    let compliance = nano::contact::compliance(el.youngs(), el.poisson());
+    let radius = model.fields().radius;
+    let mut child = SphChild::new(model);
+    child.attach_surface(SurfaceLink::new(FaceSurface::new(geo), radius, compliance));
+    let h = Hierarchy::new(HexParent::new(fe), vec![child], 0, false)
+        .map_err(|e| CaseError::new(lc.file(), "substrate", e.to_string()))?;
+    let mut st = CoupledState {
+        h,
+        subs: Vec::new(),
+        initial: 0.0,
+        p0: [0.0; 3],
+        case_name: lc.case.name.clone(),
+        recorder: Default::default(),
+    };
+    st.initial = st.account().total();
+    st.p0 = st.momentum();
+    plan.insert(
+        "substrate".into(),
+        format!(
+            "FE hex block of {} ({}): the SPH particles meet its {faces} top faces through a frictionless Hertz penalty; one coupling window per FE step, the SPH sub-cycled at its own step",
+            sub.material,
+            if sub.non_reflecting {
+                "non-reflecting sides and base"
+            } else {
+                "fixed sides and base"
+            }
+        ),
+    );
+    plan.insert("elements_substrate".into(), elements.to_string());
+    Ok((OnFeSubstrate { st, spec }, plan))
+}
+
+/// The agglomerate on the FE substrate as a [`Simulation`]: a step is one
+/// coupling window; the snapshot is the agglomerate's particles (as on the
+/// wall, so fields.h5 and primaries.data keep their layout); the FE
+/// substrate enters the energy account and the metrics.
+pub struct OnFeSubstrate {
+    pub st: CoupledState,
+    pub spec: nano::MetricsSpec,
+}
+
+/// The window is at most this fraction of 1/ω of the stiffest surface
+/// node, ω² = (its share of the touching particles' penalty stiffness) /
+/// (its mass).
+pub const PENALTY_WINDOW: f64 = 0.2;
+
+impl OnFeSubstrate {
+    fn child(&self) -> &SphChild {
+        &self.st.h.children[0]
+    }
+
+    /// The longest window the penalty allows now. The FE's stable step
+    /// knows nothing of the particles pressing on its top nodes: a top node
+    /// of a 1 µm Al element (~1.4e-15 kg) under a 0.5 µm Fe particle pressed
+    /// in by half its radius (~4e4 N/m) has ω·dt ≈ 0.8 at the FE step, and
+    /// the load the hierarchy holds over a window lags the contact, so the
+    /// FE–penalty pair then gains energy every window (5 % in 17 ns of the
+    /// 500 m/s case, 11 % in 10 ns at CI resolution). A node's stiffness is
+    /// Σ (its barycentric weight × the particle's tangent stiffness) over
+    /// the particles touching its triangles (an upper bound: the weight
+    /// enters squared).
+    pub fn penalty_window(&self) -> f64 {
+        let c = self.child();
+        let Some(link) = c.surface.as_ref() else {
+            return f64::INFINITY;
+        };
+        let g = link.surface.geometry.read().expect("surface lock");
+        let mut k = vec![0.0; g.nodes.len()];
+        for (i, x) in c.model.coupling_positions().iter().enumerate() {
+            let a = link.radius[i];
+            if x[2] - a > g.zmax() {
+                continue;
+            }
+            if let Some(t) = g.touch(x, a, link.compliance) {
+                for (j, &n) in g.tris[t.tri as usize].iter().enumerate() {
+                    k[n as usize] += t.weights[j] * t.stiffness;
+                }
+            }
+        }
+        let m = self.st.h.parent.model.node_mass();
+        k.iter()
+            .zip(&g.nodes)
+            .filter(|(kn, _)| **kn > 0.0)
+            .map(|(kn, &n)| PENALTY_WINDOW * (m[n as usize] / kn).sqrt())
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Deposit metrics (against the deformed FE surface), the substrate's
+    /// crater and maxima, and the coupling's time split.
+    pub fn metrics(&self) -> std::collections::BTreeMap<String, f64> {
+        let c = self.child();
+        let f = c.model.fields();
+        let mut m = match c.surface.as_ref() {
+            Some(link) => {
+                let g = link.surface.geometry.read().expect("surface lock");
+                crate::metrics::agglomerate_on_surface(&f, &self.spec, &|x, y| g.height_at(x, y))
+            }
+            None => Default::default(),
+        };
+        m.insert("neighbours_mean".into(), c.model.neighbours_mean());
+        m.extend(crate::metrics::substrate_surface(&micro::FeModel::fields(
+            &self.st.h.parent.model,
+        )));
+        // No momentum balance: the block's non-reflecting (or fixed) sides
+        // and base take momentum out of the system.
+        let t = self.st.h.timing;
+        m.insert("coupling_parent_s".into(), t.parent);
+        m.insert("coupling_child_s".into(), t.child);
+        m.insert("coupling_mapping_s".into(), t.mapping);
+        m
+    }
+}
+
+impl Simulation for OnFeSubstrate {
+    fn time(&self) -> f64 {
+        self.st.h.parent.time()
+    }
+    fn steps(&self) -> u64 {
+        self.st.h.windows()
+    }
+    fn stable_dt(&self) -> f64 {
+        self.st.h.window().min(self.penalty_window())
+    }
+    fn step(&mut self) -> Result<(), String> {
+        let w = self.penalty_window();
+        if w.is_finite() {
+            self.st.h.parent.model.coupling_clip_dt(w);
+        }
+        self.st.h.step().map_err(|e| e.to_string())
+    }
+    fn energy(&self) -> micro::EnergyAccount {
+        self.st.account()
+    }
+    fn live(&self) -> usize {
+        self.child().model.live()
+    }
+    fn snapshot(&self) -> Snapshot {
+        let mut f = self.child().model.fields();
+        // The run loop counts windows.
+        f.step = self.st.h.windows();
+        f.time = self.time();
+        Snapshot::Sph(f)
+    }
+    fn save_state(&self) -> Result<micro::StateBlob, String> {
+        let mut b = micro::StateBlob::default();
+        self.st.h.parent.save_state("p.", &mut b)?;
+        self.child().save_state("c0.", &mut b);
+        b.put_u64("state2.windows", vec![self.st.h.windows()]);
+        Ok(b)
+    }
+    fn restore_state(&mut self, b: &micro::StateBlob) -> Result<(), String> {
+        let w = b.u64("state2.windows", 1)?[0];
+        self.st.h.parent.restore_state("p.", b)?;
+        self.st.h.children[0].restore_state("c0.", b)?;
+        self.st.h.set_windows(w);
+        Ok(())
+    }
+    fn unit(&self) -> &'static str {
+        "particle"
+    }
+    fn neighbours_mean(&self) -> f64 {
+        self.child().model.neighbours_mean()
+    }
+    fn finish_output(
+        &mut self,
+        _out: &std::path::Path,
+        _status: &str,
+    ) -> Result<std::collections::BTreeMap<String, f64>, String> {
+        Ok(self.metrics())
+    }
 }

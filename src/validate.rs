@@ -165,30 +165,7 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
                     ),
                 ));
             }
-            let sm = lc.material(&sub.material, "substrate.material")?;
-            temperature(
-                &c,
-                "substrate.temperature",
-                sub.temperature.0,
-                sm.melt_temperature(),
-            )?;
-            c.range("substrate.half_width", sub.half_width.0, 1e-9, 1.0, "m")?;
-            c.range("substrate.depth", sub.depth.0, 1e-9, 1.0, "m")?;
-            c.range(
-                "substrate.fine_size",
-                sub.fine_size.0,
-                1e-10,
-                sub.depth.0.min(sub.half_width.0),
-                "m",
-            )?;
-            c.range(
-                "substrate.fine_extent",
-                sub.fine_extent.0,
-                sub.fine_size.0,
-                sub.half_width.0.max(sub.depth.0),
-                "m",
-            )?;
-            c.range("substrate.growth", sub.growth, 1.0, 2.0, "")?;
+            substrate(lc, &c, sub)?;
             if let Some(sp) = &case.second_particle {
                 if case.geometry == Geometry::Axisymmetric && sp.offset.0 != 0.0 {
                     return Err(CaseError::new(
@@ -328,6 +305,38 @@ pub fn validate(lc: &LoadedCase) -> Result<(), CaseError> {
     Ok(())
 }
 
+/// The `[substrate]` block (FE impact, or the FE substrate of an agglomerate impact).
+fn substrate(
+    lc: &LoadedCase,
+    c: &Checker,
+    sub: &crate::case::SubstrateInput,
+) -> Result<(), CaseError> {
+    let sm = lc.material(&sub.material, "substrate.material")?;
+    temperature(
+        c,
+        "substrate.temperature",
+        sub.temperature.0,
+        sm.melt_temperature(),
+    )?;
+    c.range("substrate.half_width", sub.half_width.0, 1e-9, 1.0, "m")?;
+    c.range("substrate.depth", sub.depth.0, 1e-9, 1.0, "m")?;
+    c.range(
+        "substrate.fine_size",
+        sub.fine_size.0,
+        1e-10,
+        sub.depth.0.min(sub.half_width.0),
+        "m",
+    )?;
+    c.range(
+        "substrate.fine_extent",
+        sub.fine_extent.0,
+        sub.fine_size.0,
+        sub.half_width.0.max(sub.depth.0),
+        "m",
+    )?;
+    c.range("substrate.growth", sub.growth, 1.0, 2.0, "")
+}
+
 fn temperature(c: &Checker, field: &str, t: f64, melt: Option<f64>) -> Result<(), CaseError> {
     let hi = melt.unwrap_or(1e5);
     if t.is_finite() && t > 0.0 && t < hi {
@@ -398,22 +407,53 @@ fn validate_agglomerate(lc: &LoadedCase, c: &Checker) -> Result<(), CaseError> {
             "the agglomerate overlaps the substrate at t = 0; allowed: gap ≥ 0",
         ));
     }
-    match (&case.bed, &case.wall) {
-        (Some(_), Some(_)) => {
+    // One substrate: a disperse bed (state 3), or a continuous one as the
+    // FE hex block (state 2) or its Hertz half-space stand-in.
+    match (&case.bed, &case.wall, &case.substrate) {
+        (Some(_), Some(_), _) => {
             return Err(CaseError::new(
                 file,
                 "bed",
                 "give either [bed] (disperse) or [wall] (continuous), not both",
             ))
         }
-        (None, None) => {
+        (_, Some(_), Some(_)) => {
             return Err(CaseError::new(
                 file,
-                "bed",
-                "missing: an agglomerate_impact case needs a [bed] or a [wall] table",
+                "substrate",
+                "[wall] and [substrate] are both a continuous substrate; allowed: one of them ([substrate]: the FE hex block, [wall]: the Hertz elastic half-space)",
             ))
         }
-        (Some(b), None) => {
+        (Some(_), None, Some(_)) => {
+            return Err(CaseError::new(
+                file,
+                "substrate",
+                "[bed] and [substrate] are two substrates; allowed: one of [bed] (disperse), [substrate] (FE) or [wall] (Hertz half-space)",
+            ))
+        }
+        (None, None, None) => {
+            return Err(CaseError::new(
+                file,
+                "substrate",
+                "missing: an agglomerate_impact case needs one of [substrate] (FE block), [wall] (Hertz half-space) or [bed] (disperse)",
+            ))
+        }
+        (None, None, Some(sub)) => {
+            substrate(lc, c, sub)?;
+            // The block's top must hold the whole agglomerate's footprint.
+            if sub.half_width.0 < 0.5 * a.diameter.0 {
+                return Err(CaseError::new(
+                    file,
+                    "substrate.half_width",
+                    format!(
+                        "{} m is narrower than the agglomerate's radius; allowed: ≥ {} m",
+                        num(sub.half_width.0),
+                        num(0.5 * a.diameter.0)
+                    ),
+                ));
+            }
+        }
+        (Some(b), None, None) => {
             let bm = lc.material(&b.material, "bed.material")?;
             temperature(c, "bed.temperature", b.temperature.0, bm.melt_temperature())?;
             c.positive("bed.half_width", b.half_width.0, "m")?;
@@ -434,7 +474,7 @@ fn validate_agglomerate(lc: &LoadedCase, c: &Checker) -> Result<(), CaseError> {
                 20,
             )?;
         }
-        (None, Some(w)) => {
+        (None, Some(w), None) => {
             lc.material(&w.material, "wall.material")?;
         }
     }

@@ -10,10 +10,10 @@ use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-/// Seed state 2 (agglomerate on the continuous substrate) at a resolution CI
-/// affords: 4 µm primaries, two SPH particles across each, so both the SPH
-/// continuum inside primaries and the contacts between them act.
-const CASE: &str = "cases/seed/sph_fe_agglomerate_500.toml";
+/// Seed state 2's SPH-only stand-in (the agglomerate on the Hertz wall) at a
+/// resolution CI affords: 4 µm primaries, two SPH particles across each, so
+/// both the SPH continuum inside primaries and the contacts between them act.
+const CASE: &str = "cases/verification/sph_wall_agglomerate_500.toml";
 const SETS: [&str; 4] = [
     "agglomerate.primary_mean_diameter=\"4 um\"",
     "agglomerate.particles_across_primary=2",

@@ -119,41 +119,46 @@ fn fe_fe_table4_configuration_runs() {
     println!("table4 (coarse, 10 ns): {}", s["cost"]);
 }
 
-fn sph(case_rel: &str, tag: &str) -> serde_json::Value {
-    // DEM limit with 4 µm primaries keeps CI fast; the full resolution is the case's own.
-    complete(
-        case_rel,
-        tag,
-        &[
-            "agglomerate.primary_mean_diameter=\"4 um\"",
-            "agglomerate.particles_across_primary=1",
-            "end_time=\"40 ns\"",
-        ],
-    )
-}
-
 #[test]
 fn sph_fe_agglomerate_cases_run() {
-    println!("| v m/s | area ratio | splash | layer µm | max εp | mean εp | fragments | particles | energy err |");
+    // Seed state 2 on the FE substrate: 4 µm primaries of two SPH particles
+    // across (1 µm radius) on 2 µm substrate elements. Particles larger than
+    // the elements they press on (the DEM limit of 4 µm primaries on the
+    // case's 1 µm elements) span several facets and do not close the
+    // energy balance (tests/state2_fe.rs).
+    println!("| v m/s | area ratio | flattening | splash | layer µm | crater µm | max εp | mean εp | substrate max εp | fragments | particles | energy err |");
     for (v, c) in [
         (300, "cases/seed/sph_fe_agglomerate_300.toml"),
         (400, "cases/seed/sph_fe_agglomerate_400.toml"),
         (500, "cases/seed/sph_fe_agglomerate_500.toml"),
         (700, "cases/seed/sph_fe_agglomerate_700.toml"),
     ] {
-        let s = sph(c, &format!("sphfe_{v}"));
+        let s = complete(
+            c,
+            &format!("sphfe_{v}"),
+            &[
+                "agglomerate.primary_mean_diameter=\"4 um\"",
+                "agglomerate.particles_across_primary=2",
+                "substrate.fine_size=\"2 um\"",
+                "end_time=\"40 ns\"",
+            ],
+        );
         let m = |k: &str| metric(&s, k);
+        let err = s["energy"]["error_rel"].as_f64().unwrap();
         println!(
-            "| {v} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.0} | {:.2e} |",
+            "| {v} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.0} | {err:.2e} |",
             m("area_ratio"),
+            m("flattening_ratio"),
             m("splash_fraction"),
             m("interface_layer_thickness_m") * 1e6,
+            m("crater_depth_m") * 1e6,
             m("max_plastic_strain"),
             m("mean_plastic_strain"),
+            m("substrate_max_plastic_strain"),
             m("fragment_count"),
             m("particles"),
-            s["energy"]["error_rel"].as_f64().unwrap()
         );
+        assert!(err <= 0.02, "energy error {err} at {v} m/s (tol 2e-2)");
     }
 }
 

@@ -71,7 +71,7 @@ fn fe_fe_extremes_reduced() {
 #[test]
 fn sph_fe_extremes_reduced() {
     sweep(
-        "cases/seed/sph_fe_agglomerate_500.toml",
+        "cases/verification/sph_wall_agglomerate_500.toml",
         "stress_sph",
         &[
             "agglomerate.primary_mean_diameter=\"4 um\"",

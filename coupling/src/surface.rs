@@ -61,6 +61,14 @@ pub struct FaceGeometry {
     /// Particles deeper than this below a triangle are not caught by it
     /// (the far side of a thin body), m.
     pub depth: f64,
+    /// Also catch a particle outside the surface that projects into no
+    /// triangle (above a convex crease or beyond the surface's edge) by
+    /// its distance to the nearest triangle edge, pushed away from that
+    /// point (see [`FaceGeometry::closest`]). Off (as built): such a
+    /// particle meets nothing until it projects into a triangle it has
+    /// already sunk into, and the penalty energy jumps by what that
+    /// overlap holds.
+    pub edge_contact: bool,
     zmax: f64,
 }
 
@@ -116,6 +124,7 @@ impl FaceGeometry {
             data: Vec::new(),
             compliance,
             depth,
+            edge_contact: false,
             zmax: f64::NEG_INFINITY,
         };
         g.set_positions(&x.iter().flatten().copied().collect::<Vec<_>>());
@@ -195,6 +204,73 @@ impl FaceGeometry {
         best
     }
 
+    /// The contact point of `x`: as [`gap`](Self::gap) (the triangle it
+    /// projects into with the smallest signed gap, the force along that
+    /// triangle's normal) and, with `edge_contact`, for a point outside a
+    /// triangle's projection but on its outer side, the nearest point of
+    /// the triangle's edges at distance d < `reach`, the force along the
+    /// line from that point to `x`: the gap is then the distance to the
+    /// surface, continuous across convex creases, and the force its
+    /// gradient. Returns (triangle, gap, weights of its nodes at the
+    /// contact point, unit direction of the force on the particle).
+    pub fn closest(&self, x: &[f64; 3], reach: f64) -> Option<(u32, f64, [f64; 3], [f64; 3])> {
+        let mut best: Option<(u32, f64, [f64; 3], [f64; 3])> = None;
+        let tol = 1e-9;
+        for (k, t) in self.data.iter().enumerate() {
+            if (0..3).any(|c| x[c] < t.lo[c] - reach || x[c] > t.hi[c] + reach) {
+                continue;
+            }
+            let d = sub(*x, t.v0);
+            let g = dot(d, t.n);
+            if g >= reach || g < -self.depth {
+                continue;
+            }
+            let (d20, d21) = (dot(d, t.e1), dot(d, t.e2));
+            let u = (t.d11 * d20 - t.d01 * d21) * t.inv_den;
+            let v = (t.d00 * d21 - t.d01 * d20) * t.inv_den;
+            let inside = u >= -tol && v >= -tol && u + v <= 1.0 + tol;
+            let cand = if inside {
+                let u = u.clamp(0.0, 1.0);
+                let v = v.clamp(0.0, 1.0 - u);
+                (g, [1.0 - u - v, u, v], t.n)
+            } else if self.edge_contact && g > 0.0 {
+                // Nearest point of the three edges: (start, edge, weights
+                // of the start and end nodes' slots).
+                let b = [t.v0[0] + t.e1[0], t.v0[1] + t.e1[1], t.v0[2] + t.e1[2]];
+                let edges = [
+                    (t.v0, t.e1, [0, 1]),
+                    (t.v0, t.e2, [0, 2]),
+                    (b, sub(t.e2, t.e1), [1, 2]),
+                ];
+                let mut near: Option<(f64, [f64; 3], [f64; 3])> = None;
+                for (p0, e, slot) in edges {
+                    let s = (dot(sub(*x, p0), e) / dot(e, e)).clamp(0.0, 1.0);
+                    let p = [p0[0] + s * e[0], p0[1] + s * e[1], p0[2] + s * e[2]];
+                    let r = sub(*x, p);
+                    let dist = dot(r, r).sqrt();
+                    if near.is_none_or(|n| dist < n.0) {
+                        let mut w = [0.0; 3];
+                        w[slot[0]] = 1.0 - s;
+                        w[slot[1]] = s;
+                        near = Some((dist, w, r));
+                    }
+                }
+                match near {
+                    Some((dist, w, r)) if dist < reach && dist > 0.0 => {
+                        (dist, w, [r[0] / dist, r[1] / dist, r[2] / dist])
+                    }
+                    _ => continue,
+                }
+            } else {
+                continue;
+            };
+            if best.is_none_or(|b| cand.0 < b.1) {
+                best = Some((k as u32, cand.0, cand.1, cand.2));
+            }
+        }
+        best
+    }
+
     /// Height of the surface above (x, y): the highest triangle whose
     /// projection on the xy-plane holds the point.
     pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
@@ -225,13 +301,12 @@ impl FaceGeometry {
 
     /// The contact of a particle of radius `a` and compliance `c` at `x`.
     pub fn touch(&self, x: &[f64; 3], a: f64, c: f64) -> Option<Touch> {
-        let (tri, g, weights) = self.gap(x, a)?;
+        let (tri, g, weights, n) = self.closest(x, a)?;
         let delta = a - g;
         let e_eff = 1.0 / (c + self.compliance);
         let k = 4.0 / 3.0 * e_eff;
         let root = (a * delta).sqrt();
         let f = k * root * delta;
-        let n = self.data[tri as usize].n;
         Some(Touch {
             tri,
             weights,
@@ -248,7 +323,7 @@ impl FaceGeometry {
             if p[2] - a > self.zmax {
                 continue;
             }
-            if let Some((_, g, _)) = self.gap(p, a) {
+            if let Some((_, g, _, _)) = self.closest(p, a) {
                 let delta = a - g;
                 let e_eff = 1.0 / (c + self.compliance);
                 e += 8.0 / 15.0 * e_eff * a.sqrt() * delta.powf(2.5);

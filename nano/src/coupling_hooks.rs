@@ -5,8 +5,19 @@ use super::SphModel;
 
 impl SphModel {
     /// Clip the next step to at most `dt` (the end of a coupling window).
+    /// The last step booked the work of the next step's first half-kick
+    /// (artificial, contact and wall terms) at the step it predicted; that
+    /// booking is redone at the clipped step, or every clipped step would
+    /// leave the account off by the difference (one-signed where a surface
+    /// pushes: on the FE substrate of seed state 2, clipped every window,
+    /// 3.6 % of the energy in 12 ns).
     pub fn coupling_clip_dt(&mut self, dt: f64) {
         if dt < self.dt_next {
+            let old = self.work_half(self.dt_next, false);
+            let new = self.work_half(dt, false);
+            self.e_artificial += new[0] - old[0];
+            self.e_contact += new[1] - old[1];
+            self.e_boundary += new[2] - old[2];
             self.dt_next = dt;
         }
     }

@@ -317,7 +317,7 @@ impl SphModel {
     /// accelerations (−dt/2 · m a·v½), and Σ m q of the viscous heat rate.
     /// `trial`: use v½ in v_new (before the final kick); else the committed
     /// vⁿ⁺¹ + dt/2 aⁿ⁺¹.
-    fn work_half(&self, dt: f64, trial: bool) -> [f64; 4] {
+    pub(crate) fn work_half(&self, dt: f64, trial: bool) -> [f64; 4] {
         let half = 0.5 * dt;
         let (v, a) = if trial {
             (&self.v_new, None)

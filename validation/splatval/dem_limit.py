@@ -40,7 +40,7 @@ from . import splat_io, splat_runs
 from .metrics import Cloud, all_metrics, interface_layer_thickness_interp_m, slab_fractions
 
 REPO = Path(__file__).resolve().parents[2]
-CASES = {"wall": REPO / "cases" / "seed" / "sph_fe_agglomerate_500.toml",
+CASES = {"wall": REPO / "cases" / "verification" / "sph_wall_agglomerate_500.toml",
          "bed": REPO / "cases" / "seed" / "sph_sph_agglomerate_500.toml"}
 DEM_SETS = {"wall": ["agglomerate.particles_across_primary=1"],
             "bed": ["agglomerate.particles_across_primary=1", "bed.particles_across_primary=1"]}

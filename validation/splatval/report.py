@@ -332,7 +332,7 @@ def _dem_section(res):
     c = dem[0]["constants"]
     mats = {int(k): v for k, v in c["materials"].items()}  # int keys (str after a JSON round trip)
     L = ["## DEM limit: splat SPH, one particle per primary, against LAMMPS `pair granular`", "",
-         "**Geometry.** splat runs `cases/seed/sph_fe_agglomerate_500.toml` (wall, state 2 analogue) and "
+         "**Geometry.** splat runs `cases/verification/sph_wall_agglomerate_500.toml` (wall, state 2 analogue) and "
          "`cases/seed/sph_sph_agglomerate_500.toml` (bed, state 3) with `agglomerate.velocity` set and "
          "`agglomerate.particles_across_primary=1` (and `bed.particles_across_primary=1`), and `sph.cfl` "
          "0.1 (0.08 and 0.12 for the other ensemble members) instead of the case's 0.3. Each run writes "

@@ -1,0 +1,442 @@
+//! Seed state 2 on the FE substrate (issue 3): the SPH agglomerate meets the
+//! micro FE hex block through its top faces (frictionless Hertz penalty), in
+//! a coupling hierarchy with the block as parent and the agglomerate as its
+//! one child (src/scene_sph.rs).
+//!
+//! - a single DEM particle bouncing slowly on the FE block and on the Hertz
+//!   wall against Hertz's analytic impact (peak force, rebound);
+//! - the deposit metrics against the deformed surface reduce to nano's wall
+//!   metrics for a flat surface;
+//! - the seed's 500 m/s case at CI resolution runs to its end with the
+//!   energy balance closed, bitwise identical at 1 and 2 threads.
+
+mod common;
+use common::*;
+
+use coupling::hex::HexParent;
+use coupling::sph::{SphChild, SurfaceLink};
+use coupling::surface::FaceSurface;
+use coupling::{Hierarchy, Participant};
+use std::path::Path;
+
+const SEED_500: &str = "cases/seed/sph_fe_agglomerate_500.toml";
+const WALL_500: &str = "cases/verification/sph_wall_agglomerate_500.toml";
+
+fn load(rel: &str, sets: &[&str]) -> splat::case::LoadedCase {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    splat::case::load_case(Some(&case(rel)), &sets).unwrap()
+}
+
+/// One SPH particle (a primary in the DEM limit) of radius `a` at height
+/// `z` moving down at `v`, with restitution 1 for any wall it meets.
+fn one_particle(a: f64, z: f64, v: f64) -> (nano::SceneBuilder, materials::Material) {
+    let lib = materials::MaterialLibrary::load_dir(case("cases/materials")).unwrap();
+    let fe = lib.get("paper.fe").unwrap().clone();
+    let params = nano::Params {
+        restitution: 1.0,
+        surface_energy: 0.0,
+        ..Default::default()
+    };
+    let mut b = nano::SceneBuilder::new(params);
+    let m = b.add_material(fe.clone());
+    let prim = b.new_primary();
+    let dx = 2.0 * a;
+    b.add_particle(nano::NewParticle {
+        x: [0.0, 0.0, z],
+        v: [0.0, 0.0, -v],
+        mass: fe.density * 4.0 / 3.0 * std::f64::consts::PI * a * a * a,
+        h: b.h_factor * dx,
+        spacing: dx,
+        radius: a,
+        temperature: 300.0,
+        material: m,
+        body: 0,
+        primary: prim,
+    });
+    (b, fe)
+}
+
+/// Hertz impact of a sphere (radius a, mass m, speed v) on a half-space,
+/// E* = 1/(c1 + c2): peak force and contact duration.
+fn hertz(a: f64, m: f64, v: f64, e_star: f64) -> (f64, f64) {
+    let d_max = (15.0 * m * v * v / (16.0 * e_star * a.sqrt())).powf(0.4);
+    let f_max = 4.0 / 3.0 * e_star * a.sqrt() * d_max.powf(1.5);
+    let t_c = 2.868 * (m * m / (a * e_star * e_star * v)).powf(0.2);
+    (f_max, t_c)
+}
+
+/// A particle's bounce: peak contact force (from m Δv per step), rebound
+/// speed, contact duration.
+struct Bounce {
+    f_max: f64,
+    rebound: f64,
+    t_c: f64,
+}
+
+fn track(v: [f64; 3], v_prev: f64, dt: f64, m: f64, t: f64, b: &mut Bounce, t0: &mut f64) {
+    let f = m * (v[2] - v_prev) / dt;
+    if f > 0.0 && *t0 < 0.0 {
+        *t0 = t - dt;
+    }
+    if f > 0.0 {
+        b.t_c = t - *t0;
+    }
+    b.f_max = b.f_max.max(f);
+    b.rebound = v[2];
+}
+
+/// One bounce of a 0.5 µm Fe particle at `v` on the FE block (1 µm
+/// elements) and on the Hertz wall, with Hertz's (peak force, duration).
+fn bounce(v: f64) -> ((f64, f64), Bounce, Bounce, u64) {
+    let a = 0.5e-6;
+    let z = a + 1e-11;
+    // The FE block of the seed case, smaller: the contact (tens of nm
+    // across) is far below any element, so the block only has to carry
+    // the load as a half-space would.
+    let lc = load(
+        SEED_500,
+        &[
+            "substrate.half_width=\"12 um\"",
+            "substrate.depth=\"12 um\"",
+            "substrate.fine_extent=\"3 um\"",
+        ],
+    );
+    let sub = lc.case.substrate.clone().unwrap();
+    let al = lc.material(&sub.material, "substrate.material").unwrap();
+    let c = |m: &materials::Material| {
+        nano::contact::compliance(m.elastic.youngs(), m.elastic.poisson())
+    };
+    let (b, fe) = one_particle(a, z, v);
+    let mass = fe.density * 4.0 / 3.0 * std::f64::consts::PI * a * a * a;
+    let e_star = 1.0 / (c(&fe) + c(&al));
+    let (f_h, t_h) = hertz(a, mass, v, e_star);
+    let end = 2.5 * t_h;
+
+    // On the FE substrate, stepped as `splat run` steps the seed case.
+    let model = b.build().unwrap();
+    let (block, mut geo) = splat::scene_coupled::substrate_block(&lc, &sub, f64::INFINITY).unwrap();
+    geo.edge_contact = true;
+    let radius = model.fields().radius;
+    let mut child = SphChild::new(model);
+    child.attach_surface(SurfaceLink::new(FaceSurface::new(geo), radius, c(&fe)));
+    let mut h = Hierarchy::new(HexParent::new(block), vec![child], 0, false).unwrap();
+    // Sample the particle every SPH step: one window per SPH step.
+    h.window_limit = 1;
+    let mut sim = splat::scene_sph::OnFeSubstrate {
+        st: splat::coupled::CoupledState {
+            h,
+            subs: Vec::new(),
+            initial: 0.0,
+            p0: [0.0; 3],
+            case_name: "one particle".into(),
+            recorder: Default::default(),
+        },
+        spec: nano::MetricsSpec::new(0, 0.0, a, 2.0 * a),
+    };
+    let mut fe_b = Bounce {
+        f_max: 0.0,
+        rebound: 0.0,
+        t_c: 0.0,
+    };
+    let mut t0 = -1.0;
+    use splat::sim::Simulation;
+    while sim.time() < end {
+        let vp = sim.st.h.children[0].model.fields().velocity[0][2];
+        let t_before = sim.time();
+        sim.step().unwrap();
+        let t = sim.time();
+        let vv = sim.st.h.children[0].model.fields().velocity[0];
+        track(vv, vp, t - t_before, mass, t, &mut fe_b, &mut t0);
+    }
+    let windows = sim.steps();
+
+    // On the Hertz wall (restitution 1: no damping).
+    let (mut b, _) = one_particle(a, z, v);
+    b.add_surface(Box::new(nano::Wall::floor(
+        0.0,
+        al.elastic.youngs(),
+        al.elastic.poisson(),
+    )));
+    let mut m = b.build().unwrap();
+    let mut wall_b = Bounce {
+        f_max: 0.0,
+        rebound: 0.0,
+        t_c: 0.0,
+    };
+    let mut t0 = -1.0;
+    while m.time() < end {
+        let vp = m.fields().velocity[0][2];
+        let tb = m.time();
+        m.step().unwrap();
+        track(
+            m.fields().velocity[0],
+            vp,
+            m.time() - tb,
+            mass,
+            m.time(),
+            &mut wall_b,
+            &mut t0,
+        );
+    }
+    ((f_h, t_h), fe_b, wall_b, windows)
+}
+
+/// Hertz on the wall to its own accuracy. On the FE block the penalty
+/// carries Hertz's law with the substrate's compliance, and the FE adds the
+/// compliance of its top node under the load, a share that shrinks with the
+/// contact radius over the element size (a_c ∝ v^0.4): ≤ 6 % at 0.25 m/s
+/// (a_c ≈ 20 nm on 1 µm elements), and less than at 1 m/s.
+#[test]
+fn single_particle_bounces_as_hertz_on_the_fe_substrate_and_the_wall() {
+    let rel = |x: f64, r: f64| (x - r).abs() / r.abs();
+    let mut worst = Vec::new();
+    for v in [1.0, 0.25] {
+        let ((f_h, t_h), fe_b, wall_b, windows) = bounce(v);
+        println!("Hertz, a = 0.5 um, v = {v} m/s: F_max {f_h:.4e} N, t_c {t_h:.4e} s; FE run {windows} windows");
+        let tol_fe = if v < 0.5 { 0.06 } else { f64::INFINITY };
+        let mut dev = 0.0_f64;
+        for (who, bnc, tol) in [
+            ("FE substrate", &fe_b, tol_fe),
+            ("Hertz wall", &wall_b, 0.02),
+        ] {
+            let d = [rel(bnc.f_max, f_h), rel(bnc.t_c, t_h), rel(bnc.rebound, v)];
+            println!(
+                "  {who:<12}: F_max {:.4e} N (rel {:.3e}), t_c {:.4e} s (rel {:.3e}), rebound {:.4e} m/s (rel to v {:.3e}); tol {tol}",
+                bnc.f_max, d[0], bnc.t_c, d[1], bnc.rebound, d[2]
+            );
+            assert!(d.iter().all(|&x| x <= tol), "{who} at {v} m/s: {d:?}");
+            if who == "FE substrate" {
+                dev = d.iter().fold(0.0, |a, &b| a.max(b));
+            }
+        }
+        worst.push(dev);
+    }
+    println!(
+        "FE substrate, largest deviation from Hertz: {:.3e} at 1 m/s, {:.3e} at 0.25 m/s (expected smaller at 0.25)",
+        worst[0], worst[1]
+    );
+    assert!(worst[1] < worst[0]);
+}
+
+#[test]
+fn deposit_metrics_on_a_flat_surface_equal_nano_wall_metrics() {
+    // The wall case's agglomerate at t = 0 with the plane put 2 µm up, so
+    // that its lower primaries lie on or under it.
+    let lc = load(WALL_500, &[]);
+    let scene = splat::scene::build(&lc).unwrap();
+    let splat::sim::Snapshot::Sph(f) = scene.model.snapshot() else {
+        panic!("not SPH")
+    };
+    let zs = 2.0e-6;
+    let a = lc.case.agglomerate.as_ref().unwrap();
+    let s = a.primary_mean_diameter.0 / a.particles_across_primary as f64;
+    let spec = nano::MetricsSpec::new(0, zs, 0.5 * a.diameter.0, s);
+    let n = nano::metrics::compute(&f, &spec, 0.0);
+    let m = splat::metrics::agglomerate_on_surface(&f, &spec, &|_, _| Some(zs));
+    let pairs = [
+        ("area_ratio", n.area_ratio),
+        ("splash_fraction", n.splash_fraction),
+        ("max_plastic_strain", n.max_plastic_strain),
+        ("mean_plastic_strain", n.mean_plastic_strain),
+        ("fragment_count", n.fragment_count as f64),
+        ("particles", n.particles as f64),
+    ];
+    for (k, v) in pairs {
+        println!("{k:<22} nano {v:.6e}  on surface {:.6e} (tol: equal)", m[k]);
+        assert_eq!(m[k], v, "{k}");
+    }
+    assert!(n.area_ratio > 0.1, "the plane cuts the agglomerate");
+    // Raising the surface under half the footprint must raise the layer.
+    let bump = splat::metrics::agglomerate_on_surface(&f, &spec, &|x, _| {
+        Some(if x > 0.0 { zs + 1.5 * s } else { zs })
+    });
+    println!(
+        "interface layer: flat {:.3e} m, with a {:.1e} m step under x > 0 {:.3e} m (expected larger)",
+        m["interface_layer_thickness_m"],
+        1.5 * s,
+        bump["interface_layer_thickness_m"]
+    );
+    assert!(bump["interface_layer_thickness_m"] > m["interface_layer_thickness_m"]);
+}
+
+/// Every dataset of every frame of fields.h5, as raw bits.
+fn frame_bits(path: &Path) -> Vec<(String, Vec<u64>)> {
+    let f = hdf5::File::open(path).unwrap();
+    let frames = f.group("frames").unwrap();
+    let mut names = frames.member_names().unwrap();
+    names.sort();
+    let mut out = Vec::new();
+    for fr in names {
+        let g = frames.group(&fr).unwrap();
+        let mut ds = g.member_names().unwrap();
+        ds.sort();
+        for d in ds {
+            let data = g.dataset(&d).unwrap();
+            let bits: Vec<u64> = if data.dtype().unwrap().size() == 8 {
+                data.read_raw::<f64>()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect()
+            } else {
+                data.read_raw::<u8>()
+                    .unwrap()
+                    .iter()
+                    .map(|&v| v as u64)
+                    .collect()
+            };
+            out.push((format!("{fr}/{d}"), bits));
+        }
+    }
+    out
+}
+
+/// CI resolution of the seed case: 4 µm primaries of 2 SPH particles
+/// across (1 µm radius, below the 2 µm substrate elements), 40 ns.
+pub const CI: [&str; 5] = [
+    "agglomerate.primary_mean_diameter=\"4 um\"",
+    "agglomerate.particles_across_primary=2",
+    "substrate.fine_size=\"2 um\"",
+    "end_time=\"40 ns\"",
+    "frames=4",
+];
+
+#[test]
+fn seed_500_on_fe_runs_closed_and_bitwise_for_1_and_2_threads() {
+    let mut runs = Vec::new();
+    for threads in [1, 2] {
+        let out = out_dir(&format!("state2_fe_t{threads}"));
+        let clock = std::time::Instant::now();
+        let (o, s) = run_case(SEED_500, &out, threads, &CI);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(s["status"], "complete");
+        let err = s["energy"]["error_rel"].as_f64().unwrap();
+        println!(
+            "seed 500 m/s on FE, CI resolution, {threads} thread(s): {:.1} s, {} windows, energy error {err:.3e} (tol 2e-2); metrics {}",
+            clock.elapsed().as_secs_f64(),
+            s["cost"]["steps"],
+            s["metrics"]
+        );
+        assert!(err <= 0.02, "energy error {err}");
+        for k in [
+            "area_ratio",
+            "crater_depth_m",
+            "substrate_max_plastic_strain",
+        ] {
+            assert!(metric(&s, k) > 0.0, "{k}");
+        }
+        runs.push((out, s));
+    }
+    let (a, b) = (
+        frame_bits(&runs[0].0.join("fields.h5")),
+        frame_bits(&runs[1].0.join("fields.h5")),
+    );
+    assert_eq!(a.len(), b.len());
+    let differ: Vec<&String> = a
+        .iter()
+        .zip(&b)
+        .filter(|(x, y)| x != y)
+        .map(|(x, _)| &x.0)
+        .collect();
+    let strip = |s: &serde_json::Value| {
+        let mut m = s["metrics"].clone();
+        let m = m.as_object_mut().unwrap();
+        // Wall-clock figures are the only ones that may differ.
+        m.retain(|k, _| !k.ends_with("_s") && k != "ns_per_particle_step");
+        serde_json::Value::Object(m.clone())
+    };
+    let (ma, mb) = (strip(&runs[0].1), strip(&runs[1].1));
+    println!(
+        "threads 1 vs 2: {} fields.h5 datasets, {} differ (tol 0); metrics equal: {} (tol: bitwise); energy {} vs {}",
+        a.len(),
+        differ.len(),
+        ma == mb,
+        runs[0].1["energy"]["error_rel"],
+        runs[1].1["energy"]["error_rel"]
+    );
+    assert!(differ.is_empty(), "{differ:?}");
+    assert_eq!(ma, mb);
+    assert_eq!(runs[0].1["energy"], runs[1].1["energy"]);
+}
+
+/// Diagnostic (run by hand): the energy account of the state-2 scene split
+/// into the SPH side (its own balance, the work it gives the surface
+/// counted as spent) and the FE + penalty side (FE energy + penalty
+/// potential − the work the SPH gave the surface), every 20 windows.
+/// `SPLAT_SETS='agglomerate.velocity=700;...' SPLAT_END=1e-8 cargo test
+/// --release --test state2_fe energy_split -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn energy_split() {
+    let sets: Vec<String> = std::env::var("SPLAT_SETS")
+        .map(|s| s.split(';').map(String::from).collect())
+        .unwrap_or_default();
+    let rel = std::env::var("SPLAT_CASE").unwrap_or(SEED_500.into());
+    let lc = splat::case::load_case(Some(&case(&rel)), &sets).unwrap();
+    // Seconds.
+    let end: f64 = std::env::var("SPLAT_END")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(lc.case.end_time.0);
+    let mut sim = splat::scene_sph::on_fe(&lc).unwrap();
+    let e0 = sim.st.initial;
+    let fe0 = sim.st.h.parent.account().total();
+    use splat::sim::Simulation;
+    while sim.st.h.parent.time() < end {
+        sim.step().unwrap();
+        let every: u64 = std::env::var("SPLAT_EVERY")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(20);
+        if sim.st.h.windows().is_multiple_of(every) {
+            let c = &sim.st.h.children[0];
+            let e = c.model.energy();
+            let p = c
+                .surface
+                .as_ref()
+                .unwrap()
+                .potential(c.model.coupling_positions());
+            let fe = sim.st.h.parent.account();
+            // Particles below the surface: caught (δ > a) and lost (deeper
+            // than the catch depth under the surface).
+            let (mut deep, mut lost, mut dmax) = (0, 0, 0.0_f64);
+            {
+                let g = c.surface.as_ref().unwrap().surface.geometry.read().unwrap();
+                let f = c.model.fields();
+                for (i, x) in f.positions.iter().enumerate() {
+                    if let Some(hz) = g.height_at(x[0], x[1]) {
+                        let gap = x[2] - hz;
+                        if gap < 0.0 {
+                            deep += 1;
+                        }
+                        if gap < -g.depth {
+                            lost += 1;
+                        }
+                        if gap < f.radius[i] {
+                            dmax = dmax.max((f.radius[i] - gap) / f.radius[i]);
+                        }
+                    }
+                }
+            }
+            println!(
+                "  centres below the surface {deep}, below the catch depth {lost}, largest δ/a {dmax:.3}; window {:.3e} s, penalty window {:.3e} s, windows {}",
+                sim.st.h.window(),
+                sim.penalty_window(),
+                sim.st.h.windows()
+            );
+            let sph = (e.total() - e.initial) / e0;
+            let rest = (fe.total() - fe0 + p - e.boundary) / e0;
+            println!(
+                "t {:.3e} s: total {:+.3e}; SPH own {sph:+.3e}, FE + penalty − surface work {rest:+.3e} (FE {:.3e} J: kin {:.3e} int {:.3e} hg {:.3e} bnd {:.3e}; penalty {p:.3e} J, surface work {:.3e} J)",
+                sim.st.h.parent.time(),
+                (sim.st.account().total() - e0) / e0,
+                fe.total() - fe0,
+                fe.kinetic,
+                fe.internal,
+                fe.hourglass,
+                fe.boundary,
+                e.boundary
+            );
+        }
+    }
+}
