@@ -242,6 +242,10 @@ fn on_fe_substrate(
     let el = &model.materials()[0].elastic;
     let compliance = nano::contact::compliance(el.youngs(), el.poisson());
     let radius = model.fields().radius;
+    let mut model = model;
+    // Every window's last SPH step is clipped; without the rebooking each
+    // clip leaves the account off by its half-kick's work (3.6 % in 12 ns).
+    model.coupling_rebook_on_clip(true);
     let mut child = SphChild::new(model);
     child.attach_surface(SurfaceLink::new(FaceSurface::new(geo), radius, compliance));
     let h = Hierarchy::new(HexParent::new(fe), vec![child], 0, false)

@@ -117,6 +117,8 @@ fn bounce(v: f64) -> ((f64, f64), Bounce, Bounce, u64) {
     let (block, mut geo) = splat::scene_coupled::substrate_block(&lc, &sub, f64::INFINITY).unwrap();
     geo.edge_contact = true;
     let radius = model.fields().radius;
+    let mut model = model;
+    model.coupling_rebook_on_clip(true);
     let mut child = SphChild::new(model);
     child.attach_surface(SurfaceLink::new(FaceSurface::new(geo), radius, c(&fe)));
     let mut h = Hierarchy::new(HexParent::new(block), vec![child], 0, false).unwrap();

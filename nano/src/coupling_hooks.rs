@@ -11,8 +11,16 @@ impl SphModel {
     /// leave the account off by the difference (one-signed where a surface
     /// pushes: on the FE substrate of seed state 2, clipped every window,
     /// 3.6 % of the energy in 12 ns).
+    ///
+    /// Opt-in ([`coupling_rebook_on_clip`](Self::coupling_rebook_on_clip)):
+    /// the rebooking reads the force-pass scratch accelerations, which a
+    /// checkpoint does not hold, so a run restored from one rebooks its
+    /// first clipped step with zeros and is no longer bitwise equal to the
+    /// uninterrupted run.
     pub fn coupling_clip_dt(&mut self, dt: f64) {
-        if dt < self.dt_next {
+        if dt < self.dt_next && !self.rebook_on_clip {
+            self.dt_next = dt;
+        } else if dt < self.dt_next {
             let old = self.work_half(self.dt_next, false);
             let new = self.work_half(dt, false);
             self.e_artificial += new[0] - old[0];
@@ -33,6 +41,12 @@ impl SphModel {
                 self.v[i][c] = v_mid[3 * k + c] - 0.5 * dt * self.a[i][c];
             }
         }
+    }
+
+    /// Let [`coupling_clip_dt`](Self::coupling_clip_dt) rebook the work of
+    /// the clipped half-kick (seed state 2 on the FE substrate).
+    pub fn coupling_rebook_on_clip(&mut self, on: bool) {
+        self.rebook_on_clip = on;
     }
 
     /// Set velocity (3 per particle) and temperature of particles `idx`.

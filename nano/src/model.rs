@@ -247,6 +247,9 @@ pub struct SphModel {
     /// Particles per block of the pair passes (`forces::PAIR_BLOCK`; the
     /// results do not depend on it).
     pub(crate) pair_block: usize,
+    /// `coupling_clip_dt` rebooks the pre-booked half-kick work (off: as
+    /// before; see `coupling_rebook_on_clip`).
+    pub(crate) rebook_on_clip: bool,
 }
 
 impl SphModel {

@@ -415,6 +415,7 @@ impl SceneBuilder {
             pairs: 0,
             profile: std::env::var_os("NANO_PROFILE").is_some(),
             pair_block: crate::forces::PAIR_BLOCK,
+            rebook_on_clip: false,
         };
         m.refresh_forces();
         Ok(m)
