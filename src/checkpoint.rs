@@ -189,7 +189,7 @@ pub fn write(
 pub fn read(path: &Path) -> Result<Checkpoint, String> {
     let e = |m: String| format!("{}: not a valid checkpoint: {m}", path.display());
     verify_sum(path).map_err(e)?;
-    crate::isolate::trial_read(path, crate::isolate::UNTRUSTED, || {
+    crate::isolate::trial_read(path, crate::isolate::untrusted(path), || {
         read_in_process(path).map(|_| ())
     })?;
     read_in_process(path)

@@ -852,7 +852,7 @@ impl HandshakeReader {
     pub fn open(path: &Path, k: usize) -> Result<Self, String> {
         crate::checkpoint::verify_sum(path)
             .map_err(|m| format!("{}: not a valid recording: {m}", path.display()))?;
-        crate::isolate::trial_read(path, crate::isolate::UNTRUSTED, || {
+        crate::isolate::trial_read(path, crate::isolate::untrusted(path), || {
             Self::read_through(path, k)
         })?;
         Self::open_in_process(path, k)

@@ -22,13 +22,19 @@ pub struct Limits {
     pub seconds: u32,
 }
 
-/// For files a user hands to `--resume` or `replay`: generous enough for
-/// any file splat writes (reading is linear in the file size), small enough
-/// to stop a loop or a runaway allocation quickly.
-pub const UNTRUSTED: Limits = Limits {
-    extra_memory_bytes: 4 << 30,
-    seconds: 120,
-};
+/// For files a user hands to `--resume` or `replay`: memory of 512 MiB
+/// plus 4 times the file's size (reading what splat writes is linear in
+/// the file size), and 120 s. Small enough to stop a loop or a runaway
+/// allocation quickly: libhdf5 1.10 allocates 3.8 GB opening a crafted
+/// 5 KB file whose superblock claims a huge metadata block (found by the
+/// guarded checkpoint campaign), which a fixed 4 GiB allowance let through.
+pub fn untrusted(path: &Path) -> Limits {
+    let len = std::fs::metadata(path).map_or(0, |m| m.len());
+    Limits {
+        extra_memory_bytes: (512 << 20) + 4 * len,
+        seconds: 120,
+    }
+}
 
 /// Run `read` in a forked child under `limits`. `Ok` when it succeeded
 /// there; otherwise its error (sent back through a pipe), or how it died.

@@ -157,7 +157,10 @@ pub fn decisions(lc: &LoadedCase, plan: &mut BTreeMap<String, String>) {
     }
     let sph = match c.kind {
         Kind::Coupled => "only inside the coupling sub-domains; FE everywhere else",
-        Kind::AgglomerateImpact => "the whole agglomerate (an SPH-only scene)",
+        Kind::AgglomerateImpact if c.substrate.is_some() => {
+            "the whole agglomerate; the continuous substrate is the FE model (seed state 2)"
+        }
+        Kind::AgglomerateImpact => "the whole agglomerate (on a Hertz wall or a disperse SPH bed)",
         _ => "none: the scene has no agglomerate",
     };
     plan.insert("decision_sph".into(), sph.into());

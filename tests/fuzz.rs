@@ -322,6 +322,39 @@ fn fuzz_found_checkpoint_with_gigabyte_elements_is_refused() {
     assert!(err.contains("1023410184-byte elements"), "{err}");
 }
 
+/// Found by the guarded checkpoint target: a 5 KB checkpoint whose
+/// superblock makes libhdf5 1.10 allocate (and fill) 3.8 GB in `H5Fopen`.
+/// Under the old fixed 4 GiB allowance the trial's child read it, and then
+/// the process did too; the allowance is now 512 MiB + 4 × the file size.
+#[test]
+fn fuzz_found_checkpoint_whose_open_takes_gigabytes_is_refused() {
+    fuzzing::quiet_hdf5();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fuzz-regressions");
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("checkpoint_superblock_3_8gb.h5");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        root.join("tests/fuzz_regressions/checkpoint_superblock_3_8gb.h5"),
+        &path,
+    )
+    .unwrap();
+    splat::checkpoint::write_sum(&path).unwrap();
+    let before = splat::output::summary::peak_rss_bytes();
+    let clock = std::time::Instant::now();
+    let err = match splat::checkpoint::read(&path) {
+        Ok(_) => panic!("a checkpoint that takes 3.8 GB to open was accepted"),
+        Err(e) => e,
+    };
+    let grew = splat::output::summary::peak_rss_bytes().saturating_sub(before);
+    println!(
+        "refused in {:.2} s, this process's peak grew {} MiB (tolerance 256): {err}",
+        clock.elapsed().as_secs_f64(),
+        grew >> 20
+    );
+    assert!(err.contains(path.to_str().unwrap()), "{err}");
+    assert!(grew < 256 << 20);
+}
+
 /// A partial fields.h5 whose mesh arrays have the wrong rank: `reopen`
 /// indexed the shape without checking it and panicked (found by `fuzz/run`).
 #[test]

@@ -148,14 +148,15 @@ impl FieldWriter {
         let partial = dir.join("fields.h5.partial");
         let trial_dir = dir.join(".reopen-trial");
         let named = |e: String| format!("{}: {e}", partial.display());
-        let trial = crate::isolate::trial_read(&partial, crate::isolate::UNTRUSTED, || {
-            std::fs::create_dir_all(&trial_dir).map_err(|e| named(e.to_string()))?;
-            std::fs::copy(&partial, trial_dir.join("fields.h5.partial"))
-                .map_err(|e| named(e.to_string()))?;
-            Self::reopen(&trial_dir, keep)
-                .map(|_| ())
-                .map_err(|e| named(e.to_string()))
-        });
+        let trial =
+            crate::isolate::trial_read(&partial, crate::isolate::untrusted(&partial), || {
+                std::fs::create_dir_all(&trial_dir).map_err(|e| named(e.to_string()))?;
+                std::fs::copy(&partial, trial_dir.join("fields.h5.partial"))
+                    .map_err(|e| named(e.to_string()))?;
+                Self::reopen(&trial_dir, keep)
+                    .map(|_| ())
+                    .map_err(|e| named(e.to_string()))
+            });
         let _ = std::fs::remove_dir_all(&trial_dir);
         trial?;
         Self::reopen(dir, keep).map_err(|e| named(e.to_string()))
