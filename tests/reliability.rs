@@ -5,46 +5,14 @@ mod common;
 use common::*;
 use std::path::Path;
 
-/// Every dataset of every frame, as raw bits.
-fn all_frame_bits(path: &Path) -> Vec<(String, Vec<u64>)> {
-    let f = hdf5::File::open(path).unwrap();
-    let frames = f.group("frames").unwrap();
-    let mut out = Vec::new();
-    let mut names = frames.member_names().unwrap();
-    names.sort();
-    for fr in names {
-        let g = frames.group(&fr).unwrap();
-        let mut ds = g.member_names().unwrap();
-        ds.sort();
-        for d in ds {
-            let data = g.dataset(&d).unwrap();
-            let bits: Vec<u64> = if data.dtype().unwrap().size() == 8 {
-                data.read_raw::<f64>()
-                    .unwrap()
-                    .iter()
-                    .map(|v| v.to_bits())
-                    .collect()
-            } else {
-                data.read_raw::<u8>()
-                    .unwrap()
-                    .iter()
-                    .map(|&v| v as u64)
-                    .collect()
-            };
-            out.push((format!("{fr}/{d}"), bits));
-        }
-    }
-    out
-}
-
 fn assert_same_runs(case_rel: &str, sets: &[&str], tag: &str) {
     let a = out_dir(&format!("{tag}_t1"));
     let b = out_dir(&format!("{tag}_t2"));
     let (oa, sa) = run_case(case_rel, &a, 1, sets);
     let (ob, sb) = run_case(case_rel, &b, 2, sets);
     assert!(oa.status.success() && ob.status.success());
-    let fa = all_frame_bits(&a.join("fields.h5"));
-    let fb = all_frame_bits(&b.join("fields.h5"));
+    let fa = frame_bits(&a.join("fields.h5"));
+    let fb = frame_bits(&b.join("fields.h5"));
     assert_eq!(fa.len(), fb.len());
     let mut differing = 0;
     for ((na, va), (nb, vb)) in fa.iter().zip(&fb) {

@@ -41,38 +41,6 @@ fn args(out: &Path, threads: usize, checkpoint: bool) -> Vec<String> {
     a
 }
 
-/// Every dataset of every frame, as raw bits.
-fn frame_bits(path: &Path) -> Vec<(String, Vec<u64>)> {
-    let f = hdf5::File::open(path).unwrap();
-    let frames = f.group("frames").unwrap();
-    let mut names = frames.member_names().unwrap();
-    names.sort();
-    let mut out = Vec::new();
-    for fr in names {
-        let g = frames.group(&fr).unwrap();
-        let mut ds = g.member_names().unwrap();
-        ds.sort();
-        for d in ds {
-            let data = g.dataset(&d).unwrap();
-            let bits: Vec<u64> = if data.dtype().unwrap().size() == 8 {
-                data.read_raw::<f64>()
-                    .unwrap()
-                    .iter()
-                    .map(|v| v.to_bits())
-                    .collect()
-            } else {
-                data.read_raw::<u8>()
-                    .unwrap()
-                    .iter()
-                    .map(|&v| v as u64)
-                    .collect()
-            };
-            out.push((format!("{fr}/{d}"), bits));
-        }
-    }
-    out
-}
-
 /// summary.json, with the wall-clock cost figure dropped from the metrics
 /// (it is the only field that may differ between identical runs).
 fn summary(dir: &Path) -> serde_json::Value {

@@ -17,7 +17,6 @@ use coupling::hex::HexParent;
 use coupling::sph::{SphChild, SurfaceLink};
 use coupling::surface::FaceSurface;
 use coupling::{Hierarchy, Participant};
-use std::path::Path;
 
 const SEED_500: &str = "cases/seed/sph_fe_agglomerate_500.toml";
 const WALL_500: &str = "cases/verification/sph_wall_agglomerate_500.toml";
@@ -259,38 +258,6 @@ fn deposit_metrics_on_a_flat_surface_equal_nano_wall_metrics() {
         bump["interface_layer_thickness_m"]
     );
     assert!(bump["interface_layer_thickness_m"] > m["interface_layer_thickness_m"]);
-}
-
-/// Every dataset of every frame of fields.h5, as raw bits.
-fn frame_bits(path: &Path) -> Vec<(String, Vec<u64>)> {
-    let f = hdf5::File::open(path).unwrap();
-    let frames = f.group("frames").unwrap();
-    let mut names = frames.member_names().unwrap();
-    names.sort();
-    let mut out = Vec::new();
-    for fr in names {
-        let g = frames.group(&fr).unwrap();
-        let mut ds = g.member_names().unwrap();
-        ds.sort();
-        for d in ds {
-            let data = g.dataset(&d).unwrap();
-            let bits: Vec<u64> = if data.dtype().unwrap().size() == 8 {
-                data.read_raw::<f64>()
-                    .unwrap()
-                    .iter()
-                    .map(|v| v.to_bits())
-                    .collect()
-            } else {
-                data.read_raw::<u8>()
-                    .unwrap()
-                    .iter()
-                    .map(|&v| v as u64)
-                    .collect()
-            };
-            out.push((format!("{fr}/{d}"), bits));
-        }
-    }
-    out
 }
 
 /// CI resolution of the seed case: 4 µm primaries of 2 SPH particles

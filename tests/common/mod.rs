@@ -173,3 +173,36 @@ pub fn fe_frame_bits(path: &Path) -> Vec<(String, Vec<u64>)> {
     }
     out
 }
+
+/// Every dataset of every frame of a fields.h5, as raw bits (f64 bits;
+/// smaller elements as their u8 values).
+pub fn frame_bits(path: &Path) -> Vec<(String, Vec<u64>)> {
+    let f = hdf5::File::open(path).unwrap();
+    let frames = f.group("frames").unwrap();
+    let mut names = frames.member_names().unwrap();
+    names.sort();
+    let mut out = Vec::new();
+    for fr in names {
+        let g = frames.group(&fr).unwrap();
+        let mut ds = g.member_names().unwrap();
+        ds.sort();
+        for d in ds {
+            let data = g.dataset(&d).unwrap();
+            let bits: Vec<u64> = if data.dtype().unwrap().size() == 8 {
+                data.read_raw::<f64>()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect()
+            } else {
+                data.read_raw::<u8>()
+                    .unwrap()
+                    .iter()
+                    .map(|&v| v as u64)
+                    .collect()
+            };
+            out.push((format!("{fr}/{d}"), bits));
+        }
+    }
+    out
+}
