@@ -22,9 +22,19 @@ const SETS: [&str; 4] = [
 ];
 
 fn args(out: &Path, threads: usize, checkpoint: bool) -> Vec<String> {
+    args_of(CASE, &SETS, out, threads, checkpoint)
+}
+
+fn args_of(
+    case_rel: &str,
+    sets: &[&str],
+    out: &Path,
+    threads: usize,
+    checkpoint: bool,
+) -> Vec<String> {
     let mut a: Vec<String> = vec![
         "run".into(),
-        case(CASE).display().to_string(),
+        case(case_rel).display().to_string(),
         "--out".into(),
         out.display().to_string(),
         "--threads".into(),
@@ -34,20 +44,25 @@ fn args(out: &Path, threads: usize, checkpoint: bool) -> Vec<String> {
     if checkpoint {
         a.extend(["--checkpoint-every", "2 ns"].map(String::from));
     }
-    for s in SETS {
+    for s in sets {
         a.push("--set".into());
-        a.push(s.into());
+        a.push(s.to_string());
     }
     a
 }
 
-/// summary.json, with the wall-clock cost figure dropped from the metrics
-/// (it is the only field that may differ between identical runs).
+/// summary.json, with the wall-clock figures dropped from the metrics (the
+/// cost per particle-step and the coupling's time split: the only fields
+/// that may differ between identical runs).
 fn summary(dir: &Path) -> serde_json::Value {
     let mut s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     if let Some(m) = s["metrics"].as_object_mut() {
-        m.remove("ns_per_particle_step");
+        m.retain(|k, _| {
+            k != "ns_per_particle_step"
+                && k != "coupling_overhead_fraction"
+                && !(k.starts_with("coupling_") && k.ends_with("_s"))
+        });
     }
     s
 }
@@ -68,18 +83,39 @@ fn differing(a: &Path, b: &Path) -> (usize, Vec<String>) {
 
 #[test]
 fn sph_sigkill_then_resume_is_bitwise_identical() {
-    let whole = out_dir("restart_sph_whole");
+    sigkill_then_resume(CASE, &SETS, "restart_sph");
+}
+
+/// Seed state 2 on the FE substrate (the agglomerate as the SPH child of
+/// the FE block), at the CI resolution of tests/state2_fe.rs.
+#[test]
+fn state2_on_fe_sigkill_then_resume_is_bitwise_identical() {
+    sigkill_then_resume(
+        "cases/seed/sph_fe_agglomerate_500.toml",
+        &[
+            "agglomerate.primary_mean_diameter=\"4 um\"",
+            "agglomerate.particles_across_primary=2",
+            "substrate.fine_size=\"2 um\"",
+            "end_time=\"40 ns\"",
+            "frames=4",
+        ],
+        "restart_state2",
+    );
+}
+
+fn sigkill_then_resume(case_rel: &str, sets: &[&str], tag: &str) {
+    let whole = out_dir(&format!("{tag}_whole"));
     let t0 = Instant::now();
     let o = Command::new(env!("CARGO_BIN_EXE_splat"))
-        .args(args(&whole, 2, true))
+        .args(args_of(case_rel, sets, &whole, 2, true))
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     println!("uninterrupted run: {:.2} s", t0.elapsed().as_secs_f64());
 
-    let cut = out_dir("restart_sph_cut");
+    let cut = out_dir(&format!("{tag}_cut"));
     let mut child = Command::new(env!("CARGO_BIN_EXE_splat"))
-        .args(args(&cut, 2, true))
+        .args(args_of(case_rel, sets, &cut, 2, true))
         .spawn()
         .unwrap();
     let t0 = Instant::now();
@@ -115,7 +151,7 @@ fn sph_sigkill_then_resume_is_bitwise_identical() {
     let (n, diff) = differing(&whole, &cut);
     let (sa, sb) = (summary(&whole), summary(&cut));
     println!(
-        "SPH resume after SIGKILL: {n} datasets compared bitwise, {} differ {diff:?} (tol: none); \
+        "{case_rel}: resume after SIGKILL: {n} datasets compared bitwise, {} differ {diff:?} (tol: none); \
          metrics identical = {}; particles {}, energy error {}",
         diff.len(),
         sa["metrics"] == sb["metrics"],
