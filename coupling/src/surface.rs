@@ -178,30 +178,7 @@ impl FaceGeometry {
     /// particle side), with that triangle; `None` when it projects into none
     /// within `reach` above or `depth` below.
     pub fn gap(&self, x: &[f64; 3], reach: f64) -> Option<(u32, f64, [f64; 3])> {
-        let mut best: Option<(u32, f64, [f64; 3])> = None;
-        let tol = 1e-9;
-        for (k, t) in self.data.iter().enumerate() {
-            if (0..3).any(|c| x[c] < t.lo[c] - reach || x[c] > t.hi[c] + reach) {
-                continue;
-            }
-            let d = sub(*x, t.v0);
-            let g = dot(d, t.n);
-            if g >= reach || g < -self.depth {
-                continue;
-            }
-            let (d20, d21) = (dot(d, t.e1), dot(d, t.e2));
-            let u = (t.d11 * d20 - t.d01 * d21) * t.inv_den;
-            let v = (t.d00 * d21 - t.d01 * d20) * t.inv_den;
-            if u < -tol || v < -tol || u + v > 1.0 + tol {
-                continue;
-            }
-            if best.is_none_or(|b| g < b.1) {
-                let u = u.clamp(0.0, 1.0);
-                let v = v.clamp(0.0, 1.0 - u);
-                best = Some((k as u32, g, [1.0 - u - v, u, v]));
-            }
-        }
-        best
+        self.nearest(x, reach, false).map(|(k, g, w, _)| (k, g, w))
     }
 
     /// The contact point of `x`: as [`gap`](Self::gap) (the triangle it
@@ -214,6 +191,16 @@ impl FaceGeometry {
     /// gradient. Returns (triangle, gap, weights of its nodes at the
     /// contact point, unit direction of the force on the particle).
     pub fn closest(&self, x: &[f64; 3], reach: f64) -> Option<(u32, f64, [f64; 3], [f64; 3])> {
+        self.nearest(x, reach, self.edge_contact)
+    }
+
+    /// [`closest`](Self::closest), with the edge contact as asked.
+    fn nearest(
+        &self,
+        x: &[f64; 3],
+        reach: f64,
+        edge_contact: bool,
+    ) -> Option<(u32, f64, [f64; 3], [f64; 3])> {
         let mut best: Option<(u32, f64, [f64; 3], [f64; 3])> = None;
         let tol = 1e-9;
         for (k, t) in self.data.iter().enumerate() {
@@ -233,7 +220,7 @@ impl FaceGeometry {
                 let u = u.clamp(0.0, 1.0);
                 let v = v.clamp(0.0, 1.0 - u);
                 (g, [1.0 - u - v, u, v], t.n)
-            } else if self.edge_contact && g > 0.0 {
+            } else if edge_contact && g > 0.0 {
                 // Nearest point of the three edges: (start, edge, weights
                 // of the start and end nodes' slots).
                 let b = [t.v0[0] + t.e1[0], t.v0[1] + t.e1[1], t.v0[2] + t.e1[2]];
