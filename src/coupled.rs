@@ -195,7 +195,8 @@ impl CoupledState {
             // `boundary` term is its work on the moving surface).
             a.contact += e.total() - e.kinetic - e.internal - e.artificial - e.boundary;
             if let Some(s) = c.surface.as_ref() {
-                a.contact += s.potential(c.model.coupling_positions());
+                // Stored in the penalty, and taken out by its damping.
+                a.contact += s.potential(&c.model) + s.dissipated();
             }
         }
         a.initial = self.initial;

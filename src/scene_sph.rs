@@ -237,6 +237,9 @@ fn on_fe_substrate(
     // creases: particles above them are caught by the distance to the
     // nearest edge, not left to sink unresisted (coupling::surface).
     geo.edge_contact = true;
+    // The primaries land on the substrate as they land on the wall: with
+    // the agglomerate's restitution (and cohesion).
+    geo.restitution = None;
     let elements = fe.elements().len();
     let faces = geo.tris.len() / 2;
     let el = &model.materials()[0].elastic;
@@ -310,19 +313,8 @@ impl OnFeSubstrate {
         let Some(link) = c.surface.as_ref() else {
             return f64::INFINITY;
         };
+        let k = link.node_stiffness(&c.model);
         let g = link.surface.geometry.read().expect("surface lock");
-        let mut k = vec![0.0; g.nodes.len()];
-        for (i, x) in c.model.coupling_positions().iter().enumerate() {
-            let a = link.radius[i];
-            if x[2] - a > g.zmax() {
-                continue;
-            }
-            if let Some(t) = g.touch(x, a, link.compliance) {
-                for (j, &n) in g.tris[t.tri as usize].iter().enumerate() {
-                    k[n as usize] += t.weights[j] * t.stiffness;
-                }
-            }
-        }
         let m = self.st.h.parent.model.node_mass();
         k.iter()
             .zip(&g.nodes)

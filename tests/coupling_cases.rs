@@ -765,7 +765,7 @@ fn energy_split_of_a_coupled_run() {
             fe += ks;
             sph += e.total() - e.boundary - ks;
             if let Some(s) = c.surface.as_ref() {
-                sph += s.potential(c.model.coupling_positions());
+                sph += s.potential(&c.model) + s.dissipated();
             }
         }
         (fe, sph)
@@ -829,7 +829,7 @@ fn energy_split_of_a_coupled_run() {
                 st.h
                     .children
                     .iter()
-                    .filter_map(|c| c.surface.as_ref().map(|s| s.potential(c.model.coupling_positions())))
+                    .filter_map(|c| c.surface.as_ref().map(|s| s.potential(&c.model)))
                     .sum::<f64>()
             );
             for (k, c) in st.h.children.iter().enumerate() {

@@ -27,12 +27,12 @@ fn load(rel: &str, sets: &[&str]) -> splat::case::LoadedCase {
 }
 
 /// One SPH particle (a primary in the DEM limit) of radius `a` at height
-/// `z` moving down at `v`, with restitution 1 for any wall it meets.
-fn one_particle(a: f64, z: f64, v: f64) -> (nano::SceneBuilder, materials::Material) {
+/// `z` moving down at `v`, with restitution `e` for any wall it meets.
+fn one_particle(a: f64, z: f64, v: f64, e: f64) -> (nano::SceneBuilder, materials::Material) {
     let lib = materials::MaterialLibrary::load_dir(case("cases/materials")).unwrap();
     let fe = lib.get("paper.fe").unwrap().clone();
     let params = nano::Params {
-        restitution: 1.0,
+        restitution: e,
         surface_energy: 0.0,
         ..Default::default()
     };
@@ -84,9 +84,10 @@ fn track(v: [f64; 3], v_prev: f64, dt: f64, m: f64, t: f64, b: &mut Bounce, t0: 
     b.rebound = v[2];
 }
 
-/// One bounce of a 0.5 µm Fe particle at `v` on the FE block (1 µm
-/// elements) and on the Hertz wall, with Hertz's (peak force, duration).
-fn bounce(v: f64) -> ((f64, f64), Bounce, Bounce, u64) {
+/// One bounce of a 0.5 µm Fe particle at `v` with restitution `e` on the
+/// FE block (1 µm elements) and on the Hertz wall, with Hertz's (peak
+/// force, duration).
+fn bounce(v: f64, e: f64) -> ((f64, f64), Bounce, Bounce, u64) {
     let a = 0.5e-6;
     let z = a + 1e-11;
     // The FE block of the seed case, smaller: the contact (tens of nm
@@ -105,7 +106,7 @@ fn bounce(v: f64) -> ((f64, f64), Bounce, Bounce, u64) {
     let c = |m: &materials::Material| {
         nano::contact::compliance(m.elastic.youngs(), m.elastic.poisson())
     };
-    let (b, fe) = one_particle(a, z, v);
+    let (b, fe) = one_particle(a, z, v, e);
     let mass = fe.density * 4.0 / 3.0 * std::f64::consts::PI * a * a * a;
     let e_star = 1.0 / (c(&fe) + c(&al));
     let (f_h, t_h) = hertz(a, mass, v, e_star);
@@ -115,6 +116,8 @@ fn bounce(v: f64) -> ((f64, f64), Bounce, Bounce, u64) {
     let model = b.build().unwrap();
     let (block, mut geo) = splat::scene_coupled::substrate_block(&lc, &sub, f64::INFINITY).unwrap();
     geo.edge_contact = true;
+    // The particle's own restitution, as the state-2 scene has it.
+    geo.restitution = None;
     let radius = model.fields().radius;
     let mut model = model;
     model.coupling_rebook_on_clip(true);
@@ -151,8 +154,8 @@ fn bounce(v: f64) -> ((f64, f64), Bounce, Bounce, u64) {
     }
     let windows = sim.steps();
 
-    // On the Hertz wall (restitution 1: no damping).
-    let (mut b, _) = one_particle(a, z, v);
+    // On the Hertz wall (the particle's restitution).
+    let (mut b, _) = one_particle(a, z, v, e);
     b.add_surface(Box::new(nano::Wall::floor(
         0.0,
         al.elastic.youngs(),
@@ -192,7 +195,7 @@ fn single_particle_bounces_as_hertz_on_the_fe_substrate_and_the_wall() {
     let rel = |x: f64, r: f64| (x - r).abs() / r.abs();
     let mut worst = Vec::new();
     for v in [1.0, 0.25] {
-        let ((f_h, t_h), fe_b, wall_b, windows) = bounce(v);
+        let ((f_h, t_h), fe_b, wall_b, windows) = bounce(v, 1.0);
         println!("Hertz, a = 0.5 um, v = {v} m/s: F_max {f_h:.4e} N, t_c {t_h:.4e} s; FE run {windows} windows");
         let tol_fe = if v < 0.5 { 0.06 } else { f64::INFINITY };
         let mut dev = 0.0_f64;
@@ -217,6 +220,27 @@ fn single_particle_bounces_as_hertz_on_the_fe_substrate_and_the_wall() {
         worst[0], worst[1]
     );
     assert!(worst[1] < worst[0]);
+}
+
+/// Restitution on the FE substrate: the damping acts on the particle's
+/// velocity relative to the surface, so a particle bouncing off the FE
+/// block rebounds at e·v as on the wall, to the FE's own accuracy against
+/// Hertz at this speed (the elastic bounce above: ≤ 6 %; the block's waves
+/// take some energy, its extra compliance lengthens the contact).
+#[test]
+fn a_damped_particle_rebounds_at_its_restitution_on_the_fe_substrate() {
+    let v = 0.25;
+    for e in [0.5, 0.8] {
+        let (_, fe_b, wall_b, _) = bounce(v, e);
+        let (r_fe, r_wall) = (fe_b.rebound / v, wall_b.rebound / v);
+        let d_fe = (r_fe - e).abs() / e;
+        let d_wall = (r_wall - e).abs() / e;
+        println!(
+            "restitution {e}: rebound/v on the FE substrate {r_fe:.4} (rel to e {d_fe:.3e}, tol 0.06), on the wall {r_wall:.4} (rel to e {d_wall:.3e}, tol 0.01)"
+        );
+        assert!(d_fe < 0.06, "FE restitution {r_fe} vs {e}");
+        assert!(d_wall < 0.01, "wall restitution {r_wall} vs {e}");
+    }
 }
 
 #[test]
@@ -360,11 +384,8 @@ fn energy_split() {
         if sim.st.h.windows().is_multiple_of(every) {
             let c = &sim.st.h.children[0];
             let e = c.model.energy();
-            let p = c
-                .surface
-                .as_ref()
-                .unwrap()
-                .potential(c.model.coupling_positions());
+            let link = c.surface.as_ref().unwrap();
+            let p = link.potential(&c.model) + link.dissipated();
             let fe = sim.st.h.parent.account();
             // Particles below the surface: caught (δ > a) and lost (deeper
             // than the catch depth under the surface).

@@ -125,6 +125,8 @@ pub fn drive_window<C: Child>(
 ) -> Result<u32, CouplingError> {
     let mut n = 0u32;
     let mut elapsed = 0.0;
+    // The surface moves linearly over the window.
+    let sv: Vec<f64> = sx0.iter().zip(sx1).map(|(a, b)| (b - a) / w).collect();
     loop {
         let rem = w - elapsed;
         if rem <= 0.0 {
@@ -153,7 +155,7 @@ pub fn drive_window<C: Child>(
             } else {
                 lerp(xs, sx0, sx1);
             }
-            child.set_surface(xs);
+            child.set_surface(xs, &sv);
         }
         child.advance(dt)?;
         n += 1;

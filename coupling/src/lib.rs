@@ -24,6 +24,7 @@ pub mod record;
 pub mod sph;
 pub mod subdomain;
 pub mod surface;
+pub mod tri_grid;
 pub mod window;
 
 pub use hierarchy::{drive_window, replay_window, Hierarchy, SubdomainRecording, WindowData};

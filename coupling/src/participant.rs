@@ -127,8 +127,9 @@ pub trait Child: Participant {
     fn surface_nodes(&self) -> Vec<u32> {
         Vec::new()
     }
-    /// Surface node positions (3 per node) at the end of the next `advance`.
-    fn set_surface(&mut self, _positions: &[f64]) {}
+    /// Surface node positions (3 per node) at the end of the next
+    /// `advance`, and the nodes' velocities over it.
+    fn set_surface(&mut self, _positions: &[f64], _velocities: &[f64]) {}
     /// Surface node positions (3 per node) the child has now.
     fn surface_positions(&self) -> Vec<f64> {
         Vec::new()

@@ -15,9 +15,13 @@
 //! With a [`SurfaceLink`] the particles also meet an FE surface of the
 //! parent ([`crate::surface`]); the reaction impulse is integrated with
 //! the same trapezoid the leapfrog gives the particles, so the parent gets
-//! exactly the impulse they lost.
+//! exactly the impulse they lost. The reaction of each force pass is
+//! evaluated from the probes that pass saw: the new positions and the
+//! half-step velocities, taken before the step as the kick makes them
+//! (the damping depends on them). The energy the contact damping takes
+//! out is the trapezoid of its power over the same steps.
 
-use nano::SphModel;
+use nano::{ContactLaw, Probe, SphModel};
 
 use crate::participant::{Blend, Child, CouplingError, Participant};
 use crate::surface::FaceSurface;
@@ -34,6 +38,16 @@ pub struct SurfaceLink {
     r_prev: Vec<f64>,
     r_new: Vec<f64>,
     impulse: Vec<f64>,
+    /// The particles' contact law.
+    law: ContactLaw,
+    /// Half-step velocities and probe masses of the coming force pass.
+    v_half: Vec<[f64; 3]>,
+    mass: Vec<f64>,
+    probes: Vec<Probe>,
+    /// Damping power at the last force evaluation, W, and the energy the
+    /// damping has taken out so far, J.
+    power_prev: f64,
+    dissipated: f64,
 }
 
 impl SurfaceLink {
@@ -45,18 +59,87 @@ impl SurfaceLink {
             r_prev: Vec::new(),
             r_new: Vec::new(),
             impulse: Vec::new(),
+            law: ContactLaw::new(1.0, 0.0),
+            v_half: Vec::new(),
+            mass: Vec::new(),
+            probes: Vec::new(),
+            power_prev: 0.0,
+            dissipated: 0.0,
         }
     }
 
-    fn evaluate(&mut self, x: &[[f64; 3]]) {
+    /// Before a step: what its force pass will see of the particles.
+    fn prepare(&mut self, model: &SphModel) {
+        model.coupling_contact_probes(&mut self.v_half, &mut self.mass);
+    }
+
+    fn fill_probes(&mut self, x: &[[f64; 3]]) {
+        self.probes.clear();
+        for (i, p) in x.iter().enumerate() {
+            self.probes.push(Probe {
+                x: *p,
+                v: self.v_half[i],
+                radius: self.radius[i],
+                mass: self.mass[i],
+                compliance: self.compliance,
+            });
+        }
+    }
+
+    /// The reaction of the force pass at positions `x` (after
+    /// [`prepare`](Self::prepare)) into `r_new`; returns the damping power.
+    fn evaluate(&mut self, x: &[[f64; 3]]) -> f64 {
+        self.fill_probes(x);
         let g = self.surface.geometry.read().expect("surface lock");
-        g.reaction(x, &self.radius, self.compliance, &mut self.r_new);
+        g.reaction(&self.probes, &self.law, &mut self.r_new)
+    }
+
+    /// The probes of the particles as they are now (positions, and the
+    /// half-step velocities of the coming step).
+    fn probes_now(&self, model: &SphModel) -> Vec<Probe> {
+        let (mut v, mut m) = (Vec::new(), Vec::new());
+        model.coupling_contact_probes(&mut v, &mut m);
+        model
+            .coupling_positions()
+            .iter()
+            .enumerate()
+            .map(|(i, x)| Probe {
+                x: *x,
+                v: v[i],
+                radius: self.radius[i],
+                mass: m[i],
+                compliance: self.compliance,
+            })
+            .collect()
     }
 
     /// Energy stored in the surface penalty now, J.
-    pub fn potential(&self, x: &[[f64; 3]]) -> f64 {
+    pub fn potential(&self, model: &SphModel) -> f64 {
         let g = self.surface.geometry.read().expect("surface lock");
-        g.potential(x, &self.radius, self.compliance)
+        g.potential(&self.probes_now(model), &self.law)
+    }
+
+    /// Σ (barycentric weight × tangent stiffness) of the contacts on each
+    /// surface node now (local order), N/m.
+    pub fn node_stiffness(&self, model: &SphModel) -> Vec<f64> {
+        let g = self.surface.geometry.read().expect("surface lock");
+        let mut k = vec![0.0; g.nodes.len()];
+        for p in &self.probes_now(model) {
+            if p.x[2] - p.radius > g.zmax() {
+                continue;
+            }
+            if let Some(t) = g.touch(p, &self.law) {
+                for (j, &n) in g.tris[t.tri as usize].iter().enumerate() {
+                    k[n as usize] += t.weights[j] * t.stiffness;
+                }
+            }
+        }
+        k
+    }
+
+    /// Energy the contact damping has taken out so far, J.
+    pub fn dissipated(&self) -> f64 {
+        self.dissipated
     }
 
     pub fn nodes(&self) -> Vec<u32> {
@@ -125,8 +208,19 @@ impl SphChild {
 
     /// Let the particles meet `link`'s surface from now on.
     pub fn attach_surface(&mut self, mut link: SurfaceLink) {
+        let reach = link.radius.iter().copied().fold(0.0, f64::max);
+        link.surface
+            .geometry
+            .write()
+            .expect("surface lock")
+            .set_index_reach(reach);
         self.model.add_surface(Box::new(link.surface.clone()));
-        link.evaluate(self.model.coupling_positions());
+        link.law = self.model.coupling_contact_law();
+        // The model's first force pass saw its initial velocities; the
+        // probes here carry v + dt/2 a (equal but where a surface damps a
+        // particle already touching at the start).
+        link.prepare(&self.model);
+        link.power_prev = link.evaluate(self.model.coupling_positions());
         std::mem::swap(&mut link.r_prev, &mut link.r_new);
         link.impulse = vec![0.0; link.r_prev.len()];
         self.surface = Some(link);
@@ -151,6 +245,9 @@ impl Participant for SphChild {
         );
         self.model.coupling_clip_dt(dt);
         self.model.coupling_pre_slave(&self.slaves, &self.mid, dt);
+        if let Some(s) = self.surface.as_mut() {
+            s.prepare(&self.model);
+        }
         let t0 = self.model.time();
         self.model.step().map_err(|e| CouplingError::Step {
             who: "SPH child".into(),
@@ -175,7 +272,9 @@ impl Participant for SphChild {
             self.impulse[k] += 0.5 * dt * (f_old[k] + f_new[k]);
         }
         if let Some(s) = self.surface.as_mut() {
-            s.evaluate(self.model.coupling_positions());
+            let power = s.evaluate(self.model.coupling_positions());
+            s.dissipated += 0.5 * dt * (s.power_prev + power);
+            s.power_prev = power;
             for k in 0..s.impulse.len() {
                 s.impulse[k] += 0.5 * dt * (s.r_prev[k] + s.r_new[k]);
             }
@@ -230,9 +329,10 @@ impl Child for SphChild {
     fn surface_nodes(&self) -> Vec<u32> {
         self.surface.as_ref().map_or(Vec::new(), |s| s.nodes())
     }
-    fn set_surface(&mut self, positions: &[f64]) {
+    fn set_surface(&mut self, positions: &[f64], velocities: &[f64]) {
         if let Some(s) = &self.surface {
             s.surface.set_positions(positions);
+            s.surface.set_velocities(velocities);
         }
     }
     fn surface_positions(&self) -> Vec<f64> {
@@ -273,6 +373,10 @@ impl SphChild {
             let x: Vec<f64> = g.positions().iter().flatten().copied().collect();
             b.put_f64(&format!("{prefix}coupling.surface_x"), x);
             b.put_f64(&format!("{prefix}coupling.surface_r"), s.r_prev.clone());
+            b.put_f64(
+                &format!("{prefix}coupling.surface_loss"),
+                vec![s.dissipated, s.power_prev],
+            );
         }
     }
 
@@ -288,6 +392,8 @@ impl SphChild {
                 Some((
                     b.f64(&format!("{prefix}coupling.surface_x"), n)?.to_vec(),
                     b.f64(&format!("{prefix}coupling.surface_r"), n)?.to_vec(),
+                    b.f64(&format!("{prefix}coupling.surface_loss"), 2)?
+                        .to_vec(),
                 ))
             }
             None => None,
@@ -305,9 +411,11 @@ impl SphChild {
                 st.put_u64(k, v.clone());
             }
         }
-        if let (Some(s), Some((x, r))) = (self.surface.as_mut(), surf) {
+        if let (Some(s), Some((x, r, loss))) = (self.surface.as_mut(), surf) {
             s.surface.set_positions(&x);
             s.r_prev = r;
+            s.dissipated = loss[0];
+            s.power_prev = loss[1];
             s.impulse.iter_mut().for_each(|j| *j = 0.0);
         }
         self.model.restore_state(&st)?;

@@ -2,13 +2,23 @@
 //! between each particle and the triangles of FE boundary faces.
 //!
 //! The force on a particle of contact radius a at signed gap g from the
-//! nearest triangle it projects into is the Hertz law of a sphere on a
-//! half-space, F = 4/3 E* √(a δ) δ along the triangle normal, δ = a − g
-//! (the same law as `nano::Wall`, without damping: restitution 1, so the
-//! penalty stores and returns its energy). The reaction −F goes to the
-//! triangle's three nodes with its linear shape functions at the
-//! projection point; they sum to 1, so the FE receives exactly the
+//! nearest triangle it projects into is the law of `nano::Wall`: Hertz of
+//! a sphere on a half-space, F = 4/3 E* √(a δ) δ along the triangle
+//! normal, δ = a − g, with the damping of a restitution coefficient on the
+//! normal velocity of the particle relative to the surface at the contact
+//! point (the nodes' velocities interpolated), and the model's cohesion.
+//! Restitution 1 (as built) is an elastic penalty that stores and returns
+//! its energy, which a continuum body on a frictionless surface wants;
+//! `restitution: None` takes the particles' own law (an agglomerate's
+//! primaries landing on the substrate, as on the wall). The reaction −F
+//! goes to the triangle's three nodes with its linear shape functions at
+//! the projection point; they sum to 1, so the FE receives exactly the
 //! impulse the particle lost (momentum to round-off).
+//!
+//! The triangles are found through a uniform grid over the xy-plane, each
+//! cell listing (in index order) the triangles whose box, grown by the
+//! index reach, covers it: a query of that reach or less visits one cell
+//! and finds exactly the triangles the full scan finds, in the same order.
 //!
 //! [`FaceSurface`] is a `nano::ContactSurface`: any SPH model can carry it
 //! (the coupled impact, and the nano state-2 scene later). The geometry is
@@ -18,6 +28,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
 
 use nano::{ContactLaw, ContactSurface, Probe};
+
+use crate::tri_grid::TriGrid;
 
 /// One evaluated contact.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,6 +42,8 @@ pub struct Touch {
     pub force: [f64; 3],
     /// Tangent stiffness, N/m.
     pub stiffness: f64,
+    /// Power the damping takes out, W (≥ 0).
+    pub damping_power: f64,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -69,6 +83,13 @@ pub struct FaceGeometry {
     /// already sunk into, and the penalty energy jumps by what that
     /// overlap holds.
     pub edge_contact: bool,
+    /// Restitution of the contacts; `None` takes the particles' law.
+    pub restitution: Option<f64>,
+    /// Node velocities (3 per local node; zero as built), m/s.
+    v: Vec<[f64; 3]>,
+    /// Queries of this reach or less use the grid, m.
+    index_reach: f64,
+    grid: TriGrid,
     zmax: f64,
 }
 
@@ -125,6 +146,10 @@ impl FaceGeometry {
             compliance,
             depth,
             edge_contact: false,
+            restitution: Some(1.0),
+            v: vec![[0.0; 3]; x.len()],
+            index_reach: 0.0,
+            grid: TriGrid::default(),
             zmax: f64::NEG_INFINITY,
         };
         g.set_positions(&x.iter().flatten().copied().collect::<Vec<_>>());
@@ -163,6 +188,35 @@ impl FaceGeometry {
             });
         }
         self.zmax = zmax;
+        let boxes = self
+            .data
+            .iter()
+            .map(|t| ([t.lo[0], t.lo[1]], [t.hi[0], t.hi[1]]));
+        self.grid.build(boxes, self.index_reach);
+    }
+
+    /// Index the triangles for queries of reach up to `reach` (the largest
+    /// particle contact radius); larger queries scan every triangle.
+    pub fn set_index_reach(&mut self, reach: f64) {
+        self.index_reach = reach;
+        let flat: Vec<f64> = self.x.iter().flatten().copied().collect();
+        self.set_positions(&flat);
+    }
+
+    /// New node velocities (3 per local node), m/s.
+    pub fn set_velocities(&mut self, flat: &[f64]) {
+        self.v.clear();
+        self.v
+            .extend(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]));
+    }
+
+    /// Triangles to test for a query at `x` of `reach`, ascending.
+    fn candidates(&self, x: &[f64; 3], reach: f64) -> Candidates<'_> {
+        if reach <= self.index_reach {
+            Candidates::Cell(self.grid.cell(x[0], x[1]).iter())
+        } else {
+            Candidates::All(0..self.data.len() as u32)
+        }
     }
 
     pub fn positions(&self) -> &[[f64; 3]] {
@@ -203,7 +257,8 @@ impl FaceGeometry {
     ) -> Option<(u32, f64, [f64; 3], [f64; 3])> {
         let mut best: Option<(u32, f64, [f64; 3], [f64; 3])> = None;
         let tol = 1e-9;
-        for (k, t) in self.data.iter().enumerate() {
+        for k in self.candidates(x, reach) {
+            let t = &self.data[k as usize];
             if (0..3).any(|c| x[c] < t.lo[c] - reach || x[c] > t.hi[c] + reach) {
                 continue;
             }
@@ -252,7 +307,7 @@ impl FaceGeometry {
                 continue;
             };
             if best.is_none_or(|b| cand.0 < b.1) {
-                best = Some((k as u32, cand.0, cand.1, cand.2));
+                best = Some((k, cand.0, cand.1, cand.2));
             }
         }
         best
@@ -262,7 +317,8 @@ impl FaceGeometry {
     /// projection on the xy-plane holds the point.
     pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
         let mut best: Option<f64> = None;
-        for t in &self.data {
+        for k in self.candidates(&[x, y, 0.0], 0.0) {
+            let t = &self.data[k as usize];
             if x < t.lo[0] || x > t.hi[0] || y < t.lo[1] || y > t.hi[1] {
                 continue;
             }
@@ -286,56 +342,99 @@ impl FaceGeometry {
         best
     }
 
-    /// The contact of a particle of radius `a` and compliance `c` at `x`.
-    pub fn touch(&self, x: &[f64; 3], a: f64, c: f64) -> Option<Touch> {
-        let (tri, g, weights, n) = self.closest(x, a)?;
-        let delta = a - g;
-        let e_eff = 1.0 / (c + self.compliance);
-        let k = 4.0 / 3.0 * e_eff;
-        let root = (a * delta).sqrt();
-        let f = k * root * delta;
+    /// The law of this surface's contacts with particles of law `law`.
+    fn law(&self, law: &ContactLaw) -> ContactLaw {
+        match self.restitution {
+            Some(e) => ContactLaw::new(e, law.surface_energy),
+            None => *law,
+        }
+    }
+
+    /// The contact of probe `p` (particles of law `law`).
+    pub fn touch(&self, p: &Probe, law: &ContactLaw) -> Option<Touch> {
+        if p.mass <= 0.0 {
+            return None;
+        }
+        let (tri, g, weights, n) = self.closest(&p.x, p.radius)?;
+        let law = self.law(law);
+        let delta = p.radius - g;
+        let e_eff = 1.0 / (p.compliance + self.compliance);
+        let nodes = self.tris[tri as usize];
+        let vs: [f64; 3] = std::array::from_fn(|k| {
+            (0..3)
+                .map(|j| weights[j] * self.v[nodes[j] as usize][k])
+                .sum()
+        });
+        let vn = dot(sub(p.v, vs), n);
+        let f = law.normal(delta, p.radius, e_eff, p.mass, vn);
+        let damping = law.damping(delta, p.radius, e_eff, p.mass);
         Some(Touch {
             tri,
             weights,
-            force: [f * n[0], f * n[1], f * n[2]],
-            stiffness: 1.5 * k * root,
+            force: [f.force * n[0], f.force * n[1], f.force * n[2]],
+            stiffness: f.stiffness,
+            damping_power: damping * vn * vn,
         })
     }
 
-    /// Energy stored in the penalty by particles `x` (radii `a`,
-    /// compliance `c`): Σ 8/15 E* √a δ^{5/2}, J.
-    pub fn potential(&self, x: &[[f64; 3]], a: &[f64], c: f64) -> f64 {
+    /// Energy stored in the penalty by the probes (particles of law `law`):
+    /// Σ 8/15 E* √a δ^{5/2} − 4πγa δ (elastic, and the cohesion's
+    /// potential), J.
+    pub fn potential(&self, probes: &[Probe], law: &ContactLaw) -> f64 {
+        let law = self.law(law);
         let mut e = 0.0;
-        for (p, &a) in x.iter().zip(a) {
-            if p[2] - a > self.zmax {
+        for p in probes {
+            if p.mass <= 0.0 || p.x[2] - p.radius > self.zmax {
                 continue;
             }
-            if let Some((_, g, _, _)) = self.closest(p, a) {
-                let delta = a - g;
-                let e_eff = 1.0 / (c + self.compliance);
-                e += 8.0 / 15.0 * e_eff * a.sqrt() * delta.powf(2.5);
+            if let Some((_, g, _, _)) = self.closest(&p.x, p.radius) {
+                let (a, delta) = (p.radius, p.radius - g);
+                let e_eff = 1.0 / (p.compliance + self.compliance);
+                e += 8.0 / 15.0 * e_eff * a.sqrt() * delta.powf(2.5)
+                    - 4.0 * std::f64::consts::PI * law.surface_energy * a * delta;
             }
         }
         e
     }
 
-    /// Reaction (3 per local node) of the particles `x` (radii `a`,
-    /// compliance `c`) on the surface, added into `out` in particle order.
-    pub fn reaction(&self, x: &[[f64; 3]], a: &[f64], c: f64, out: &mut Vec<f64>) {
+    /// Reaction (3 per local node) of the probes on the surface, added
+    /// into `out` in probe order; returns the power the damping takes
+    /// out, W.
+    pub fn reaction(&self, probes: &[Probe], law: &ContactLaw, out: &mut Vec<f64>) -> f64 {
         out.clear();
         out.resize(3 * self.x.len(), 0.0);
-        for (p, &a) in x.iter().zip(a) {
-            if p[2] - a > self.zmax {
+        let mut power = 0.0;
+        for p in probes {
+            if p.x[2] - p.radius > self.zmax {
                 continue;
             }
-            if let Some(t) = self.touch(p, a, c) {
+            if let Some(t) = self.touch(p, law) {
                 let tri = self.tris[t.tri as usize];
                 for (j, &n) in tri.iter().enumerate() {
                     for k in 0..3 {
                         out[3 * n as usize + k] -= t.weights[j] * t.force[k];
                     }
                 }
+                power += t.damping_power;
             }
+        }
+        power
+    }
+}
+
+/// The triangles a query tests: one grid cell's list, or all.
+enum Candidates<'a> {
+    Cell(std::slice::Iter<'a, u32>),
+    All(std::ops::Range<u32>),
+}
+
+impl Iterator for Candidates<'_> {
+    type Item = u32;
+    #[inline]
+    fn next(&mut self) -> Option<u32> {
+        match self {
+            Candidates::Cell(it) => it.next().copied(),
+            Candidates::All(r) => r.next(),
         }
     }
 }
@@ -364,16 +463,24 @@ impl FaceSurface {
         g.set_positions(flat);
         self.zmax.store(g.zmax().to_bits(), Ordering::Relaxed);
     }
+
+    /// The nodes' velocities (3 per local node) for the contact damping;
+    /// call between steps only.
+    pub fn set_velocities(&self, flat: &[f64]) {
+        self.geometry
+            .write()
+            .expect("surface lock")
+            .set_velocities(flat);
+    }
 }
 
 impl ContactSurface for FaceSurface {
-    fn contact(&self, _law: &ContactLaw, p: &Probe) -> Option<([f64; 3], f64)> {
+    fn contact(&self, law: &ContactLaw, p: &Probe) -> Option<([f64; 3], f64)> {
         if p.x[2] - p.radius > f64::from_bits(self.zmax.load(Ordering::Relaxed)) {
             return None;
         }
         let g = self.geometry.read().ok()?;
-        g.touch(&p.x, p.radius, p.compliance)
-            .map(|t| (t.force, t.stiffness))
+        g.touch(p, law).map(|t| (t.force, t.stiffness))
     }
 }
 
@@ -398,17 +505,28 @@ mod tests {
         )
     }
 
+    fn probe(x: [f64; 3], v: [f64; 3], a: f64, c: f64) -> Probe {
+        Probe {
+            x,
+            v,
+            radius: a,
+            mass: 2.0,
+            compliance: c,
+        }
+    }
+
     #[test]
     fn hertz_force_on_a_plane_and_reaction_balances() {
         let g = square();
         let (a, c) = (0.1, 1e-11);
-        let p = [0.3, 0.6, 0.08];
-        let t = g.touch(&p, a, c).unwrap();
+        let law = ContactLaw::new(0.5, 0.0);
+        let p = probe([0.3, 0.6, 0.08], [0.0; 3], a, c);
+        let t = g.touch(&p, &law).unwrap();
         let delta: f64 = 0.02;
         let f = 4.0 / 3.0 / (2e-11) * (a * delta).sqrt() * delta;
         let rel = (t.force[2] - f).abs() / f;
         let mut r = Vec::new();
-        g.reaction(&[p], &[a], c, &mut r);
+        g.reaction(&[p], &law, &mut r);
         let sum: [f64; 3] = std::array::from_fn(|k| r.iter().skip(k).step_by(3).sum::<f64>());
         let bal = (0..3)
             .map(|k| (sum[k] + t.force[k]).abs())
@@ -417,7 +535,101 @@ mod tests {
         println!("surface: Hertz force error {rel:.2e} (tol 1e-12), reaction + force = {bal:.2e} (tol 1e-14)");
         assert!(rel < 1e-12 && bal < 1e-14);
         assert!(t.force[0] == 0.0 && t.force[1] == 0.0);
-        assert!(g.touch(&[0.3, 0.6, 0.11], a, c).is_none());
-        assert!(g.touch(&[1.3, 0.6, 0.05], a, c).is_none());
+        assert!(g
+            .touch(&probe([0.3, 0.6, 0.11], [0.0; 3], a, c), &law)
+            .is_none());
+        assert!(g
+            .touch(&probe([1.3, 0.6, 0.05], [0.0; 3], a, c), &law)
+            .is_none());
+    }
+
+    /// With `restitution: None` the damping is the particles' law on the
+    /// velocity relative to the surface: the wall's force when the surface
+    /// is still, none when the particle moves with it, and the reaction
+    /// still balances the force.
+    #[test]
+    fn damping_acts_on_the_velocity_relative_to_the_surface() {
+        let mut g = square();
+        g.restitution = None;
+        let (a, c) = (0.1, 1e-11);
+        let law = ContactLaw::new(0.5, 0.0);
+        let wall = nano::Wall::floor(0.0, 1.0 / 1e-11, 0.0);
+        let v = [0.0, 0.0, -300.0];
+        let p = probe([0.3, 0.6, 0.08], v, a, c);
+        let still = g.touch(&p, &law).unwrap();
+        let (fw, _) = wall.contact(&law, &p).unwrap();
+        let rel = (still.force[2] - fw[2]).abs() / fw[2].abs();
+        let elastic = g.touch(&probe(p.x, [0.0; 3], a, c), &law).unwrap();
+        g.set_velocities(&v.repeat(4));
+        let moving = g.touch(&p, &law).unwrap();
+        let co = (moving.force[2] - elastic.force[2]).abs() / elastic.force[2];
+        let mut r = Vec::new();
+        g.set_velocities(&[0.0; 12]);
+        let power = g.reaction(&[p], &law, &mut r);
+        let sum: f64 = r.iter().skip(2).step_by(3).sum();
+        let bal = (sum + still.force[2]).abs() / still.force[2];
+        let c_d = law.damping(0.02, a, 1.0 / (2e-11), 2.0);
+        let p_rel = (power - c_d * 9e4).abs() / (c_d * 9e4);
+        println!(
+            "surface damping: still vs wall {rel:.2e} (tol 1e-12), co-moving vs elastic {co:.2e} (tol 1e-12), reaction balance {bal:.2e} (tol 1e-14), power vs c v² {p_rel:.2e} (tol 1e-12); damped/elastic force {:.3}",
+            still.force[2] / elastic.force[2]
+        );
+        assert!(rel < 1e-12 && co < 1e-12 && bal < 1e-14 && p_rel < 1e-12);
+        assert!(
+            still.force[2] > 1.01 * elastic.force[2],
+            "approaching: damping pushes harder"
+        );
+    }
+
+    /// The grid finds what the full scan finds: same triangle, gap and
+    /// weights, for points over a deformed, graded surface.
+    #[test]
+    fn indexed_queries_equal_the_full_scan() {
+        // A 12 × 12 quad patch, graded in x, with a bumpy height.
+        let n = 12;
+        let xs: Vec<f64> = (0..=n).map(|i| (i as f64 / n as f64).powf(1.6)).collect();
+        let node = |i: usize, j: usize| (j * (n + 1) + i) as u32;
+        let pos = |k: u32| {
+            let (i, j) = (k as usize % (n + 1), k as usize / (n + 1));
+            let (x, y) = (xs[i], j as f64 / n as f64);
+            [x, y, 0.05 * (7.0 * x).sin() * (5.0 * y).cos()]
+        };
+        let mut quads = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                quads.push([
+                    node(i, j),
+                    node(i + 1, j),
+                    node(i + 1, j + 1),
+                    node(i, j + 1),
+                ]);
+            }
+        }
+        let mut g = FaceGeometry::from_quads(&quads, pos, [0.0, 0.0, 1.0], 1e-11, 0.2);
+        g.edge_contact = true;
+        let full = g.clone();
+        let reach = 0.03;
+        g.set_index_reach(reach);
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut differ, mut hits) = (0, 0);
+        for _ in 0..20000 {
+            let x = [1.2 * rnd() - 0.1, 1.2 * rnd() - 0.1, 0.16 * rnd() - 0.08];
+            let r = reach * rnd();
+            let (a, b) = (g.closest(&x, r), full.closest(&x, r));
+            hits += a.is_some() as usize;
+            let h = (g.height_at(x[0], x[1]), full.height_at(x[0], x[1]));
+            if a != b || h.0 != h.1 {
+                differ += 1;
+            }
+        }
+        println!("surface grid: {differ} of 20000 queries differ from the full scan (tol 0); {hits} found a triangle");
+        assert_eq!(differ, 0);
+        assert!(hits > 1000);
     }
 }

@@ -68,6 +68,14 @@ impl ContactLaw {
         }
     }
 
+    /// The damping coefficient c of the contact at overlap δ: the damping
+    /// force is −c v_n, and the power it takes out c v_n² ≥ 0.
+    #[inline]
+    pub fn damping(&self, delta: f64, r_eff: f64, e_eff: f64, m_eff: f64) -> f64 {
+        let ka = 4.0 / 3.0 * e_eff * (r_eff * delta).sqrt();
+        self.damp * (m_eff * ka).sqrt()
+    }
+
     /// Normal force for overlap δ > 0; symmetric in the two bodies.
     #[inline]
     pub fn normal(&self, delta: f64, r_eff: f64, e_eff: f64, m_eff: f64, vn: f64) -> NormalForce {

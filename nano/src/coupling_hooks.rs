@@ -2,6 +2,7 @@
 //! crate). They act between steps only; the step itself is untouched.
 
 use super::SphModel;
+use crate::contact as nano_law;
 
 impl SphModel {
     /// Clip the next step to at most `dt` (the end of a coupling window).
@@ -85,6 +86,38 @@ impl SphModel {
 
     pub fn coupling_positions(&self) -> &[[f64; 3]] {
         &self.x
+    }
+
+    /// What a contact surface sees of each particle in the next step's
+    /// force pass, before that step is taken (after
+    /// [`coupling_clip_dt`](Self::coupling_clip_dt) and
+    /// [`coupling_pre_slave`](Self::coupling_pre_slave)): the half-step
+    /// velocity v + dt/2 a, computed as the kick computes it (so bitwise
+    /// the probe's), and the probe's mass (m, times the thickness in 1D
+    /// and 2D). Eroded particles get mass 0: they touch nothing.
+    pub fn coupling_contact_probes(&self, v_half: &mut Vec<[f64; 3]>, mass: &mut Vec<f64>) {
+        let dt = self.dt_next;
+        v_half.clear();
+        v_half.extend(self.v.iter().zip(&self.a).map(|(v, a)| {
+            let mut vh = [0.0; 3];
+            for k in 0..3 {
+                vh[k] = v[k] + 0.5 * dt * a[k];
+            }
+            vh
+        }));
+        mass.clear();
+        mass.extend((0..self.len()).map(|i| {
+            if self.active[i] {
+                self.mass[i] * crate::pairs::thickness(self.dx0[i], self.params.dim)
+            } else {
+                0.0
+            }
+        }));
+    }
+
+    /// The particles' contact law (restitution and cohesion).
+    pub fn coupling_contact_law(&self) -> nano_law::ContactLaw {
+        self.law
     }
 }
 

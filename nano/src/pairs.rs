@@ -829,7 +829,7 @@ impl Seq {
 /// Out-of-plane extent that turns a 1D/2D particle mass into a 3D one for
 /// contacts (1 in 3D).
 #[inline]
-fn thickness(spacing: f64, dim: usize) -> f64 {
+pub(crate) fn thickness(spacing: f64, dim: usize) -> f64 {
     match dim {
         1 => spacing * spacing,
         2 => spacing,
