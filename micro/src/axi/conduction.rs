@@ -1,501 +1,93 @@
 //! Implicit heat conduction for the axisymmetric model, operator split from
-//! the explicit mechanics.
+//! the explicit mechanics: the shared solver ([`crate::conduction`]) on the
+//! faces (edges) of the quads.
 //!
-//! Cell-centred finite volumes: every element carries one temperature. Two
-//! live elements of the same body that share an edge exchange heat through
-//! the two-point conductance (per radian, like every extensive quantity of
-//! the model)
+//! Two live elements of the same body that share an edge exchange heat
+//! through the two-point conductance (per radian, like every extensive
+//! quantity of the model)
 //!
 //! G = k · L · r_mid / d,
 //!
 //! with L the edge length, r_mid the radius of its midpoint (the face area
 //! per radian is L r_mid) and d the distance between the two area centroids,
 //! all in the current configuration. The capacity of an element is
-//! C = ρ0 V0 c_p (its mass times the specific heat). Each conduction step of
-//! length Δt (the time of `every_steps` mechanical steps) is backward Euler,
-//!
-//! (C + Δt L) ΔT = −Δt L T_old,
-//!
-//! L the graph Laplacian of the conductances, solved by faer's sparse
-//! Cholesky (serial: no thread count enters). The symbolic factorisation is
-//! kept while the set of live elements is unchanged; the numeric one is
-//! redone every solve (the geometry moves).
-//!
-//! The heat each element receives is then taken from the face fluxes of the
-//! new temperatures, F = Δt G (T_a − T_b) given by one element and taken by
-//! the other, so the heat moved sums to zero up to summation rounding,
-//! whatever the solver's accuracy. It changes the element's temperature by
-//! ΔE / C and its internal energy per initial volume by ΔE / V0 (= ρ0 c_p ΔT).
-//!
-//! Not modelled: conduction across contact (between bodies), fixed
-//! temperatures, heat sources other than the mechanics; elements whose
-//! material has no conductivity stay adiabatic.
+//! C = ρ0 V0 c_p per radian; the stats report the full revolution.
 
 use super::solver::ElemState;
-use crate::model::StepError;
-use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::linalg::cholesky::llt::factor::LltRegularization;
-use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, SymbolicCholesky, SymmetricOrdering,
-};
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Par, Side};
-use materials::Material;
+use crate::conduction::{element_properties, Face, Geometry, Thermal};
+use materials::{Material, PointState};
 use std::collections::HashMap;
 
-/// Conduction switched on in an [`AxiModelSpec`](super::AxiModelSpec).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ConductionSpec {
-    /// Mechanical steps per conduction solve (≥ 1); the conduction step is
-    /// the time those steps span.
-    pub every_steps: u32,
-}
+pub use crate::conduction::{ConductionSpec, ConductionStats};
 
-/// What the conduction solver has done so far.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct ConductionStats {
-    pub solves: u64,
-    /// Symbolic factorisations (one at the start and one per change of the
-    /// set of live conducting elements).
-    pub symbolic_factorisations: u64,
-    /// Unknowns (live elements with at least one conducting face) of the last solve.
-    pub unknowns: usize,
-    /// Heat moved by the last solve, Σ|ΔE| / 2, J (full revolution).
-    pub heat_moved: f64,
-    /// Net heat the last solve created, Σ ΔE, J (full revolution; zero up to rounding).
-    pub net_heat: f64,
-    /// Largest |Σ ΔE| / Σ|ΔE| over all solves.
-    pub worst_imbalance: f64,
-    /// Largest relative residual ‖A ΔT − b‖∞ / ‖b‖∞ of the linear solves.
-    pub worst_residual: f64,
-    /// Wall time in conduction (assembly, factorisation, solve, update), s.
-    pub wall_time: f64,
-    /// Of which the numeric Cholesky factorisations, s.
-    pub factor_time: f64,
-}
+pub(super) type Conduction = crate::conduction::Conduction<2>;
 
-/// A face between two elements of one conducting body: the elements and the
-/// edge's nodes.
-#[derive(Debug, Clone, Copy)]
-struct Face {
-    a: u32,
-    b: u32,
-    nodes: [u32; 2],
-}
-
-/// A face of the current pattern: its unknowns (`ua` < `ub`) and the slot of
-/// the off-diagonal entry (row `ua`, column `ub`) in the upper triangle.
-#[derive(Debug, Clone, Copy)]
-struct LiveFace {
-    face: u32,
-    ua: u32,
-    ub: u32,
-    slot: u32,
-}
-
-pub(super) struct Conduction {
-    every: u32,
-    /// Mechanical steps and time since the last solve.
-    since: u32,
-    elapsed: f64,
-    /// Per element: capacity C = ρ0 V0 c_p (per radian) and conductivity (0: none).
-    cap: Vec<f64>,
-    k: Vec<f64>,
-    /// All faces between conducting elements of one body, in element order.
-    faces: Vec<Face>,
-    /// The eroded flags the pattern was built for (empty: not built).
-    built_for: Vec<bool>,
-    /// Element → unknown (u32::MAX: none) and unknown → element.
-    unknown: Vec<u32>,
-    elem_of: Vec<u32>,
-    live: Vec<LiveFace>,
-    /// Upper triangle of A in compressed columns, rows sorted.
-    col_ptr: Vec<usize>,
-    row_idx: Vec<usize>,
-    values: Vec<f64>,
-    diag_slot: Vec<usize>,
-    symbolic: Option<SymbolicCholesky<usize>>,
-    l_values: Vec<f64>,
-    mem: MemBuffer,
-    /// Per unknown: centroid, T_old, right-hand side, ΔT, heat received (and
-    /// the solve's residual before that).
-    centroid: Vec<[f64; 2]>,
-    t_old: Vec<f64>,
-    x: Vec<f64>,
-    rhs: Vec<f64>,
-    heat: Vec<f64>,
-    /// Per live face: Δt G.
-    dtg: Vec<f64>,
-    stats: ConductionStats,
-}
-
-const NONE: u32 = u32::MAX;
 const TWO_PI: f64 = 2.0 * std::f64::consts::PI;
 
-impl Conduction {
-    /// `emass`: element masses ρ0 V0 (per radian).
-    pub(super) fn new(
-        spec: ConductionSpec,
-        elems: &[[u32; 4]],
-        elem_body: &[u32],
-        bodies: &[&Material],
-        emass: &[f64],
-    ) -> Result<Self, String> {
-        if spec.every_steps == 0 {
-            return Err("conduction.every_steps must be at least 1".into());
+/// The conduction of a model with quads `elems` of bodies `elem_body`;
+/// `emass`: element masses ρ0 V0 (per radian).
+pub(super) fn build(
+    spec: ConductionSpec,
+    elems: &[[u32; 4]],
+    elem_body: &[u32],
+    bodies: &[&Material],
+    emass: &[f64],
+) -> Result<Conduction, String> {
+    let (cap, k) = element_properties(elem_body, bodies, emass)?;
+    // Shared edges: the first element to use an edge waits in the map for
+    // the second (lookups only: the face order is the element order).
+    let mut open: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut faces = Vec::new();
+    for (e, q) in elems.iter().enumerate() {
+        if k[e] == 0.0 {
+            continue;
         }
-        let ne = elems.len();
-        let mut cap = vec![0.0; ne];
-        let mut k = vec![0.0; ne];
-        for e in 0..ne {
-            let m = bodies[elem_body[e] as usize];
-            if let Some(kk) = m.conductivity.filter(|&kk| kk > 0.0) {
-                if m.specific_heat.is_nan() || m.specific_heat <= 0.0 {
-                    return Err(format!(
-                        "conduction: material '{}' has conductivity but specific heat {}",
-                        m.name, m.specific_heat
-                    ));
-                }
-                cap[e] = emass[e] * m.specific_heat;
-                k[e] = kk;
-            }
-        }
-        // Shared edges: the first element to use an edge waits in the map
-        // for the second (lookups only: the face order is the element order).
-        let mut open: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut faces = Vec::new();
-        for (e, q) in elems.iter().enumerate() {
-            if k[e] == 0.0 {
-                continue;
-            }
-            for j in 0..4 {
-                let (n0, n1) = (q[j], q[(j + 1) % 4]);
-                let key = (n0.min(n1), n0.max(n1));
-                match open.remove(&key) {
-                    Some(a) if elem_body[a as usize] == elem_body[e] => faces.push(Face {
-                        a,
-                        b: e as u32,
-                        nodes: [n0, n1],
-                    }),
-                    Some(_) => {}
-                    None => {
-                        open.insert(key, e as u32);
-                    }
+        for j in 0..4 {
+            let (n0, n1) = (q[j], q[(j + 1) % 4]);
+            let key = (n0.min(n1), n0.max(n1));
+            match open.remove(&key) {
+                Some(a) if elem_body[a as usize] == elem_body[e] => faces.push(Face {
+                    a,
+                    b: e as u32,
+                    nodes: [n0, n1],
+                }),
+                Some(_) => {}
+                None => {
+                    open.insert(key, e as u32);
                 }
             }
         }
-        Ok(Conduction {
-            every: spec.every_steps,
-            since: 0,
-            elapsed: 0.0,
-            cap,
-            k,
-            faces,
-            built_for: vec![],
-            unknown: vec![NONE; ne],
-            elem_of: vec![],
-            live: vec![],
-            col_ptr: vec![],
-            row_idx: vec![],
-            values: vec![],
-            diag_slot: vec![],
-            symbolic: None,
-            l_values: vec![],
-            mem: MemBuffer::new(StackReq::EMPTY),
-            centroid: vec![],
-            t_old: vec![],
-            x: vec![],
-            rhs: vec![],
-            heat: vec![],
-            dtg: vec![],
-            stats: ConductionStats::default(),
-        })
+    }
+    Conduction::new(spec, cap, k, faces, TWO_PI)
+}
+
+/// The current (r, z) geometry.
+pub(super) struct AxiGeometry<'a> {
+    pub x: &'a [[f64; 2]],
+    pub elems: &'a [[u32; 4]],
+}
+
+impl Geometry<2> for AxiGeometry<'_> {
+    fn centroid(&self, e: usize) -> [f64; 3] {
+        let c = centroid(&self.elems[e].map(|i| self.x[i as usize]));
+        [c[0], c[1], 0.0]
     }
 
-    pub(super) fn stats(&self) -> ConductionStats {
-        self.stats
-    }
-
-    /// Steps and time since the last solve (for checkpoints).
-    pub(super) fn clock(&self) -> (u32, f64) {
-        (self.since, self.elapsed)
-    }
-
-    /// Restore the clock of a checkpoint; the pattern is rebuilt on the next solve.
-    pub(super) fn set_clock(&mut self, since: u32, elapsed: f64) {
-        self.since = since;
-        self.elapsed = elapsed;
-        self.built_for.clear();
-    }
-
-    /// Count one mechanical step of length `dt` (ending at `time`); every
-    /// `every_steps` steps, conduct over the time they span. Returns the
-    /// heat created (per radian; zero up to rounding). On error nothing is
-    /// changed in `st`.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn after_step(
-        &mut self,
-        dt: f64,
-        time: f64,
-        x: &[[f64; 2]],
-        elems: &[[u32; 4]],
-        eroded: &[bool],
-        vol0: &[f64],
-        st: &mut [ElemState],
-    ) -> Result<f64, StepError> {
-        self.since += 1;
-        self.elapsed += dt;
-        if self.since < self.every {
-            return Ok(0.0);
-        }
-        let clock = std::time::Instant::now();
-        let dt_cond = self.elapsed;
-        self.since = 0;
-        self.elapsed = 0.0;
-        if self.built_for.as_slice() != eroded {
-            self.build_pattern(eroded)
-                .map_err(|cause| fail(0, time, cause))?;
-        }
-        let n = self.elem_of.len();
-        if n == 0 {
-            return Ok(0.0);
-        }
-        self.assemble(dt_cond, x, elems, st)
-            .map_err(|(e, cause)| fail(e, time, cause))?;
-        self.solve().map_err(|cause| fail(0, time, cause))?;
-        // Heat from the face fluxes of the new temperatures.
-        self.heat.iter_mut().for_each(|h| *h = 0.0);
-        for (lf, &g) in self.live.iter().zip(&self.dtg) {
-            let (a, b) = (lf.ua as usize, lf.ub as usize);
-            let f = g * ((self.t_old[a] + self.x[a]) - (self.t_old[b] + self.x[b]));
-            self.heat[a] -= f;
-            self.heat[b] += f;
-        }
-        let mut net = 0.0;
-        let mut moved = 0.0;
-        for (u, &h) in self.heat.iter().enumerate() {
-            if !h.is_finite() {
-                let e = self.elem_of[u] as usize;
-                return Err(fail(e, time, "heat flux is not finite".into()));
-            }
-            net += h;
-            moved += h.abs();
-        }
-        for (u, &h) in self.heat.iter().enumerate() {
-            let e = self.elem_of[u] as usize;
-            let pt = &mut st[e].pt;
-            pt.temp += h / self.cap[e];
-            pt.e_int += h / vol0[e];
-        }
-        let s = &mut self.stats;
-        s.solves += 1;
-        s.unknowns = n;
-        s.heat_moved = TWO_PI * 0.5 * moved;
-        s.net_heat = TWO_PI * net;
-        if moved > 0.0 {
-            s.worst_imbalance = s.worst_imbalance.max(net.abs() / moved);
-        }
-        s.wall_time += clock.elapsed().as_secs_f64();
-        Ok(net)
-    }
-
-    /// Unknowns, faces and the upper-triangle pattern of the live elements;
-    /// symbolic factorisation.
-    fn build_pattern(&mut self, eroded: &[bool]) -> Result<(), String> {
-        self.built_for = eroded.to_vec();
-        let is_live = |e: u32| !eroded[e as usize];
-        self.unknown.iter_mut().for_each(|u| *u = NONE);
-        let mut has_face = vec![false; eroded.len()];
-        for f in &self.faces {
-            if is_live(f.a) && is_live(f.b) {
-                has_face[f.a as usize] = true;
-                has_face[f.b as usize] = true;
-            }
-        }
-        self.elem_of.clear();
-        for (e, &h) in has_face.iter().enumerate() {
-            if h {
-                self.unknown[e] = self.elem_of.len() as u32;
-                self.elem_of.push(e as u32);
-            }
-        }
-        let n = self.elem_of.len();
-        // Column ub lists rows ua < ub (its faces), then the diagonal.
-        let mut cols: Vec<Vec<(u32, u32)>> = vec![vec![]; n];
-        for (i, f) in self.faces.iter().enumerate() {
-            if !(is_live(f.a) && is_live(f.b)) {
-                continue;
-            }
-            let (ua, ub) = (self.unknown[f.a as usize], self.unknown[f.b as usize]);
-            let (lo, hi) = (ua.min(ub), ua.max(ub));
-            cols[hi as usize].push((lo, i as u32));
-        }
-        self.col_ptr.clear();
-        self.row_idx.clear();
-        self.diag_slot.clear();
-        self.live.clear();
-        self.col_ptr.push(0);
-        for (j, c) in cols.iter_mut().enumerate() {
-            c.sort_unstable();
-            for w in c.windows(2) {
-                if w[0].0 == w[1].0 {
-                    return Err(format!(
-                        "conduction: elements {} and {} share more than one edge",
-                        self.elem_of[w[0].0 as usize], self.elem_of[j]
-                    ));
-                }
-            }
-            for &(lo, face) in c.iter() {
-                self.live.push(LiveFace {
-                    face,
-                    ua: lo,
-                    ub: j as u32,
-                    slot: self.row_idx.len() as u32,
-                });
-                self.row_idx.push(lo as usize);
-            }
-            self.diag_slot.push(self.row_idx.len());
-            self.row_idx.push(j);
-            self.col_ptr.push(self.row_idx.len());
-        }
-        // The faces in the order of their slots (column by column).
-        self.values = vec![0.0; self.row_idx.len()];
-        self.centroid = vec![[0.0; 2]; n];
-        self.t_old = vec![0.0; n];
-        self.x = vec![0.0; n];
-        self.rhs = vec![0.0; n];
-        self.heat = vec![0.0; n];
-        self.dtg = vec![0.0; self.live.len()];
-        self.stats.symbolic_factorisations += 1;
-        if n == 0 {
-            self.symbolic = None;
-            return Ok(());
-        }
-        let pattern =
-            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
-        let sym = factorize_symbolic_cholesky(
-            pattern,
-            Side::Upper,
-            SymmetricOrdering::Amd,
-            Default::default(),
-        )
-        .map_err(|e| format!("conduction: symbolic factorisation failed: {e:?}"))?;
-        let req = StackReq::any_of(&[
-            sym.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()),
-            sym.solve_in_place_scratch::<f64>(1, Par::Seq),
-        ]);
-        self.mem = MemBuffer::new(req);
-        self.l_values = vec![0.0; sym.len_val()];
-        self.symbolic = Some(sym);
-        Ok(())
-    }
-
-    /// Conductances at the current geometry, A = C + Δt L (upper triangle)
-    /// and b = −Δt L T_old (by face fluxes, so Σ b = 0 up to rounding).
-    fn assemble(
-        &mut self,
-        dt: f64,
-        x: &[[f64; 2]],
-        elems: &[[u32; 4]],
-        st: &[ElemState],
-    ) -> Result<(), (usize, String)> {
-        for (u, &e) in self.elem_of.iter().enumerate() {
-            let e = e as usize;
-            self.centroid[u] = centroid(&elems[e].map(|i| x[i as usize]));
-            self.t_old[u] = st[e].pt.temp;
-            self.values[self.diag_slot[u]] = self.cap[e];
-            self.rhs[u] = 0.0;
-        }
-        for (i, lf) in self.live.iter().enumerate() {
-            let f = self.faces[lf.face as usize];
-            let (p, q) = (x[f.nodes[0] as usize], x[f.nodes[1] as usize]);
-            let len = (q[0] - p[0]).hypot(q[1] - p[1]);
-            let r_mid = 0.5 * (p[0] + q[0]);
-            let (ua, ub) = (lf.ua as usize, lf.ub as usize);
-            let (ca, cb) = (self.centroid[ua], self.centroid[ub]);
-            let d = (ca[0] - cb[0]).hypot(ca[1] - cb[1]);
-            let g = dt * self.k[f.a as usize] * len * r_mid / d;
-            if !(g.is_finite() && g >= 0.0) {
-                return Err((
-                    f.a as usize,
-                    format!(
-                        "conductance to element {} is {g:e} (centroid distance {d:e} m)",
-                        f.b
-                    ),
-                ));
-            }
-            self.dtg[i] = g;
-            self.values[lf.slot as usize] = -g;
-            self.values[self.diag_slot[ua]] += g;
-            self.values[self.diag_slot[ub]] += g;
-            let flux = g * (self.t_old[ua] - self.t_old[ub]);
-            self.rhs[ua] -= flux;
-            self.rhs[ub] += flux;
-        }
-        if let Some(u) = self.t_old.iter().position(|t| !t.is_finite()) {
-            return Err((self.elem_of[u] as usize, "temperature is not finite".into()));
-        }
-        Ok(())
-    }
-
-    /// ΔT into `x`: numeric Cholesky on the kept symbolic one, then the solve.
-    fn solve(&mut self) -> Result<(), String> {
-        let n = self.elem_of.len();
-        let sym = self.symbolic.as_ref().expect("pattern built");
-        let pattern =
-            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
-        let a = SparseColMatRef::new(pattern, &self.values);
-        let clock = std::time::Instant::now();
-        let stack = MemStack::new(&mut self.mem);
-        let llt = sym
-            .factorize_numeric_llt::<f64>(
-                &mut self.l_values,
-                a,
-                Side::Upper,
-                LltRegularization::default(),
-                Par::Seq,
-                stack,
-                Default::default(),
-            )
-            .map_err(|e| format!("conduction: Cholesky factorisation failed: {e:?}"))?;
-        self.stats.factor_time += clock.elapsed().as_secs_f64();
-        self.x.copy_from_slice(&self.rhs);
-        let stack = MemStack::new(&mut self.mem);
-        llt.solve_in_place_with_conj(
-            Conj::No,
-            MatMut::from_column_major_slice_mut(&mut self.x, n, 1),
-            Par::Seq,
-            stack,
-        );
-        // Residual of the solve, A x − b, with A from its upper triangle.
-        let res = &mut self.heat;
-        for (u, r) in res.iter_mut().enumerate() {
-            *r = self.values[self.diag_slot[u]] * self.x[u] - self.rhs[u];
-        }
-        for lf in &self.live {
-            let (a, b) = (lf.ua as usize, lf.ub as usize);
-            let v = self.values[lf.slot as usize];
-            res[a] += v * self.x[b];
-            res[b] += v * self.x[a];
-        }
-        let norm = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-        let scale = norm(&self.rhs);
-        if scale > 0.0 {
-            let rel = norm(res) / scale;
-            if !rel.is_finite() {
-                return Err("conduction: the solve is not finite".into());
-            }
-            self.stats.worst_residual = self.stats.worst_residual.max(rel);
-        }
-        Ok(())
+    fn conductance(&self, nodes: &[u32; 2], dtk: f64, ca: &[f64; 3], cb: &[f64; 3]) -> (f64, f64) {
+        let (p, q) = (self.x[nodes[0] as usize], self.x[nodes[1] as usize]);
+        let len = (q[0] - p[0]).hypot(q[1] - p[1]);
+        let r_mid = 0.5 * (p[0] + q[0]);
+        let d = (ca[0] - cb[0]).hypot(ca[1] - cb[1]);
+        (dtk * len * r_mid / d, d)
     }
 }
 
-fn fail(element: usize, time: f64, cause: String) -> StepError {
-    StepError::NonFiniteElement {
-        element,
-        time,
-        cause: format!("conduction: {cause}"),
+impl Thermal for ElemState {
+    fn point(&self) -> &PointState {
+        &self.pt
+    }
+    fn point_mut(&mut self) -> &mut PointState {
+        &mut self.pt
     }
 }
 

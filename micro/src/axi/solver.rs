@@ -10,7 +10,7 @@
 //!    x^{n+1}, hourglass, element dt;
 //! 4. checks (nothing is committed on failure), erosion, gather, commit.
 
-use super::conduction::{Conduction, ConductionSpec, ConductionStats};
+use super::conduction::{self, AxiGeometry, Conduction, ConductionSpec, ConductionStats};
 use super::contact::{detect, resolve, ContactPair, ContactScratch, Surface};
 use super::element::{
     bulk_viscosity_lanes, char_length, char_length_lanes, element_dt, element_dt_lanes, geometry,
@@ -458,7 +458,7 @@ impl AxiModel {
         let dt_next = params.dt_safety * dt_min;
         let materials: Vec<&Material> = bodies.iter().map(|b| &b.material).collect();
         let conduction = conduction
-            .map(|c| Conduction::new(c, &elems, &elem_body, &materials, &emass))
+            .map(|c| conduction::build(c, &elems, &elem_body, &materials, &emass))
             .transpose()?;
         let mut model = AxiModel {
             node_body,
@@ -1735,8 +1735,13 @@ impl FeModel for AxiModel {
         a.boundary += w_wall - w_damp;
         a.external_work += w_ext;
         if let Some(c) = self.conduction.as_mut() {
-            let (x, st) = (&self.x, &mut self.st);
-            a.internal += c.after_step(dt, t_new, x, &self.elems, &self.eroded, &self.vol0, st)?;
+            let geometry = AxiGeometry {
+                x: &self.x,
+                elems: &self.elems,
+            };
+            let eroded = &self.eroded;
+            let dead = |e: usize, _: &ElemState| eroded[e];
+            a.internal += c.after_step(dt, t_new, dead, &geometry, &self.vol0, &mut self.st)?;
         }
         Ok(())
     }

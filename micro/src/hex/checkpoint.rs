@@ -2,7 +2,7 @@
 //! reads that is not a function of the rest (positions, velocities, masses,
 //! element states and forces, the clock and the energy account, and the
 //! contact data fixed at its last rebuilds, the element mask and what was
-//! retired). Rebuilt: live counts, the live total, contact surfaces and
+//! retired, the conduction clock). Rebuilt: live counts, the live total, contact surfaces and
 //! candidate lists, scratch buffers.
 
 use super::{HexModel, MASK_PASSIVE, MASK_RETIRED, MASK_RETIRED_FAILED};
@@ -117,6 +117,11 @@ impl HexModel {
             "hex.retired",
             vec![self.retired as f64, self.retired_energy],
         );
+        if let Some(c) = &self.conduction {
+            let (since, elapsed) = c.clock();
+            b.put_u64("hex.conduction_steps", vec![since as u64]);
+            b.put_f64("hex.conduction_time", vec![elapsed]);
+        }
         if self.contact.is_active() {
             let c = self.contact.save();
             b.put_u64("hex.contact.face_nodes", c.face_nodes);
@@ -200,6 +205,13 @@ impl HexModel {
         } else {
             None
         };
+        let conduction_clock = match self.conduction {
+            Some(_) => Some((
+                b.u64("hex.conduction_steps", 1)?[0] as u32,
+                b.f64("hex.conduction_time", 1)?[0],
+            )),
+            None => None,
+        };
         // Everything read and checked: commit.
         self.x = x;
         self.v = v;
@@ -236,6 +248,9 @@ impl HexModel {
             None => self.mask.iter_mut().for_each(|m| *m &= MASK_PASSIVE),
         }
         (self.retired, self.retired_energy) = retired;
+        if let (Some(c), Some((since, elapsed))) = (self.conduction.as_mut(), conduction_clock) {
+            c.set_clock(since, elapsed);
+        }
         // Derived: live counts and the live total from the element status.
         self.live_count.iter_mut().for_each(|c| *c = 0);
         self.live = 0;

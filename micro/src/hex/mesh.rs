@@ -71,6 +71,48 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
+/// Area of a quad face (nodes in cyclic order): the length of its vector
+/// area ½ d₁ × d₂ (d₁, d₂ the diagonals), exact for a planar face.
+pub fn face_area(p: &[[f64; 3]; 4]) -> f64 {
+    let n = cross(sub(p[2], p[0]), sub(p[3], p[1]));
+    0.5 * dot(n, n).sqrt()
+}
+
+/// Volume centroid of a trilinear hex (nodes in [`HEX_CORNERS`] order):
+/// 2×2×2 Gauss points integrate x det J exactly.
+pub fn volume_centroid(p: &[[f64; 3]; 8]) -> [f64; 3] {
+    let g = 1.0 / 3.0_f64.sqrt();
+    let mut vol = 0.0;
+    let mut c = [0.0; 3];
+    for q in &HEX_CORNERS {
+        let xi = q.map(|v| v * g);
+        let mut x = [0.0; 3];
+        // Tangents t[b] = ∂x/∂ξ_b.
+        let mut t = [[0.0; 3]; 3];
+        for (s, pi) in HEX_CORNERS.iter().zip(p) {
+            let f = [0, 1, 2].map(|a| 1.0 + xi[a] * s[a]);
+            let n = 0.125 * f[0] * f[1] * f[2];
+            let dn = [
+                0.125 * s[0] * f[1] * f[2],
+                0.125 * f[0] * s[1] * f[2],
+                0.125 * f[0] * f[1] * s[2],
+            ];
+            for a in 0..3 {
+                x[a] += n * pi[a];
+                for b in 0..3 {
+                    t[b][a] += dn[b] * pi[a];
+                }
+            }
+        }
+        let det = dot(t[0], cross(t[1], t[2]));
+        vol += det;
+        for a in 0..3 {
+            c[a] += det * x[a];
+        }
+    }
+    c.map(|v| v / vol)
+}
+
 /// Jacobian determinant at each corner (the triple product of the three
 /// edges leaving it, in ξ, η, ζ order).
 pub fn corner_jacobians(x: &[[f64; 3]; 8]) -> [f64; 8] {

@@ -4,6 +4,8 @@
 //!   O-grid cylinder), merging into multi-body models;
 //! - [`element`]: one-point hex with Flanagan–Belytschko gradient, viscous
 //!   hourglass control and bulk viscosity;
+//! - [`conduction`]: implicit heat conduction within each body (optional,
+//!   `HexModelSpec::conduction`);
 //! - [`contact`]: symmetric penalty node-to-surface contact;
 //! - [`solver`]: [`HexModel`], the central-difference time stepper;
 //! - [`scene`]: ready-made impact scenes and the benchmark model.
@@ -35,12 +37,14 @@
 
 #![allow(clippy::needless_range_loop)]
 
+pub mod conduction;
 pub mod contact;
 pub mod element;
 pub mod mesh;
 pub mod scene;
 pub mod solver;
 
+pub use conduction::{ConductionSpec, ConductionStats};
 pub use mesh::{box_mesh, cylinder, graded_block, hex_sphere, HexMesh, Part};
 pub use scene::{bench_model, ImpactScene};
 pub use solver::{

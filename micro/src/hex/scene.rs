@@ -3,6 +3,7 @@
 
 use materials::{Material, MaterialLibrary};
 
+use crate::hex::conduction::ConductionSpec;
 use crate::hex::mesh::{graded_block, hex_sphere, HexMesh, Part};
 use crate::hex::solver::{BodySpec, HexModel, HexModelSpec, SymmetryPlane};
 use crate::model::Params;
@@ -35,6 +36,8 @@ pub struct ImpactScene {
     /// Non-reflecting tractions on the block's far faces.
     pub absorbing: bool,
     pub params: Params,
+    /// Heat conduction within each body (None: adiabatic).
+    pub conduction: Option<ConductionSpec>,
 }
 
 impl ImpactScene {
@@ -57,6 +60,7 @@ impl ImpactScene {
             part: Part::Quarter,
             absorbing: true,
             params: Params::default(),
+            conduction: None,
         }
     }
 
@@ -154,6 +158,7 @@ impl ImpactScene {
         }
         spec.contact = vec![(0, 1)];
         spec.params = self.params;
+        spec.conduction = self.conduction;
         spec
     }
 

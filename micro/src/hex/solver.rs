@@ -21,6 +21,7 @@ use materials::{Material, PointState, Strength};
 use rayon::prelude::*;
 use std::mem::MaybeUninit;
 
+use crate::hex::conduction::{self, Conduction, ConductionSpec, ConductionStats, HexGeometry};
 use crate::hex::contact::{Contact, ContactInput, ContactState};
 use crate::hex::element::{
     gather_lanes, initial_dt, update_block, BlockInput, BlockOut, ElemParams, ElemState,
@@ -85,6 +86,8 @@ pub struct HexModelSpec {
     /// Body pairs in contact.
     pub contact: Vec<(u32, u32)>,
     pub params: Params,
+    /// Implicit heat conduction within each body (None: adiabatic).
+    pub conduction: Option<ConductionSpec>,
 }
 
 impl HexModelSpec {
@@ -101,6 +104,7 @@ impl HexModelSpec {
             prescribed_velocity: Vec::new(),
             contact: Vec::new(),
             params: Params::default(),
+            conduction: None,
         }
     }
 }
@@ -223,6 +227,7 @@ pub struct HexModel {
     /// (after a restore); otherwise only the last step's hits are cleared.
     contact_clear_all: bool,
     contact: Contact,
+    conduction: Option<Conduction>,
     // Control.
     params: Params,
     eparams: ElemParams,
@@ -415,6 +420,10 @@ impl HexModel {
             }
         }
         let neighbours = face_neighbours(&mesh.elems);
+        let conduction = spec
+            .conduction
+            .map(|c| conduction::build(c, &mesh.elems, &neighbours, &spec.elem_body, &mats, &vol0))
+            .transpose()?;
         let kinetic: f64 = (0..nn)
             .map(|n| 0.5 * mass[n] * (v[n][0] * v[n][0] + v[n][1] * v[n][1] + v[n][2] * v[n][2]))
             .sum();
@@ -465,6 +474,7 @@ impl HexModel {
             node_contact: vec![false; nn],
             contact_clear_all: false,
             contact: Contact::new(spec.contact.clone()),
+            conduction,
             params: p,
             eparams: ElemParams {
                 q_lin: p.bulk_q_linear,
@@ -624,6 +634,16 @@ impl HexModel {
         self.phase_seconds
     }
     /// Contact candidate rebuilds so far.
+    /// What heat conduction has done (None: the model is adiabatic).
+    pub fn conduction_stats(&self) -> Option<ConductionStats> {
+        self.conduction.as_ref().map(|c| c.stats())
+    }
+
+    /// Set the temperature of element `e` (K), internal energy untouched.
+    pub fn set_temperature(&mut self, e: usize, temp: f64) {
+        self.elems[e].pt.temp = temp;
+    }
+
     pub fn contact_rebuilds(&self) -> u64 {
         self.contact.rebuilds
     }
@@ -1174,6 +1194,26 @@ impl HexModel {
         ph[1] += t_nodes - t_contact;
         ph[2] += t_elems - t_nodes;
         ph[3] += t_all - t_elems;
+        self.conduct(dt)
+    }
+
+    /// Heat conduction after a committed step of length `dt` (its own
+    /// wall time is in the stats, not in the phases). The heat it creates
+    /// (rounding only) is booked as internal energy from now on.
+    fn conduct(&mut self, dt: f64) -> Result<(), StepError> {
+        let Some(c) = self.conduction.as_mut() else {
+            return Ok(());
+        };
+        let mask = &self.mask;
+        let dead =
+            |e: usize, s: &ElemState| s.status == Status::Eroded || mask[e] & MASK_RETIRED != 0;
+        let geometry = HexGeometry {
+            x: &self.x,
+            conn: &self.conn,
+        };
+        let net = c.after_step(dt, self.time, dead, &geometry, &self.vol0, &mut self.elems)?;
+        self.internal_full += net;
+        self.energy.internal += net;
         Ok(())
     }
 }
