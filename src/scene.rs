@@ -175,27 +175,46 @@ pub struct Assembled {
 /// 4 to 9 mechanical steps, so every 10 steps roughly doubles the cost.
 pub const DEFAULT_CONDUCTION_EVERY: u32 = 10;
 
-/// Whether the case's model is the axisymmetric FE solver, the only one
-/// that models heat conduction.
+/// Whether the case's model is one of the FE solvers (axisymmetric or 3D
+/// hex), the ones that model heat conduction.
+pub fn is_fe(case: &Case) -> bool {
+    !matches!(case.kind, Kind::AgglomerateImpact | Kind::Coupled)
+}
+
+/// Whether the case's model is the axisymmetric FE solver.
 pub fn is_fe_axi(case: &Case) -> bool {
-    case.geometry == Geometry::Axisymmetric
-        && !matches!(case.kind, Kind::AgglomerateImpact | Kind::Coupled)
+    case.geometry == Geometry::Axisymmetric && is_fe(case)
+}
+
+/// CPU time of a conduction solve per element (2-core reference machine):
+/// axisymmetric 0.4–1.1 µs (3.3k–108k elements,
+/// micro/tests/axi_conduction.rs); 3D hex 15–36 µs (51k–57k elements,
+/// micro/tests/hex_conduction.rs `conduction_cost`: the Cholesky fill-in of
+/// a 3D mesh), ns.
+pub fn conduction_solve_ns(case: &Case) -> f64 {
+    if is_fe_axi(case) {
+        800.0
+    } else {
+        25_000.0
+    }
 }
 
 /// Whether the model is built with conduction: as the case says, or with
-/// "auto" (the default) where the solver has it and the Fourier number over
-/// the finest element says it matters.
+/// "auto" (the default) where the Fourier number over the finest element
+/// says it matters, in the axisymmetric solver only: in 3D a solve costs
+/// 30–75 mechanical steps, so there it is the user's choice
+/// (`solver.conduction = true`).
 pub fn conduction_on(lc: &LoadedCase) -> bool {
     match lc.case.solver.conduction.unwrap_or(Conduction::Auto) {
-        Conduction::On => true,
+        Conduction::On => is_fe(&lc.case),
         Conduction::Off => false,
         Conduction::Auto => is_fe_axi(&lc.case) && crate::reduction::conduction_matters(lc),
     }
 }
 
-/// The conduction an axisymmetric model is built with (None: adiabatic).
-fn conduction(lc: &LoadedCase) -> Option<micro::axi::ConductionSpec> {
-    conduction_on(lc).then(|| micro::axi::ConductionSpec {
+/// The conduction an FE model is built with (None: adiabatic).
+fn conduction(lc: &LoadedCase) -> Option<micro::conduction::ConductionSpec> {
+    conduction_on(lc).then(|| micro::conduction::ConductionSpec {
         every_steps: lc
             .case
             .solver
@@ -207,10 +226,10 @@ fn conduction(lc: &LoadedCase) -> Option<micro::axi::ConductionSpec> {
 pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     let case = &lc.case;
     let bad = |field: &str, msg: String| CaseError::new(lc.file(), field, msg);
-    if case.solver.conduction == Some(Conduction::On) && !is_fe_axi(case) {
+    if case.solver.conduction == Some(Conduction::On) && !is_fe(case) {
         return Err(bad(
             "solver.conduction",
-            "heat conduction is modelled by the axisymmetric FE solver only; allowed: false, or true with geometry = \"axisymmetric\" (or \"auto\" where the scene is axisymmetric) in an FE case".into(),
+            "heat conduction is modelled by the FE solvers only (kinds impact, taylor, plate_impact, elastic_wave); allowed here: false or \"auto\"".into(),
         ));
     }
     let a = match (case.kind, case.geometry) {
@@ -242,10 +261,9 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
         (_, Some(CellKind::AxiQuad4)) => 85.0,
         _ => 185.0,
     };
-    // A conduction solve costs ~0.4-1.1 us per element (3.3k-108k elements,
-    // micro/tests/axi_conduction.rs), once every `every_steps` steps.
+    // A conduction solve once every `every_steps` steps.
     if let Some(c) = conduction(lc) {
-        ns += (800.0 / c.every_steps as f64).round();
+        ns += (conduction_solve_ns(case) / c.every_steps as f64).round();
     }
     if unit == "element" {
         plan.insert("elements".into(), elements.to_string());
@@ -431,6 +449,7 @@ fn impact_hex(lc: &LoadedCase, g: Geometry) -> Result<Assembled, CaseError> {
     let tol = 1e-9 * w;
     let mut spec = HexModelSpec::new(mesh, elem_body, bodies);
     spec.symmetry = symmetry_planes(g);
+    spec.conduction = conduction(lc);
     let side = move |x: [f64; 3]| {
         (x[0] - w).abs() < tol
             || (x[1] - w).abs() < tol
@@ -536,6 +555,7 @@ fn taylor_hex(lc: &LoadedCase, g: Geometry) -> Result<Assembled, CaseError> {
     }];
     let mut spec = HexModelSpec::new(mesh, vec![0; ne], bodies);
     spec.symmetry = symmetry_planes(g);
+    spec.conduction = conduction(lc);
     spec.rigid_walls = vec![RigidWall {
         axis: 2,
         coord: 0.0,
@@ -672,6 +692,7 @@ fn column(lc: &LoadedCase, g: Geometry) -> Result<Assembled, CaseError> {
                 })
                 .collect();
             let mut spec = HexModelSpec::new(mesh, elem_body, bodies);
+            spec.conduction = conduction(lc);
             spec.symmetry = vec![
                 SymmetryPlane {
                     axis: 0,

@@ -208,4 +208,21 @@ fn auto_conduction_follows_the_fourier_number_and_the_solver() {
     }
     let (_, _, line) = decide(&["geometry=\"quarter\""]);
     assert!(line.contains("WARNING"), "{line}");
+    // In 3D it is the user's choice, and the hex model then conducts.
+    let mut sets = vec![
+        "geometry=\"quarter\"".to_string(),
+        "solver.conduction=true".into(),
+    ];
+    let lc = splat::case::load_case(Some(&root.join(CASE)), &sets).unwrap();
+    assert!(splat::scene::conduction_on(&lc));
+    let built = splat::scene::build(&lc).unwrap();
+    let line = &built.plan["decision_conduction"];
+    println!(
+        "quarter, solver.conduction = true: {line}; run time estimate {}",
+        built.plan["run_time_estimated"]
+    );
+    assert!(line.contains("implicit conduction"), "{line}");
+    sets.push("solver.conduction=false".into());
+    let lc = splat::case::load_case(Some(&root.join(CASE)), &sets).unwrap();
+    assert!(!splat::scene::conduction_on(&lc));
 }
