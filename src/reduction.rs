@@ -73,10 +73,9 @@ fn conduction_line(lc: &LoadedCase, f: &Fourier) -> String {
         (Conduction::On, _) if !matters_e => "implicit conduction within each body (solver.conduction = true), though the Fourier number says adiabatic would do",
         (Conduction::On, _) => "implicit conduction within each body (solver.conduction = true): it smooths the interface temperature peaks at the finest elements",
         (Conduction::Auto, false) if !matters_e => "adiabatic (auto): heat stays where plastic work makes it; override with solver.conduction = true",
-        (Conduction::Auto, false) if crate::scene::is_fe(&lc.case) => "WARNING: adiabatic, though conduction matters at the finest elements, so the interface temperature peaks are upper bounds: auto models it in the axisymmetric solver only; in 3D solver.conduction = true does (a solve costs ~25 us per element, 30-75 mechanical steps)",
         (Conduction::Auto, false) => "WARNING: adiabatic, though conduction matters at the finest elements: only the FE solvers model it, so the interface temperature peaks are upper bounds",
         (Conduction::Off, _) if !matters_e => "adiabatic (solver.conduction = false), as the Fourier number allows",
-        (Conduction::Off, _) if !matters_r => "adiabatic (solver.conduction = false, as the seed): heat stays where it is made at the particle scale, but at the finest element conduction smooths the interface temperature peaks, which are therefore upper bounds; true models it (\"auto\" too in the axisymmetric solver)",
+        (Conduction::Off, _) if !matters_r => "adiabatic (solver.conduction = false, as the seed): heat stays where it is made at the particle scale, but at the finest element conduction smooths the interface temperature peaks, which are therefore upper bounds; true or \"auto\" models it",
         (Conduction::Off, _) => "WARNING: adiabatic (solver.conduction = false), but conduction matters at the particle scale",
     };
     format!(

@@ -187,39 +187,51 @@ pub fn is_fe_axi(case: &Case) -> bool {
 }
 
 /// CPU time of a conduction solve per element (2-core reference machine):
-/// axisymmetric 0.4–1.1 µs (3.3k–108k elements,
-/// micro/tests/axi_conduction.rs); 3D hex 15–36 µs (51k–57k elements,
-/// micro/tests/hex_conduction.rs `conduction_cost`: the Cholesky fill-in of
-/// a 3D mesh), ns.
+/// axisymmetric, sparse Cholesky, 0.4–1.1 µs (3.3k–108k elements,
+/// micro/tests/axi_conduction.rs); 3D hex, Jacobi CG, 0.8–1.0 µs (51k–57k
+/// elements, micro/tests/hex_conduction.rs `conduction_cost`, where the
+/// Cholesky fill-in costs 11–20 µs), ns.
 pub fn conduction_solve_ns(case: &Case) -> f64 {
     if is_fe_axi(case) {
         800.0
     } else {
-        25_000.0
+        1_000.0
     }
 }
 
+/// Relative residual the 3D models' CG conduction solves reach (the heat
+/// moved is conserved to rounding whatever it is).
+pub const HEX_CG_TOLERANCE: f64 = 1e-10;
+
 /// Whether the model is built with conduction: as the case says, or with
 /// "auto" (the default) where the Fourier number over the finest element
-/// says it matters, in the axisymmetric solver only: in 3D a solve costs
-/// 30–75 mechanical steps, so there it is the user's choice
-/// (`solver.conduction = true`).
+/// says it matters, in the FE solvers (axisymmetric and 3D: a solve every
+/// `DEFAULT_CONDUCTION_EVERY` steps costs ~0.1 µs per element-step, see
+/// `conduction_solve_ns`).
 pub fn conduction_on(lc: &LoadedCase) -> bool {
     match lc.case.solver.conduction.unwrap_or(Conduction::Auto) {
         Conduction::On => is_fe(&lc.case),
         Conduction::Off => false,
-        Conduction::Auto => is_fe_axi(&lc.case) && crate::reduction::conduction_matters(lc),
+        Conduction::Auto => is_fe(&lc.case) && crate::reduction::conduction_matters(lc),
     }
 }
 
 /// The conduction an FE model is built with (None: adiabatic).
 fn conduction(lc: &LoadedCase) -> Option<micro::conduction::ConductionSpec> {
-    conduction_on(lc).then(|| micro::conduction::ConductionSpec {
-        every_steps: lc
+    conduction_on(lc).then(|| {
+        let every = lc
             .case
             .solver
             .conduction_every_steps
-            .unwrap_or(DEFAULT_CONDUCTION_EVERY),
+            .unwrap_or(DEFAULT_CONDUCTION_EVERY);
+        let spec = micro::conduction::ConductionSpec::every(every);
+        // A 3D mesh's Cholesky factor fills in; CG does not (see
+        // `conduction_solve_ns`).
+        if is_fe_axi(&lc.case) {
+            spec
+        } else {
+            spec.with_cg(HEX_CG_TOLERANCE)
+        }
     })
 }
 

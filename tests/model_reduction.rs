@@ -180,7 +180,7 @@ fn adiabatic_against_conduction_by_the_fourier_number() {
 }
 
 /// `solver.conduction = "auto"`, the default: on exactly where the model
-/// has conduction (axisymmetric FE) and the Fourier number over the finest
+/// has conduction (the FE solvers, axisymmetric and 3D) and the Fourier number over the finest
 /// element is at least `FOURIER_MATTERS`; the plan says which and why.
 #[test]
 fn auto_conduction_follows_the_fourier_number_and_the_solver() {
@@ -199,16 +199,15 @@ fn auto_conduction_follows_the_fourier_number_and_the_solver() {
     for (sets, expect_on) in [
         (&[][..], true),
         (&["end_time=\"0.25 ns\""][..], false),
-        (&["geometry=\"quarter\""][..], false),
+        (&["geometry=\"quarter\""][..], true),
+        (&["geometry=\"quarter\"", "end_time=\"0.25 ns\""][..], false),
     ] {
         let (on, fo, line) = decide(sets);
         println!("{sets:?}: Fo over the finest element {fo:.3} (matters >= {limit}): conduction {on}; {line}");
         assert_eq!(on, expect_on, "{sets:?}: {line}");
         assert_eq!(on, line.contains("implicit conduction"), "{line}");
     }
-    let (_, _, line) = decide(&["geometry=\"quarter\""]);
-    assert!(line.contains("WARNING"), "{line}");
-    // In 3D it is the user's choice, and the hex model then conducts.
+    // Forced on in 3D, the hex model conducts; forced off, it does not.
     let mut sets = vec![
         "geometry=\"quarter\"".to_string(),
         "solver.conduction=true".into(),

@@ -11,10 +11,16 @@
 //!
 //! (C + Δt L) ΔT = −Δt L T_old,
 //!
-//! L the graph Laplacian of the conductances, solved by faer's sparse
-//! Cholesky (serial: no thread count enters). The symbolic factorisation is
-//! kept while the set of live elements is unchanged; the numeric one is
-//! redone every solve (the geometry moves).
+//! L the graph Laplacian of the conductances, solved serially (no thread
+//! count enters) by one of two [`LinearSolver`]s: faer's sparse Cholesky,
+//! whose symbolic factorisation is kept while the set of live elements is
+//! unchanged and whose numeric one is redone every solve (the geometry
+//! moves); or conjugate gradients with the Jacobi preconditioner, which
+//! needs no factorisation. At the conduction steps of an impact
+//! (Δt k / (ρ c_p h²) of order 1 or less) A is strongly diagonally dominant
+//! and CG converges in tens of iterations, while the Cholesky factor of a
+//! 3D mesh fills in (a solve costs 15–36 µs per hex element against
+//! 0.4–1.1 µs per axisymmetric quad).
 //!
 //! The heat each element receives is then taken from the face fluxes of the
 //! new temperatures, F = Δt G (T_a − T_b) given by one element and taken by
@@ -42,6 +48,39 @@ pub struct ConductionSpec {
     /// Mechanical steps per conduction solve (≥ 1); the conduction step is
     /// the time those steps span.
     pub every_steps: u32,
+    pub solver: LinearSolver,
+}
+
+/// How the backward-Euler system is solved.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LinearSolver {
+    /// Sparse Cholesky (direct, to round-off).
+    Cholesky,
+    /// Jacobi-preconditioned conjugate gradients to a relative residual
+    /// ‖A x − b‖∞ ≤ `tolerance` ‖b‖∞ (the heat moved is conserved whatever
+    /// the residual: it is taken from the face fluxes).
+    Cg { tolerance: f64 },
+}
+
+/// CG iterations before a solve is called failed.
+const CG_MAX_ITERATIONS: usize = 2000;
+
+impl ConductionSpec {
+    /// A solve every `every_steps` steps by sparse Cholesky.
+    pub fn every(every_steps: u32) -> Self {
+        ConductionSpec {
+            every_steps,
+            solver: LinearSolver::Cholesky,
+        }
+    }
+
+    /// The same, solved by Jacobi-preconditioned CG to `tolerance`.
+    pub fn with_cg(self, tolerance: f64) -> Self {
+        ConductionSpec {
+            solver: LinearSolver::Cg { tolerance },
+            ..self
+        }
+    }
 }
 
 /// What the conduction solver has done so far. Heats are those of the
@@ -64,6 +103,8 @@ pub struct ConductionStats {
     pub worst_residual: f64,
     /// Wall time in conduction (assembly, factorisation, solve, update), s.
     pub wall_time: f64,
+    /// CG iterations, summed over the solves (0 with Cholesky).
+    pub cg_iterations: u64,
     /// Of which the numeric Cholesky factorisations, s.
     pub factor_time: f64,
 }
@@ -104,6 +145,9 @@ struct LiveFace {
 
 pub(crate) struct Conduction<const N: usize> {
     every: u32,
+    solver: LinearSolver,
+    /// CG's residual, search direction, preconditioned residual and A p.
+    cg: [Vec<f64>; 4],
     /// Mechanical steps and time since the last solve.
     since: u32,
     elapsed: f64,
@@ -182,9 +226,18 @@ impl<const N: usize> Conduction<N> {
         if spec.every_steps == 0 {
             return Err("conduction.every_steps must be at least 1".into());
         }
+        if let LinearSolver::Cg { tolerance } = spec.solver {
+            if !(tolerance > 0.0 && tolerance < 1.0) {
+                return Err(format!(
+                    "conduction: CG tolerance {tolerance:e}; allowed: between 0 and 1"
+                ));
+            }
+        }
         let ne = cap.len();
         Ok(Conduction {
             every: spec.every_steps,
+            solver: spec.solver,
+            cg: Default::default(),
             since: 0,
             elapsed: 0.0,
             scale,
@@ -366,8 +419,10 @@ impl<const N: usize> Conduction<N> {
         self.rhs = vec![0.0; n];
         self.heat = vec![0.0; n];
         self.dtg = vec![0.0; self.live.len()];
-        self.stats.symbolic_factorisations += 1;
-        if n == 0 {
+        if self.solver == LinearSolver::Cholesky {
+            self.stats.symbolic_factorisations += 1;
+        }
+        if n == 0 || self.solver != LinearSolver::Cholesky {
             self.symbolic = None;
             return Ok(());
         }
@@ -434,8 +489,98 @@ impl<const N: usize> Conduction<N> {
         Ok(())
     }
 
-    /// ΔT into `x`: numeric Cholesky on the kept symbolic one, then the solve.
+    /// y = A x, with A from its upper triangle (diagonal, then the faces in
+    /// slot order: a fixed order).
+    fn multiply(&self, x: &[f64], y: &mut [f64]) {
+        for (u, yu) in y.iter_mut().enumerate() {
+            *yu = self.values[self.diag_slot[u]] * x[u];
+        }
+        for lf in &self.live {
+            let (a, b) = (lf.ua as usize, lf.ub as usize);
+            let v = self.values[lf.slot as usize];
+            y[a] += v * x[b];
+            y[b] += v * x[a];
+        }
+    }
+
+    /// ΔT into `x` by Jacobi-preconditioned CG from x = 0.
+    fn solve_cg(&mut self, tolerance: f64) -> Result<(), String> {
+        let n = self.elem_of.len();
+        let [mut r, mut p, mut z, mut q] = std::mem::take(&mut self.cg);
+        for v in [&mut r, &mut p, &mut z, &mut q] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        let inv_d: Vec<f64> = (0..n)
+            .map(|u| 1.0 / self.values[self.diag_slot[u]])
+            .collect();
+        self.x.iter_mut().for_each(|x| *x = 0.0);
+        r.copy_from_slice(&self.rhs);
+        let norm = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+        let target = tolerance * norm(&self.rhs);
+        for u in 0..n {
+            z[u] = inv_d[u] * r[u];
+        }
+        p.copy_from_slice(&z);
+        let mut rz = dot(&r, &z);
+        let mut iterations = 0;
+        let mut result = Ok(());
+        while norm(&r) > target {
+            if iterations == CG_MAX_ITERATIONS || !rz.is_finite() {
+                result = Err(format!(
+                    "conduction: CG reached {iterations} iterations at relative residual {:e} (asked {tolerance:e})",
+                    norm(&r) / norm(&self.rhs)
+                ));
+                break;
+            }
+            self.multiply(&p, &mut q);
+            let alpha = rz / dot(&p, &q);
+            for u in 0..n {
+                self.x[u] += alpha * p[u];
+                r[u] -= alpha * q[u];
+                z[u] = inv_d[u] * r[u];
+            }
+            let rz_new = dot(&r, &z);
+            let beta = rz_new / rz;
+            rz = rz_new;
+            for u in 0..n {
+                p[u] = z[u] + beta * p[u];
+            }
+            iterations += 1;
+        }
+        self.stats.cg_iterations += iterations as u64;
+        self.cg = [r, p, z, q];
+        result
+    }
+
+    /// ΔT into `x`, then the residual of the solve into the stats.
     fn solve(&mut self) -> Result<(), String> {
+        match self.solver {
+            LinearSolver::Cholesky => self.solve_cholesky()?,
+            LinearSolver::Cg { tolerance } => self.solve_cg(tolerance)?,
+        }
+        // Residual of the solve, A x − b.
+        let mut res = std::mem::take(&mut self.heat);
+        self.multiply(&self.x, &mut res);
+        for (r, b) in res.iter_mut().zip(&self.rhs) {
+            *r -= b;
+        }
+        let norm = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+        let scale = norm(&self.rhs);
+        let rel = norm(&res) / scale;
+        self.heat = res;
+        if scale > 0.0 {
+            if !rel.is_finite() {
+                return Err("conduction: the solve is not finite".into());
+            }
+            self.stats.worst_residual = self.stats.worst_residual.max(rel);
+        }
+        Ok(())
+    }
+
+    /// ΔT into `x`: numeric Cholesky on the kept symbolic one, then the solve.
+    fn solve_cholesky(&mut self) -> Result<(), String> {
         let n = self.elem_of.len();
         let sym = self.symbolic.as_ref().expect("pattern built");
         let pattern =
@@ -463,26 +608,6 @@ impl<const N: usize> Conduction<N> {
             Par::Seq,
             stack,
         );
-        // Residual of the solve, A x − b, with A from its upper triangle.
-        let res = &mut self.heat;
-        for (u, r) in res.iter_mut().enumerate() {
-            *r = self.values[self.diag_slot[u]] * self.x[u] - self.rhs[u];
-        }
-        for lf in &self.live {
-            let (a, b) = (lf.ua as usize, lf.ub as usize);
-            let v = self.values[lf.slot as usize];
-            res[a] += v * self.x[b];
-            res[b] += v * self.x[a];
-        }
-        let norm = |v: &[f64]| v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-        let scale = norm(&self.rhs);
-        if scale > 0.0 {
-            let rel = norm(res) / scale;
-            if !rel.is_finite() {
-                return Err("conduction: the solve is not finite".into());
-            }
-            self.stats.worst_residual = self.stats.worst_residual.max(rel);
-        }
         Ok(())
     }
 }

@@ -34,7 +34,7 @@ fn still_model(mesh: AxiMesh, mat: &Material, every: u32) -> AxiModel {
     }];
     let mut spec = AxiModelSpec::new(&[mesh], bodies);
     spec.fixed_nodes = (0..n).collect();
-    spec.conduction = Some(ConductionSpec { every_steps: every });
+    spec.conduction = Some(ConductionSpec::every(every));
     AxiModel::new(spec).unwrap()
 }
 
@@ -385,7 +385,7 @@ fn impact_fingerprint(threads: usize, steps: usize) -> (Vec<u64>, f64, u64) {
         );
         s.elems_per_radius = 8;
         let mut spec = s.spec();
-        spec.conduction = Some(ConductionSpec { every_steps: 7 });
+        spec.conduction = Some(ConductionSpec::every(7));
         let mut m = AxiModel::new(spec).unwrap();
         for _ in 0..steps {
             m.step().unwrap();
@@ -432,7 +432,7 @@ fn restart_mid_interval_is_bitwise() {
         );
         s.elems_per_radius = 6;
         let mut spec = s.spec();
-        spec.conduction = Some(ConductionSpec { every_steps: 7 });
+        spec.conduction = Some(ConductionSpec::every(7));
         spec
     };
     let fingerprint = |m: &AxiModel| -> Vec<u64> {
@@ -474,7 +474,7 @@ fn no_conductivity_is_bitwise_adiabatic() {
         s.elems_per_radius = 6;
         let mut spec = s.spec();
         if conduct {
-            spec.conduction = Some(ConductionSpec { every_steps: 3 });
+            spec.conduction = Some(ConductionSpec::every(3));
         }
         let mut m = AxiModel::new(spec).unwrap();
         for _ in 0..200 {
@@ -520,7 +520,7 @@ fn conduction_cost() {
                 n = (n as f64 * 1.05).ceil() as usize;
             };
             let mut spec = s.spec();
-            spec.conduction = Some(ConductionSpec { every_steps: 1 });
+            spec.conduction = Some(ConductionSpec::every(1));
             let mut m = AxiModel::new(spec).unwrap();
             let ne = m.elements().len();
             m.step().unwrap();
@@ -564,7 +564,7 @@ fn impact_peak_temperature() {
             500.0,
         );
         let mut spec = s.spec();
-        spec.conduction = every.map(|every_steps| ConductionSpec { every_steps });
+        spec.conduction = every.map(|every_steps| ConductionSpec::every(every_steps));
         let mut m = AxiModel::new(spec).unwrap();
         m.run_to(40e-9).unwrap();
         let peak = |body: u32| {

@@ -31,6 +31,11 @@ fn diffusivity(m: &Material) -> f64 {
 
 /// One body on `mesh`, every node fixed, conduction every `every` steps.
 fn still_model(mesh: HexMesh, mat: &Material, every: u32) -> HexModel {
+    still_model_with(mesh, mat, ConductionSpec::every(every))
+}
+
+/// The same with the conduction `spec`.
+fn still_model_with(mesh: HexMesh, mat: &Material, conduction: ConductionSpec) -> HexModel {
     let (nn, ne) = (mesh.nodes.len() as u32, mesh.elems.len());
     let body = BodySpec {
         name: "body".into(),
@@ -40,7 +45,7 @@ fn still_model(mesh: HexMesh, mat: &Material, every: u32) -> HexModel {
     };
     let mut spec = HexModelSpec::new(mesh, vec![0; ne], vec![body]);
     spec.fixed = (0..nn).collect();
-    spec.conduction = Some(ConductionSpec { every_steps: every });
+    spec.conduction = Some(conduction);
     HexModel::new(spec).unwrap()
 }
 
@@ -228,7 +233,7 @@ fn impact_scene(every: Option<u32>) -> ImpactScene {
         block_depth: 2.0,
         growth: 1.3,
         speed: 600.0,
-        conduction: every.map(|every_steps| ConductionSpec { every_steps }),
+        conduction: every.map(|every_steps| ConductionSpec::every(every_steps)),
         ..ImpactScene::cold_spray(&library())
     }
 }
@@ -376,6 +381,61 @@ fn conduction_lowers_the_impact_peak_temperature() {
     assert!(err_c < 1e-2);
 }
 
+/// CG (Jacobi, relative residual 1e-10) against Cholesky on a still
+/// 12³ block with a rough initial temperature, 40 solves: the temperatures
+/// agree to far below what conduction changes, and the heat moved is
+/// conserved as exactly (it comes from the face fluxes either way). (On a
+/// moving impact the two drift apart as any perturbation of the mechanics
+/// does, so the comparison is made with the nodes fixed.)
+#[test]
+fn cg_solves_as_cholesky_does() {
+    let al = library_material("paper.al2024");
+    let run = |spec: ConductionSpec| {
+        let n = 12;
+        let h = 1e-6;
+        let mut m = still_model_with(box_mesh(n, n, n, [[0.0, n as f64 * h]; 3]), &al, spec);
+        let mut seed = 99u64;
+        for e in 0..m.elements().len() {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            m.set_temperature(
+                e,
+                300.0 + 400.0 * ((seed >> 11) as f64 / (1u64 << 53) as f64),
+            );
+        }
+        let t0 = temps(&m);
+        for _ in 0..40 {
+            m.step().unwrap();
+        }
+        (t0, temps(&m), m.conduction_stats().unwrap())
+    };
+    let (t0, t_chol, s_chol) = run(ConductionSpec::every(1));
+    let (_, t_cg, s_cg) = run(ConductionSpec::every(1).with_cg(1e-10));
+    let max_diff = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    let d = max_diff(&t_cg, &t_chol);
+    let effect = max_diff(&t_chol, &t0);
+    println!(
+        "CG vs Cholesky, 12^3 block, {} solves: largest temperature difference {d:.3e} K, {:.2e} of what conduction changes ({effect:.2} K) (tol 1e-8); CG {:.1} iterations per solve, worst residual {:.1e} (Cholesky {:.1e}); worst imbalance CG {:.1e}, Cholesky {:.1e} (tol 1e-12)",
+        s_cg.solves,
+        d / effect,
+        s_cg.cg_iterations as f64 / s_cg.solves as f64,
+        s_cg.worst_residual,
+        s_chol.worst_residual,
+        s_cg.worst_imbalance,
+        s_chol.worst_imbalance
+    );
+    assert!(d / effect < 1e-8, "CG differs by {d} K");
+    assert!(s_cg.worst_imbalance < 1e-12 && s_cg.worst_residual <= 1e-10);
+    assert_eq!(s_cg.symbolic_factorisations, 0);
+    assert_eq!(s_chol.cg_iterations, 0);
+}
+
 /// Cost of the conduction solve on hex blocks of about 50k elements (a
 /// solve every step, 1 thread; the solve is serial): a uniform 37³ cube and
 /// the graded impact scene. Run with
@@ -389,19 +449,17 @@ fn conduction_cost() {
         .unwrap();
     pool.install(|| {
         let al = library_material("paper.al2024");
-        let cube = {
+        let cube = |spec: ConductionSpec| {
             let n = 37;
             let h = 1e-6;
-            let mut m = still_model(
-                box_mesh(n, n, n, [[0.0, n as f64 * h]; 3]),
-                &al,
-                1,
-            );
+            let mut m = still_model_with(box_mesh(n, n, n, [[0.0, n as f64 * h]; 3]), &al, spec);
             for (e, p) in centroids(&m).iter().enumerate() {
                 m.set_temperature(e, 300.0 + 100.0 * (p[0] * 1e5).sin());
             }
-            ("uniform 37^3 cube", m)
+            m
         };
+        let cg_cube = ("uniform 37^3 cube, CG", cube(ConductionSpec::every(1).with_cg(1e-10)));
+        let cube = ("uniform 37^3 cube, Cholesky", cube(ConductionSpec::every(1)));
         let scene = {
             let mut s = impact_scene(Some(1));
             s.block_half_width = 3.0;
@@ -416,9 +474,17 @@ fn conduction_cost() {
                 }
                 n += 2;
             }
-            ("graded impact scene", s.build().unwrap())
+            let cg = ImpactScene {
+                conduction: s.conduction.map(|c| c.with_cg(1e-10)),
+                ..s.clone()
+            };
+            (
+                ("graded impact scene, Cholesky", s.build().unwrap()),
+                ("graded impact scene, CG", cg.build().unwrap()),
+            )
         };
-        for (name, mut m) in [cube, scene] {
+        let (scene, cg_scene) = scene;
+        for (name, mut m) in [cg_cube, cg_scene, cube, scene] {
             // The first solve includes the symbolic factorisation.
             m.step().unwrap();
             let first = m.conduction_stats().unwrap();
@@ -429,13 +495,14 @@ fn conduction_cost() {
             let last = m.conduction_stats().unwrap();
             let wall = last.wall_time - first.wall_time;
             println!(
-                "conduction cost, {name}: {} elements ({} unknowns): first solve {:.0} ms, then {:.1} ms per solve = {:.0} ns per element per solve ({:.0} % numeric factorisation); mechanics {:.0} ns per element-step (1 thread)",
+                "conduction cost, {name}: {} elements ({} unknowns): first solve {:.0} ms, then {:.1} ms per solve = {:.0} ns per element per solve ({:.0} % numeric factorisation, {:.1} CG iterations per solve); mechanics {:.0} ns per element-step (1 thread)",
                 m.elements().len(),
                 last.unknowns,
                 first.wall_time * 1e3,
                 wall / solves as f64 * 1e3,
                 wall * 1e9 / (solves * m.elements().len()) as f64,
                 100.0 * (last.factor_time - first.factor_time) / wall,
+                (last.cg_iterations - first.cg_iterations) as f64 / solves as f64,
                 m.phase_seconds().iter().sum::<f64>() * 1e9 / (m.steps() as f64 * m.elements().len() as f64),
             );
         }
