@@ -371,6 +371,8 @@ impl SphModel {
             sr: &self.sr,
             rart: &self.rart,
             art_on: &self.art_on,
+            // An exact "any": the same for every schedule.
+            art_any: self.art_on.par_iter().any(|&on| on),
             active: &self.active,
             nl: &self.nl,
             uniform: &self.uniform,

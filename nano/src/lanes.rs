@@ -210,6 +210,93 @@ unsafe fn gather_avx2<const S: usize>(a: &[[f64; S]], idx: &[u32; LANES]) -> [F4
     out
 }
 
+/// Rows `j[0..4]` of an array of `[f64; 3]` as three lanes (the first
+/// components of the four rows, the second, the third): the values of an
+/// AVX2 gather, read with plain loads and shuffles (gathers of strided rows
+/// are several times slower on some CPUs). Reads only the rows' own bytes.
+///
+/// # Safety
+/// AVX2 is present and every `j[l]` indexes a row of `base`'s array.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn rows3_avx2(
+    base: *const [f64; 3],
+    j: [usize; LANES],
+) -> [std::arch::x86_64::__m256d; 3] {
+    use std::arch::x86_64::*;
+    let p = |l: usize| base.add(j[l]) as *const f64;
+    // (a0 a1 c0 c1) and (b0 b1 d0 d1) for rows a, b, c, d.
+    let q0 = _mm256_insertf128_pd::<1>(
+        _mm256_castpd128_pd256(_mm_loadu_pd(p(0))),
+        _mm_loadu_pd(p(2)),
+    );
+    let q1 = _mm256_insertf128_pd::<1>(
+        _mm256_castpd128_pd256(_mm_loadu_pd(p(1))),
+        _mm_loadu_pd(p(3)),
+    );
+    let lo = _mm_loadh_pd(_mm_load_sd(p(0).add(2)), p(1).add(2));
+    let hi = _mm_loadh_pd(_mm_load_sd(p(2).add(2)), p(3).add(2));
+    [
+        _mm256_unpacklo_pd(q0, q1),
+        _mm256_unpackhi_pd(q0, q1),
+        _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), hi),
+    ]
+}
+
+/// Entries `j[0..4]` of an f64 array as one lane group, as
+/// [`rows3_avx2`] (scalar loads: quicker than a gather here too).
+///
+/// # Safety
+/// AVX2 is present and every `j[l]` indexes an entry of `base`'s array.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn col_avx2(base: *const f64, j: [usize; LANES]) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let lo = _mm_loadh_pd(_mm_load_sd(base.add(j[0])), base.add(j[1]));
+    let hi = _mm_loadh_pd(_mm_load_sd(base.add(j[2])), base.add(j[3]));
+    _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), hi)
+}
+
+/// As [`rows3_avx2`] for rows of six (a `Sym6`).
+///
+/// # Safety
+/// AVX2 is present and every `j[l]` indexes a row of `base`'s array.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn rows6_avx2(
+    base: *const [f64; 6],
+    j: [usize; LANES],
+) -> [std::arch::x86_64::__m256d; 6] {
+    use std::arch::x86_64::*;
+    let p = |l: usize| base.add(j[l]) as *const f64;
+    let r = [0, 1, 2, 3].map(|l| _mm256_loadu_pd(p(l)));
+    // The first four components: a 4×4 transpose.
+    let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+    let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+    let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+    let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+    // The last two: (a4 a5 c4 c5) and (b4 b5 d4 d5).
+    let q0 = _mm256_insertf128_pd::<1>(
+        _mm256_castpd128_pd256(_mm_loadu_pd(p(0).add(4))),
+        _mm_loadu_pd(p(2).add(4)),
+    );
+    let q1 = _mm256_insertf128_pd::<1>(
+        _mm256_castpd128_pd256(_mm_loadu_pd(p(1).add(4))),
+        _mm_loadu_pd(p(3).add(4)),
+    );
+    [
+        _mm256_permute2f128_pd::<0x20>(t0, t2),
+        _mm256_permute2f128_pd::<0x20>(t1, t3),
+        _mm256_permute2f128_pd::<0x31>(t0, t2),
+        _mm256_permute2f128_pd::<0x31>(t1, t3),
+        _mm256_unpacklo_pd(q0, q1),
+        _mm256_unpackhi_pd(q0, q1),
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -259,6 +346,30 @@ mod tests {
         if std::is_x86_feature_detected!("avx2") {
             // SAFETY: AVX2 is present; indices < 9.
             assert_eq!(unsafe { gather_avx2::<3>(&rows, &idx) }, g);
+            // Row loads: the gathered values, also for the last row.
+            let rows6: Vec<[f64; 6]> = (0..9)
+                .map(|k| std::array::from_fn(|c| k as f64 + 0.1 * c as f64))
+                .collect();
+            let js = idx.map(|j| j as usize);
+            let lanes = |v: std::arch::x86_64::__m256d| {
+                let mut o = [0.0; LANES];
+                // SAFETY: AVX is present; o holds four f64.
+                unsafe { std::arch::x86_64::_mm256_storeu_pd(o.as_mut_ptr(), v) };
+                F4(o)
+            };
+            // SAFETY: AVX2 is present; indices < 9.
+            let (r3, r6, g6) = unsafe {
+                (
+                    rows3_avx2(rows.as_ptr(), js),
+                    rows6_avx2(rows6.as_ptr(), js),
+                    gather_avx2::<6>(&rows6, &idx),
+                )
+            };
+            assert_eq!(r3.map(lanes), g);
+            let col: Vec<f64> = rows.iter().map(|r| r[1]).collect();
+            // SAFETY: AVX2 is present; indices < 9.
+            assert_eq!(lanes(unsafe { col_avx2(col.as_ptr(), js) }), g[1]);
+            assert_eq!(r6.map(lanes), g6);
         }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx") {

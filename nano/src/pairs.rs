@@ -34,6 +34,8 @@
 
 use crate::contact::{ContactLaw, ContactSurface, Probe};
 use crate::kernel::CubicSpline;
+#[cfg(target_arch = "x86_64")]
+use crate::lanes::{col_avx2, rows3_avx2, rows6_avx2};
 use crate::lanes::{gather, lane_sums, Rows, F4, LANES};
 use crate::neighbours::NeighbourList;
 use materials::Sym6;
@@ -287,8 +289,6 @@ impl Geom {
         inv_hi: f64,
     ) {
         use std::arch::x86_64::*;
-        debug_assert!(3 * x.len() < i32::MAX as usize);
-        let base = x.as_ptr() as *const f64;
         let (xi0, xi1, xi2) = (
             _mm256_set1_pd(xi[0]),
             _mm256_set1_pd(xi[1]),
@@ -304,10 +304,10 @@ impl Geom {
         let mut groups = chunk.chunks_exact(LANES);
         for q in &mut groups {
             let jv = _mm_loadu_si128(q.as_ptr() as *const __m128i);
-            let j3 = _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv);
-            let d0 = _mm256_sub_pd(xi0, _mm256_i32gather_pd::<8>(base, j3));
-            let d1 = _mm256_sub_pd(xi1, _mm256_i32gather_pd::<8>(base.add(1), j3));
-            let d2 = _mm256_sub_pd(xi2, _mm256_i32gather_pd::<8>(base.add(2), j3));
+            let xj = rows3_avx2(x.as_ptr(), std::array::from_fn(|l| q[l] as usize));
+            let d0 = _mm256_sub_pd(xi0, xj[0]);
+            let d1 = _mm256_sub_pd(xi1, xj[1]);
+            let d2 = _mm256_sub_pd(xi2, xj[2]);
             let r2 = _mm256_add_pd(
                 _mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)),
                 _mm256_mul_pd(d2, d2),
@@ -626,12 +626,12 @@ unsafe fn rate_terms_avx2(
     lanes: &mut [F4; 10],
 ) {
     use std::arch::x86_64::*;
-    debug_assert!(3 * v.len() < i32::MAX as usize && mass.len() == v.len());
+    debug_assert!(mass.len() == v.len());
     let mut acc = [_mm256_setzero_pd(); 10];
     for (a, l) in acc.iter_mut().zip(lanes.iter()) {
         *a = _mm256_loadu_pd(l.0.as_ptr());
     }
-    let (vb, mb) = (v.as_ptr() as *const f64, mass.as_ptr());
+    let mb = mass.as_ptr();
     let vi4 = [
         _mm256_set1_pd(vi[0]),
         _mm256_set1_pd(vi[1]),
@@ -640,9 +640,9 @@ unsafe fn rate_terms_avx2(
     let n = n.min(CAP) / LANES * LANES;
     let mut k = 0;
     while k < n {
-        let jv = _mm_loadu_si128(g.j.as_ptr().add(k) as *const __m128i);
-        let j3 = _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv);
-        let mj = _mm256_i32gather_pd::<8>(mb, jv);
+        let js = g.j4(k).map(|j| j as usize);
+        let vj = rows3_avx2(v.as_ptr(), js);
+        let mj = col_avx2(mb, js);
         let w = _mm256_loadu_pd(g.w.as_ptr().add(k));
         let gf = _mm256_loadu_pd(g.gf.as_ptr().add(k));
         acc[9] = _mm256_add_pd(acc[9], _mm256_mul_pd(mj, w));
@@ -653,8 +653,7 @@ unsafe fn rate_terms_avx2(
             _mm256_loadu_pd(g.dz.as_ptr().add(k)),
         ];
         for a in 0..3 {
-            let vja = _mm256_i32gather_pd::<8>(vb.add(a), j3);
-            let mdv = _mm256_mul_pd(mg, _mm256_sub_pd(vja, vi4[a]));
+            let mdv = _mm256_mul_pd(mg, _mm256_sub_pd(vj[a], vi4[a]));
             for c in 0..3 {
                 acc[3 * a + c] = _mm256_add_pd(acc[3 * a + c], _mm256_mul_pd(mdv, d[c]));
             }
@@ -688,6 +687,8 @@ pub(crate) struct ForceInputs<'a> {
     /// Artificial stress R/ρ².
     pub rart: &'a [Sym6],
     pub art_on: &'a [bool],
+    /// Some particle has R ≠ 0 (else no pair has an artificial stress).
+    pub art_any: bool,
     pub active: &'a [bool],
     pub nl: &'a NeighbourList,
     /// Particles whose whole list shares their primary and h.
@@ -779,8 +780,11 @@ struct Own {
     sr: Sym6,
     ra: Sym6,
     art: bool,
+    /// May a pair of i have R_i + R_j ≠ 0 (else its artificial stress is
+    /// skipped, as every pair's term would be)?
+    art_near: bool,
     dx0: f64,
-    /// 1/W(Δp, h_i) of the artificial stress.
+    /// 1/W(Δp, h_i) of the artificial stress (0 without `art_near`).
     inv_w_dp: f64,
     uniform: bool,
     m: f64,
@@ -956,6 +960,7 @@ impl ForceInputs<'_> {
     #[inline(always)]
     fn own(&self, i: usize) -> Own {
         let hi = self.h[i];
+        let art_near = self.use_art && self.art_any;
         Own {
             i,
             v: self.v[i],
@@ -966,8 +971,13 @@ impl ForceInputs<'_> {
             sr: self.sr[i],
             ra: self.rart[i],
             art: self.art_on[i],
+            art_near,
             dx0: self.dx0[i],
-            inv_w_dp: 1.0 / self.kern.w(self.dx0[i], hi),
+            inv_w_dp: if art_near {
+                1.0 / self.kern.w(self.dx0[i], hi)
+            } else {
+                0.0
+            },
             uniform: self.uniform[i],
             m: self.mass[i],
         }
@@ -1166,7 +1176,7 @@ impl ForceInputs<'_> {
         for (&j, t) in js.iter().zip(fj) {
             sc.add(j, t);
         }
-        if self.use_art {
+        if own.art_near {
             #[cfg(target_arch = "x86_64")]
             if AVX && self.n_art == 4.0 {
                 // SAFETY: AVX2 is on (`AVX`); j < n (see `at`).
@@ -1324,7 +1334,6 @@ impl ForceInputs<'_> {
     #[inline]
     unsafe fn terms_avx2(&self, b: &mut ForceBlock, own: &Own, n: usize, lanes: &mut [F4; 4]) {
         use std::arch::x86_64::*;
-        debug_assert!(6 * self.sr.len() < i32::MAX as usize);
         let set = _mm256_set1_pd;
         let (add, sub, mul, div) = (
             |a, b| _mm256_add_pd(a, b),
@@ -1336,8 +1345,6 @@ impl ForceInputs<'_> {
         for (a, l) in acc.iter_mut().zip(lanes.iter()) {
             *a = _mm256_loadu_pd(l.0.as_ptr());
         }
-        let vb = self.v.as_ptr() as *const f64;
-        let sb = self.sr.as_ptr() as *const f64;
         let (mb, rb, cb, bb, hb) = (
             self.mass.as_ptr(),
             self.rho.as_ptr(),
@@ -1360,17 +1367,12 @@ impl ForceInputs<'_> {
         let n = n.min(CAP) / LANES * LANES;
         let mut k = 0;
         while k < n {
-            let jv = _mm_loadu_si128(g.j.as_ptr().add(k) as *const __m128i);
-            let j3 = _mm_add_epi32(_mm_slli_epi32::<1>(jv), jv);
-            let j6 = _mm_slli_epi32::<1>(j3);
-            let gat = |p: *const f64, idx: __m128i| _mm256_i32gather_pd::<8>(p, idx);
-            let vij = [
-                sub(vi[0], gat(vb, j3)),
-                sub(vi[1], gat(vb.add(1), j3)),
-                sub(vi[2], gat(vb.add(2), j3)),
-            ];
-            let mj = gat(mb, jv);
-            let hj = if own.uniform { hi } else { gat(hb, jv) };
+            let js = g.j4(k).map(|j| j as usize);
+            let gat = |p: *const f64| col_avx2(p, js);
+            let vj = rows3_avx2(self.v.as_ptr(), js);
+            let vij = [sub(vi[0], vj[0]), sub(vi[1], vj[1]), sub(vi[2], vj[2])];
+            let mj = gat(mb);
+            let hj = if own.uniform { hi } else { gat(hb) };
             _mm256_storeu_pd(b.m.as_mut_ptr().add(k), mj);
             _mm256_storeu_pd(b.h.as_mut_ptr().add(k), hj);
             let d = [
@@ -1380,7 +1382,7 @@ impl ForceInputs<'_> {
             ];
             let hij = mul(half, add(hi, hj));
             let vr = add(add(mul(vij[0], d[0]), mul(vij[1], d[1])), mul(vij[2], d[2]));
-            let rho_bar = mul(half, add(rhoi, gat(rb, jv)));
+            let rho_bar = mul(half, add(rhoi, gat(rb)));
             // vr.min(0.0): minpd gives its second operand for a NaN, as f64::min.
             let mu_num = mul(hij, _mm256_min_pd(vr, zero));
             let den = add(
@@ -1388,14 +1390,15 @@ impl ForceInputs<'_> {
                 mul(mul(c001, hij), hij),
             );
             let visc = add(
-                mul(mul(mul(m_alpha, half), add(ci, gat(cb, jv))), den),
+                mul(mul(mul(m_alpha, half), add(ci, gat(cb))), den),
                 mul(beta, mu_num),
             );
             let pi_ij = div(
-                mul(mul(mul(half, add(bali, gat(bb, jv))), mu_num), visc),
+                mul(mul(mul(half, add(bali, gat(bb))), mu_num), visc),
                 mul(mul(den, den), rho_bar),
             );
-            let sj = |e: usize| add(sri[e], gat(sb.add(e), j6));
+            let srj = rows6_avx2(self.sr.as_ptr(), js);
+            let sj = |e: usize| add(sri[e], srj[e]);
             let t = [
                 sub(sj(0), pi_ij),
                 sub(sj(1), pi_ij),
@@ -1474,7 +1477,6 @@ impl ForceInputs<'_> {
             set(own.inv_w_dp),
         );
         let mi = set(own.m);
-        let rb = self.rart.as_ptr() as *const f64;
         let db = self.dx0.as_ptr();
         let mut k0 = pads / LANES * LANES;
         while k0 < real {
@@ -1484,12 +1486,12 @@ impl ForceInputs<'_> {
                 k0 += LANES;
                 continue;
             }
-            let jv = _mm_loadu_si128(js.as_ptr() as *const __m128i);
-            let j6 = _mm_slli_epi32::<1>(_mm_add_epi32(_mm_slli_epi32::<1>(jv), jv));
+            let ju = js.map(|j| j as usize);
+            let raj = rows6_avx2(self.rart.as_ptr(), ju);
             let mut rs = [zero; 6];
             let mut nz = _mm256_setzero_pd();
             for (e, r) in rs.iter_mut().enumerate() {
-                *r = add(rai[e], _mm256_i32gather_pd::<8>(rb.add(e), j6));
+                *r = add(rai[e], raj[e]);
                 nz = _mm256_or_pd(nz, _mm256_cmp_pd::<_CMP_NEQ_UQ>(*r, zero));
             }
             // Pairs in pads..real with R_i + R_j not all zero.
@@ -1501,7 +1503,7 @@ impl ForceInputs<'_> {
                 continue;
             }
             let hj = _mm256_loadu_pd(b.h.as_ptr().add(k0));
-            let dx0j = _mm256_i32gather_pd::<8>(db, jv);
+            let dx0j = col_avx2(db, ju);
             let same = _mm256_and_pd(
                 _mm256_cmp_pd::<_CMP_EQ_OQ>(dx0j, dx0i),
                 _mm256_cmp_pd::<_CMP_EQ_OQ>(hj, hi),
