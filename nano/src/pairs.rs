@@ -42,8 +42,24 @@ use materials::Sym6;
 
 /// Pairs held at once (a multiple of `LANES`).
 const CAP: usize = 64;
-/// List entries filtered between two checks for room.
+/// Free slots below which the buffer is flushed before filtering more.
 const SUB: usize = 8;
+
+/// The next entries of `rest` to filter into a buffer holding `m` pairs:
+/// as many as it has room for (in whole lane groups unless they are the
+/// last), so that a list takes few calls of the filter.
+#[inline(always)]
+fn next_chunk<'l>(rest: &mut &'l [u32], m: usize) -> &'l [u32] {
+    let room = CAP.saturating_sub(m);
+    let take = if rest.len() <= room {
+        rest.len()
+    } else {
+        room / LANES * LANES
+    };
+    let (chunk, tail) = rest.split_at(take);
+    *rest = tail;
+    chunk
+}
 
 #[inline(always)]
 fn sym_dot(t: &Sym6, g: &[f64; 3]) -> [f64; 3] {
@@ -269,11 +285,11 @@ const fn keep_tables() -> ([[i32; 8]; 16], [[i32; 8]; 16]) {
 }
 
 impl Geom {
-    /// The uniform filter four list entries at a time: x_j gathered, r² and
+    /// The uniform filter four list entries at a time: x_j loaded, r² and
     /// the support test in lanes (the scalar operations in the scalar order,
     /// so the same bits), the kept lanes moved to the front and stored at m
     /// whole (the slots past the kept ones are overwritten later or never
-    /// read). The caller keeps m <= CAP − SUB and `chunk.len()` <= SUB.
+    /// read). The caller keeps m + `chunk.len()` <= CAP.
     ///
     /// # Safety
     /// AVX2 is present, and every entry of `chunk` is < `x.len()`.
@@ -543,10 +559,12 @@ impl RateInputs<'_> {
         let mut lanes = [F4([0.0; LANES]); 10];
         b.g.m = 0;
         b.g.pads = 0;
-        for chunk in self.nl.of(i).chunks(SUB) {
+        let mut rest = self.nl.of(i);
+        while !rest.is_empty() {
             if b.g.m > CAP - SUB {
                 self.flush::<AVX>(i, b, vi, &mut lanes, false);
             }
+            let chunk = next_chunk(&mut rest, b.g.m);
             b.g.filter::<AVX>(chunk, uniform, arrays, xi, hi, inv_hi, pi);
         }
         self.flush::<AVX>(i, b, vi, &mut lanes, true);
@@ -887,36 +905,26 @@ impl ForceInputs<'_> {
             std::mem::take(&mut b.rank),
             std::mem::take(&mut b.seq),
         );
-        rows.clear();
+        // Sized only: every entry is started below before its first use.
         rows.resize(len, Rows::ZERO);
-        rank.clear();
         rank.resize(len, 0);
-        seq.clear();
         seq.resize(len, Seq::ZERO);
-        // Neighbours below the block, from each particle's side.
-        for i in lo..hi {
-            let list = self.nl.of(i);
-            let n_below = list.iter().take_while(|&&j| (j as usize) < lo).count();
-            if n_below == 0 {
-                continue;
-            }
-            let own = self.own(i);
-            let mut s = ForceSums::ZERO;
-            let mut none = Scatter {
-                rows: &mut [],
-                rank: &mut [],
-                seq: &mut [],
-                lo,
-                hi: 0,
-            };
-            self.run::<AVX>(i, &own, &list[..n_below], &mut s, b, &mut none);
-            let k = i - lo;
-            rows[k] = s.acc;
-            rank[k] = s.rank;
-            seq[k] = s.seq;
-        }
         // The sweep: i's upper neighbours, the block's ones for both sides.
+        // The sums of i and of its neighbours in the block are started (with
+        // the pairs below the block, from their own side) just before their
+        // first use: at the block's start they would have left the cache
+        // again before most are used.
+        let mut started = 0;
         for i in lo..hi {
+            let last = self.nl.upper_of(i).last().map_or(i, |&j| j as usize);
+            let upto = last.clamp(i, hi - 1) + 1 - lo;
+            while started < upto {
+                let s = self.below_block::<AVX>(lo + started, lo, b);
+                rows[started] = s.acc;
+                rank[started] = s.rank;
+                seq[started] = s.seq;
+                started += 1;
+            }
             if !self.active[i] {
                 out(i, None);
                 continue;
@@ -948,6 +956,27 @@ impl ForceInputs<'_> {
             out(i, Some(self.finish(i, &own, &s)));
         }
         (b.rows, b.rank, b.seq) = (rows, rank, seq);
+    }
+
+    /// The sums of particle i (in the block from `lo`) over its neighbours
+    /// below the block, from its side.
+    #[inline(always)]
+    fn below_block<const AVX: bool>(&self, i: usize, lo: usize, b: &mut ForceBlock) -> ForceSums {
+        let mut s = ForceSums::ZERO;
+        let list = self.nl.of(i);
+        let n_below = list.iter().take_while(|&&j| (j as usize) < lo).count();
+        if n_below > 0 {
+            let own = self.own(i);
+            let mut none = Scatter {
+                rows: &mut [],
+                rank: &mut [],
+                seq: &mut [],
+                lo,
+                hi: 0,
+            };
+            self.run::<AVX>(i, &own, &list[..n_below], &mut s, b, &mut none);
+        }
+        s
     }
 
     /// (1 − ν²)/E of particle i's material.
@@ -1049,10 +1078,12 @@ impl ForceInputs<'_> {
         start_run(&mut b.g, i, s.rank);
         let mut lanes = s.acc.to_lanes();
         let mut kept = 0;
-        for chunk in entries.chunks(SUB) {
+        let mut rest = entries;
+        while !rest.is_empty() {
             if b.g.m > CAP - SUB {
                 self.flush::<AVX>(b, own, (s, &mut lanes), sc, false);
             }
+            let chunk = next_chunk(&mut rest, b.g.m);
             let m0 = b.g.m;
             if own.uniform {
                 // All of the same primary: SPH pairs only.
