@@ -65,6 +65,110 @@ fn sym_eigen(a: &Sym6) -> ([f64; 3], [[f64; 3]; 3]) {
     ([m[0][0], m[1][1], m[2][2]], q)
 }
 
+/// [`sym_eigen`] of four tensors at once, one per AVX2 lane: every lane
+/// runs the scalar sequence of operations (the same +, −, ×, ÷, √ and
+/// comparisons, no FMA), and a lane whose scalar loop would stop or skip a
+/// rotation keeps its values (blends), so each result has the bits
+/// `sym_eigen` gives. Four rotations' latency chains overlap.
+///
+/// # Safety
+/// AVX2 is present.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sym_eigen4(a: &[Sym6; 4]) -> [([f64; 3], [[f64; 3]; 3]); 4] {
+    use std::arch::x86_64::*;
+    let (add, sub, mul, div) = (
+        |x, y| _mm256_add_pd(x, y),
+        |x, y| _mm256_sub_pd(x, y),
+        |x, y| _mm256_mul_pd(x, y),
+        |x, y| _mm256_div_pd(x, y),
+    );
+    let lane = |e: usize| _mm256_setr_pd(a[0][e], a[1][e], a[2][e], a[3][e]);
+    let (zero, one, two) = (
+        _mm256_setzero_pd(),
+        _mm256_set1_pd(1.0),
+        _mm256_set1_pd(2.0),
+    );
+    let sign = _mm256_set1_pd(-0.0);
+    let mut m = [
+        [lane(0), lane(3), lane(5)],
+        [lane(3), lane(1), lane(4)],
+        [lane(5), lane(4), lane(2)],
+    ];
+    let mut q = [[one, zero, zero], [zero, one, zero], [zero, zero, one]];
+    // Lanes still iterating (all bits set).
+    let mut live = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    let tiny = _mm256_set1_pd(1e-30);
+    for _sweep in 0..12 {
+        let off = add(
+            add(mul(m[0][1], m[0][1]), mul(m[1][2], m[1][2])),
+            mul(m[0][2], m[0][2]),
+        );
+        let scale = add(
+            add(mul(m[0][0], m[0][0]), mul(m[1][1], m[1][1])),
+            mul(m[2][2], m[2][2]),
+        );
+        let stop = _mm256_or_pd(
+            _mm256_cmp_pd::<_CMP_LE_OQ>(off, mul(tiny, scale)),
+            _mm256_cmp_pd::<_CMP_EQ_OQ>(off, zero),
+        );
+        live = _mm256_andnot_pd(stop, live);
+        if _mm256_movemask_pd(live) == 0 {
+            break;
+        }
+        for (p, r) in [(0usize, 1usize), (1, 2), (0, 2)] {
+            let on = _mm256_and_pd(live, _mm256_cmp_pd::<_CMP_NEQ_UQ>(m[p][r], zero));
+            if _mm256_movemask_pd(on) == 0 {
+                continue;
+            }
+            let theta = div(sub(m[r][r], m[p][p]), mul(two, m[p][r]));
+            // f64::signum: ±1 with θ's sign, NaN for NaN.
+            let sgn = _mm256_or_pd(_mm256_and_pd(theta, sign), one);
+            let sgn = _mm256_blendv_pd(
+                sgn,
+                _mm256_set1_pd(f64::NAN),
+                _mm256_cmp_pd::<_CMP_UNORD_Q>(theta, theta),
+            );
+            let abs = _mm256_andnot_pd(sign, theta);
+            let t = div(sgn, add(abs, _mm256_sqrt_pd(add(mul(theta, theta), one))));
+            let t = _mm256_blendv_pd(t, one, _mm256_cmp_pd::<_CMP_EQ_OQ>(theta, zero));
+            let c = div(one, _mm256_sqrt_pd(add(mul(t, t), one)));
+            let s = mul(t, c);
+            let pick = |new: __m256d, old: __m256d| _mm256_blendv_pd(old, new, on);
+            for row in m.iter_mut() {
+                let (mkp, mkr) = (row[p], row[r]);
+                row[p] = pick(sub(mul(c, mkp), mul(s, mkr)), mkp);
+                row[r] = pick(add(mul(s, mkp), mul(c, mkr)), mkr);
+            }
+            let (rp, rr) = (m[p], m[r]);
+            for k in 0..3 {
+                m[p][k] = pick(sub(mul(c, rp[k]), mul(s, rr[k])), rp[k]);
+                m[r][k] = pick(add(mul(s, rp[k]), mul(c, rr[k])), rr[k]);
+            }
+            for row in q.iter_mut() {
+                let (qp, qr) = (row[p], row[r]);
+                row[p] = pick(sub(mul(c, qp), mul(s, qr)), qp);
+                row[r] = pick(add(mul(s, qp), mul(c, qr)), qr);
+            }
+        }
+    }
+    let get = |v: __m256d| {
+        let mut o = [0.0; 4];
+        _mm256_storeu_pd(o.as_mut_ptr(), v);
+        o
+    };
+    let (md, qv) = (
+        [get(m[0][0]), get(m[1][1]), get(m[2][2])],
+        q.map(|row| row.map(get)),
+    );
+    std::array::from_fn(|l| {
+        (
+            [md[0][l], md[1][l], md[2][l]],
+            std::array::from_fn(|i| std::array::from_fn(|k| qv[i][k][l])),
+        )
+    })
+}
+
 /// True when every eigenvalue of σ is below −10⁻⁹·max|σ_ij| (Sylvester's
 /// criterion on −σ with margins far above round-off): then the eigenvalues
 /// Jacobi finds are all negative too, and the artificial stress is zero
@@ -86,19 +190,33 @@ fn clearly_negative_definite(s: &Sym6) -> bool {
 
 /// Gray–Monaghan–Swift artificial stress of σ, divided by ρ²:
 /// R_a = −ε σ_a/ρ² for tensile principal stresses σ_a > 0, else 0.
-pub(crate) fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
-    if eps == 0.0 {
-        return [0.0; 6];
-    }
-    // Gershgorin: every eigenvalue ≤ max_i (σ_ii + Σ_j≠i |σ_ij|); skip compression.
-    let s = sigma;
-    let g = (s[0] + s[3].abs() + s[5].abs())
-        .max(s[1] + s[3].abs() + s[4].abs())
-        .max(s[2] + s[4].abs() + s[5].abs());
-    if g <= 0.0 || clearly_negative_definite(s) {
+/// (`derive` takes its steps four particles at a time.)
+#[cfg(test)]
+fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
+    if !needs_eigen(sigma, eps) {
         return [0.0; 6];
     }
     let (lam, q) = sym_eigen(sigma);
+    art_from_eigen(lam, &q, rho, eps)
+}
+
+/// False when the artificial stress of σ is zero without decomposing σ
+/// (no artificial stress, or σ has no positive eigenvalue by Gershgorin or
+/// by `clearly_negative_definite`).
+fn needs_eigen(s: &Sym6, eps: f64) -> bool {
+    if eps == 0.0 {
+        return false;
+    }
+    // Gershgorin: every eigenvalue ≤ max_i (σ_ii + Σ_j≠i |σ_ij|); skip compression.
+    let g = (s[0] + s[3].abs() + s[5].abs())
+        .max(s[1] + s[3].abs() + s[4].abs())
+        .max(s[2] + s[4].abs() + s[5].abs());
+    !(g <= 0.0 || clearly_negative_definite(s))
+}
+
+/// The artificial stress from σ's eigenvalues `lam` and vectors `q` (as
+/// `sym_eigen` gives them).
+fn art_from_eigen(lam: [f64; 3], q: &[[f64; 3]; 3], rho: f64, eps: f64) -> Sym6 {
     if lam.iter().all(|&l| l <= 0.0) {
         return [0.0; 6];
     }
@@ -113,6 +231,37 @@ pub(crate) fn artificial_stress(sigma: &Sym6, rho: f64, eps: f64) -> Sym6 {
         comp(2, 0),
     ]
 }
+
+/// The artificial stress of the particles `wait[..n]` (indices into `rho`,
+/// `ra` and `on`) from their stresses `sig`, decomposed four at a time.
+#[allow(clippy::type_complexity)]
+fn decompose4(
+    avx2: bool,
+    (wait, sig, n): (&[usize; 4], &[Sym6; 4], usize),
+    rho: &[f64],
+    eps: f64,
+    (ra, on): (&mut [Sym6], &mut [bool]),
+) {
+    #[cfg(target_arch = "x86_64")]
+    let eig = if avx2 {
+        // SAFETY: AVX2 is present (the caller's check).
+        unsafe { sym_eigen4(sig) }
+    } else {
+        sig.map(|s| sym_eigen(&s))
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let eig = {
+        let _ = avx2;
+        sig.map(|s| sym_eigen(&s))
+    };
+    for (&k, (lam, q)) in wait.iter().zip(&eig).take(n) {
+        ra[k] = art_from_eigen(*lam, q, rho[k], eps);
+        on[k] = ra[k].iter().any(|&e| e != 0.0);
+    }
+}
+
+/// Particles per parallel task of `derive`.
+const DERIVE_CHUNK: usize = 256;
 
 /// Particles per block of the pair passes: each pair inside a block is
 /// evaluated once (see `pairs`). The results do not depend on it.
@@ -245,26 +394,54 @@ impl SphModel {
         } else {
             (&self.state, &self.rho)
         };
-        (&mut self.c, &mut self.sr, &mut self.rart, &mut self.art_on)
+        let avx2 = crate::lanes::have_avx2();
+        let dc = DERIVE_CHUNK;
+        (
+            self.c.par_chunks_mut(dc),
+            self.sr.par_chunks_mut(dc),
+            self.rart.par_chunks_mut(dc),
+            self.art_on.par_chunks_mut(dc),
+        )
             .into_par_iter()
             .enumerate()
-            .for_each(|(i, (c, sr, ra, on))| {
-                let m = &mats[mat[i] as usize];
-                let st = &state[i];
-                let r = rho[i];
-                *c = sound_speed(m, st, r);
-                let sig = st.stress();
-                let ir2 = 1.0 / (r * r);
-                *sr = [
-                    sig[0] * ir2,
-                    sig[1] * ir2,
-                    sig[2] * ir2,
-                    sig[3] * ir2,
-                    sig[4] * ir2,
-                    sig[5] * ir2,
-                ];
-                *ra = artificial_stress(&sig, r, eps);
-                *on = ra.iter().any(|&e| e != 0.0);
+            .for_each(|(ci, (c, sr, ra, on))| {
+                let lo = ci * dc;
+                // Particles whose R needs Jacobi, four at a time.
+                let (mut wait, mut sig4, mut n4) = ([0usize; 4], [[0.0; 6]; 4], 0);
+                let rho = &rho[lo..lo + c.len()];
+                for k in 0..c.len() {
+                    let i = lo + k;
+                    let m = &mats[mat[i] as usize];
+                    let st = &state[i];
+                    let r = rho[k];
+                    c[k] = sound_speed(m, st, r);
+                    let sig = st.stress();
+                    let ir2 = 1.0 / (r * r);
+                    sr[k] = [
+                        sig[0] * ir2,
+                        sig[1] * ir2,
+                        sig[2] * ir2,
+                        sig[3] * ir2,
+                        sig[4] * ir2,
+                        sig[5] * ir2,
+                    ];
+                    if needs_eigen(&sig, eps) {
+                        (wait[n4], sig4[n4]) = (k, sig);
+                        n4 += 1;
+                        if n4 == 4 {
+                            decompose4(avx2, (&wait, &sig4, n4), rho, eps, (ra, on));
+                            n4 = 0;
+                        }
+                    } else {
+                        ra[k] = [0.0; 6];
+                        on[k] = false;
+                    }
+                }
+                if n4 > 0 {
+                    // The lanes past n4: zero tensors (no rotation).
+                    sig4[n4..].fill([0.0; 6]);
+                    decompose4(avx2, (&wait, &sig4, n4), rho, eps, (ra, on));
+                }
             });
     }
 
@@ -498,6 +675,58 @@ mod tests {
         );
         let t = artificial_stress(&[2.0, 2.0, 2.0, 0.0, 0.0, 0.0], 2.0, 0.3);
         assert!((t[0] + 0.3 * 2.0 / 4.0).abs() < 1e-14 && t[3].abs() < 1e-14);
+    }
+
+    #[test]
+    fn four_lane_jacobi_has_the_bits_of_the_scalar_one() {
+        #[cfg(target_arch = "x86_64")]
+        if crate::lanes::have_avx2() {
+            let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+            let mut next = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+            };
+            let mut differ = 0;
+            let cases = 50_000;
+            for k in 0..cases {
+                // Tension, compression and mixed, some with zero shears or
+                // equal diagonals (θ = 0), and zero tensors.
+                let mut s4 = [[0.0; 6]; 4];
+                for (l, s) in s4.iter_mut().enumerate() {
+                    let kind = (k + l) % 5;
+                    for (e, v) in s.iter_mut().enumerate() {
+                        *v = match kind {
+                            0 => 1e9 * next(),
+                            1 if e >= 3 => 0.0,
+                            1 => 1e8 * next(),
+                            2 if e < 3 => 5e8,
+                            2 => 1e8 * next(),
+                            3 => 0.0,
+                            _ => 1e9 * next() + if e < 3 { 2e9 } else { 0.0 },
+                        };
+                    }
+                }
+                // SAFETY: AVX2 is present (checked above).
+                let four = unsafe { sym_eigen4(&s4) };
+                for (s, (lam, q)) in s4.iter().zip(&four) {
+                    let (lam1, q1) = sym_eigen(s);
+                    let bits = |l: &[f64; 3], q: &[[f64; 3]; 3]| {
+                        l.iter()
+                            .chain(q.iter().flatten())
+                            .map(|v| v.to_bits())
+                            .collect::<Vec<_>>()
+                    };
+                    differ += (bits(lam, q) != bits(&lam1, &q1)) as usize;
+                }
+            }
+            println!(
+                "four-lane Jacobi: {differ} of {} decompositions differ from the scalar one in any bit (tol 0)",
+                4 * cases
+            );
+            assert_eq!(differ, 0);
+        }
     }
 
     #[test]
