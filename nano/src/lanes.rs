@@ -259,7 +259,8 @@ pub(crate) unsafe fn col_avx2(base: *const f64, j: [usize; LANES]) -> std::arch:
     _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), hi)
 }
 
-/// As [`rows3_avx2`] for rows of six (a `Sym6`).
+/// As [`rows3_avx2`] for rows of six (a `Sym6`): the first four
+/// components a 4×4 transpose.
 ///
 /// # Safety
 /// AVX2 is present and every `j[l]` indexes a row of `base`'s array.
@@ -272,12 +273,7 @@ pub(crate) unsafe fn rows6_avx2(
 ) -> [std::arch::x86_64::__m256d; 6] {
     use std::arch::x86_64::*;
     let p = |l: usize| base.add(j[l]) as *const f64;
-    let r = [0, 1, 2, 3].map(|l| _mm256_loadu_pd(p(l)));
-    // The first four components: a 4×4 transpose.
-    let t0 = _mm256_unpacklo_pd(r[0], r[1]);
-    let t1 = _mm256_unpackhi_pd(r[0], r[1]);
-    let t2 = _mm256_unpacklo_pd(r[2], r[3]);
-    let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+    let r = transpose4([0, 1, 2, 3].map(|l| _mm256_loadu_pd(p(l))));
     // The last two: (a4 a5 c4 c5) and (b4 b5 d4 d5).
     let q0 = _mm256_insertf128_pd::<1>(
         _mm256_castpd128_pd256(_mm_loadu_pd(p(0).add(4))),
@@ -288,12 +284,36 @@ pub(crate) unsafe fn rows6_avx2(
         _mm_loadu_pd(p(3).add(4)),
     );
     [
+        r[0],
+        r[1],
+        r[2],
+        r[3],
+        _mm256_unpacklo_pd(q0, q1),
+        _mm256_unpackhi_pd(q0, q1),
+    ]
+}
+
+/// The 4×4 transpose of four lane groups: lane l of group g becomes lane g
+/// of group l.
+///
+/// # Safety
+/// AVX is present.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[inline]
+pub(crate) unsafe fn transpose4(
+    r: [std::arch::x86_64::__m256d; 4],
+) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+    let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+    let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+    let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+    [
         _mm256_permute2f128_pd::<0x20>(t0, t2),
         _mm256_permute2f128_pd::<0x20>(t1, t3),
         _mm256_permute2f128_pd::<0x31>(t0, t2),
         _mm256_permute2f128_pd::<0x31>(t1, t3),
-        _mm256_unpacklo_pd(q0, q1),
-        _mm256_unpackhi_pd(q0, q1),
     ]
 }
 

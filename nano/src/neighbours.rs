@@ -192,6 +192,34 @@ impl NeighbourList {
             + 8 * self.reach_build.capacity()
     }
 
+    /// Ask for the first and last entries of i's list to be brought into
+    /// cache (a hint: no effect on results; nothing for i out of range).
+    #[inline]
+    pub fn prefetch(&self, i: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            let c = i / CHUNK;
+            if let (Some(seg), Some(&a), Some(&z)) = (
+                self.seg.get(c),
+                self.start.get(i + c),
+                self.start.get(i + c + 1),
+            ) {
+                let p = seg.as_ptr();
+                // SAFETY: a prefetch does not fault; a <= z <= seg.len(), so
+                // the offsets stay inside (or one past) the segment.
+                unsafe {
+                    _mm_prefetch::<_MM_HINT_T0>(p.add(a as usize) as *const i8);
+                    _mm_prefetch::<_MM_HINT_T0>(
+                        p.add(z.saturating_sub(1).max(a) as usize) as *const i8
+                    );
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = i;
+    }
+
     /// The neighbours of i above it (the tail of its list).
     #[inline]
     pub fn upper_of(&self, i: usize) -> &[u32] {

@@ -35,13 +35,15 @@
 use crate::contact::{ContactLaw, ContactSurface, Probe};
 use crate::kernel::CubicSpline;
 #[cfg(target_arch = "x86_64")]
-use crate::lanes::{col_avx2, rows3_avx2, rows6_avx2};
+use crate::lanes::{col_avx2, rows3_avx2, rows6_avx2, transpose4};
 use crate::lanes::{gather, lane_sums, Rows, F4, LANES};
 use crate::neighbours::NeighbourList;
 use materials::Sym6;
 
 /// Pairs held at once (a multiple of `LANES`).
 const CAP: usize = 64;
+/// How many particles ahead pass B prefetches the lists it will read.
+const LIST_AHEAD: usize = 4;
 /// Free slots below which the buffer is flushed before filtering more.
 const SUB: usize = 8;
 
@@ -916,6 +918,9 @@ impl ForceInputs<'_> {
         // again before most are used.
         let mut started = 0;
         for i in lo..hi {
+            // The lists the sweep and the starts will read next.
+            self.nl.prefetch(i + LIST_AHEAD);
+            self.nl.prefetch(lo + started + LIST_AHEAD);
             let last = self.nl.upper_of(i).last().map_or(i, |&j| j as usize);
             let upto = last.clamp(i, hi - 1) + 1 - lo;
             while started < upto {
@@ -1459,13 +1464,10 @@ impl ForceInputs<'_> {
                 neg(mul(mgj, f[2])),
                 mul(mul(hp, mgj), vr),
             );
-            let (t0, t1) = (_mm256_unpacklo_pd(a, bb), _mm256_unpackhi_pd(a, bb));
-            let (t2, t3) = (_mm256_unpacklo_pd(c, dd), _mm256_unpackhi_pd(c, dd));
             let fj = b.fj.as_mut_ptr().add(k) as *mut f64;
-            _mm256_storeu_pd(fj, _mm256_permute2f128_pd::<0x20>(t0, t2));
-            _mm256_storeu_pd(fj.add(4), _mm256_permute2f128_pd::<0x20>(t1, t3));
-            _mm256_storeu_pd(fj.add(8), _mm256_permute2f128_pd::<0x31>(t0, t2));
-            _mm256_storeu_pd(fj.add(12), _mm256_permute2f128_pd::<0x31>(t1, t3));
+            for (l, row) in transpose4([a, bb, c, dd]).into_iter().enumerate() {
+                _mm256_storeu_pd(fj.add(4 * l), row);
+            }
             k += LANES;
         }
         for (a, l) in acc.iter().zip(lanes.iter_mut()) {
