@@ -229,6 +229,22 @@ impl CoupledState {
     pub fn sph_particles(&self) -> usize {
         self.h.children.iter().map(|c| c.model.len()).sum()
     }
+
+    /// The FE element-steps and SPH particle-steps per second of simulated
+    /// time, the FE stepping at `window` (each child sub-cycles at its own
+    /// stable step).
+    pub fn work_rate(&self, window: f64) -> crate::sim::WorkRate {
+        let particle_steps = self
+            .h
+            .children
+            .iter()
+            .map(|c| c.model.live() as f64 / c.model.stable_dt().min(window))
+            .sum();
+        crate::sim::WorkRate {
+            element_steps: micro::FeModel::live_elements(&self.h.parent.model) as f64 / window,
+            particle_steps,
+        }
+    }
 }
 
 /// The run loop's handle; the state stays reachable after the loop ends.
@@ -284,6 +300,10 @@ impl Simulation for CoupledSim {
     }
     fn unit(&self) -> &'static str {
         "element"
+    }
+    fn work_rate(&self) -> crate::sim::WorkRate {
+        let st = self.lock();
+        st.work_rate(st.h.window())
     }
     fn attach_output(&mut self, out: &Path, resumed: bool) -> Result<(), String> {
         self.lock().attach(out, resumed)

@@ -286,9 +286,16 @@ fn report(
 ) -> ExitCode {
     match result {
         Ok(run::Ended::Complete(summary)) => {
+            let rate = match summary.metrics.get("ns_per_particle_step") {
+                Some(ns) => format!("{ns:.1} ns per particle-step"),
+                None => format!(
+                    "{:.1} ns per element-cycle",
+                    summary.cost.ns_per_element_cycle
+                ),
+            };
             println!(
-                "status: complete, {} steps in {:.2} s ({:.1} ns per element-cycle, {} threads)",
-                summary.cost.steps, summary.cost.wall_s, summary.cost.ns_per_element_cycle, threads
+                "status: complete, {} steps in {:.2} s ({rate}, {threads} threads)",
+                summary.cost.steps, summary.cost.wall_s
             );
             println!(
                 "energy error {:.3e}, hourglass/internal {:.3e}",

@@ -118,6 +118,20 @@ fn history_columns(probes: &[Probe]) -> Vec<String> {
     c
 }
 
+/// A frame of fields.h5: the snapshot and, beside SPH particles on an FE
+/// block, the block's fields at the same time.
+fn write_frame(
+    writer: &mut FieldWriter,
+    model: &dyn Simulation,
+    snap: &Snapshot,
+) -> crate::output::h5::H5Result<()> {
+    writer.write_frame(snap)?;
+    match model.substrate_fields() {
+        Some(s) => writer.write_substrate_frame(&s),
+        None => Ok(()),
+    }
+}
+
 fn history_row(model: &dyn Simulation, snap: &Snapshot, probes: &[Probe]) -> Vec<f64> {
     let e = model.energy();
     let mut r = vec![
@@ -194,7 +208,10 @@ pub fn run(mut scene: BuiltScene, opts: &RunOptions) -> Result<Ended, RunError> 
     summary.write(&opts.out).map_err(out_err)?;
     let f0 = scene.model.snapshot();
     let mut writer = FieldWriter::create(&opts.out, &scene.case_name, &f0).map_err(out_err)?;
-    writer.write_frame(&f0).map_err(out_err)?;
+    if let Some(s) = scene.model.substrate_fields() {
+        writer.add_substrate(&s).map_err(out_err)?;
+    }
+    write_frame(&mut writer, scene.model.as_ref(), &f0).map_err(out_err)?;
     let mut history =
         History::create(&opts.out, &history_columns(&scene.probes)).map_err(out_err)?;
     let mut metrics = scene.metrics.clone();
@@ -326,7 +343,7 @@ fn drive(
             st.history_rows += 1;
             st.last_sampled_step = steps;
             if frame_due {
-                writer.write_frame(&f).map_err(out_err)?;
+                write_frame(&mut writer, scene.model.as_ref(), &f).map_err(out_err)?;
                 st.frames_written += 1;
                 st.next_frame += st.frame_dt;
             }
@@ -352,7 +369,7 @@ fn drive(
     let final_fields = scene.model.snapshot();
     if final_fields.step() != st.last_sampled_step || failure.is_some() {
         st.metrics.sample(&final_fields);
-        writer.write_frame(&final_fields).map_err(out_err)?;
+        write_frame(&mut writer, scene.model.as_ref(), &final_fields).map_err(out_err)?;
         history
             .row(&history_row(
                 scene.model.as_ref(),
@@ -401,8 +418,12 @@ fn drive(
         .map_err(RunError::Output)?;
     summary.metrics.extend(extra);
     if scene.model.unit() == "particle" {
+        // A model that sub-cycles gave its own figure.
         let ns = summary.cost.ns_per_element_cycle;
-        summary.metrics.insert("ns_per_particle_step".into(), ns);
+        summary
+            .metrics
+            .entry("ns_per_particle_step".into())
+            .or_insert(ns);
     }
     summary.write(&opts.out).map_err(out_err)?;
     match failure {

@@ -268,14 +268,14 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     // Planning figures per element- or particle-step with 2 threads on the
     // 2-core reference machine (CPU time of `splat bench` scenes, issue notes
     // 2026-12-14); the targets are lower (60 / 150 / 700 ns).
-    let mut ns = match (unit, f0.kind) {
-        ("particle", _) => 1000.0,
-        (_, Some(CellKind::AxiQuad4)) => 85.0,
+    const NS_PARTICLE: f64 = 1000.0;
+    let mut ns_element = match f0.kind {
+        Some(CellKind::AxiQuad4) => 85.0,
         _ => 185.0,
     };
     // A conduction solve once every `every_steps` steps.
     if let Some(c) = conduction(lc) {
-        ns += (conduction_solve_ns(case) / c.every_steps as f64).round();
+        ns_element += (conduction_solve_ns(case) / c.every_steps as f64).round();
     }
     if unit == "element" {
         plan.insert("elements".into(), elements.to_string());
@@ -286,12 +286,22 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
         "steps_estimated".into(),
         format!("{steps:.0} (before deformation shrinks dt)"),
     );
+    let work = model.work_rate();
+    let seconds = case.end_time.0
+        * (work.element_steps * ns_element + work.particle_steps * NS_PARTICLE)
+        * 1e-9;
+    let rate = match (work.element_steps > 0.0, work.particle_steps > 0.0) {
+        (true, true) => format!(
+            "{ns_element} ns per element-step and {NS_PARTICLE} ns per particle-step ({:.3e} element-steps and {:.3e} SPH particle-steps)",
+            work.element_steps * case.end_time.0,
+            work.particle_steps * case.end_time.0
+        ),
+        (false, true) => format!("{NS_PARTICLE} ns per particle-step"),
+        _ => format!("{ns_element} ns per element-step"),
+    };
     plan.insert(
         "run_time_estimated".into(),
-        format!(
-            "{:.1} s at {ns} ns per {unit}-step",
-            steps * elements as f64 * ns * 1e-9
-        ),
+        format!("{seconds:.1} s at {rate}"),
     );
     plan.insert(
         "memory_estimated".into(),

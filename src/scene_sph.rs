@@ -276,7 +276,14 @@ fn on_fe_substrate(
         ),
     );
     plan.insert("elements_substrate".into(), elements.to_string());
-    Ok((OnFeSubstrate { st, spec }, plan))
+    Ok((
+        OnFeSubstrate {
+            st,
+            spec,
+            steps_at_attach: [0; 2],
+        },
+        plan,
+    ))
 }
 
 /// The agglomerate on the FE substrate as a [`Simulation`]: a step is one
@@ -286,7 +293,16 @@ fn on_fe_substrate(
 pub struct OnFeSubstrate {
     pub st: CoupledState,
     pub spec: nano::MetricsSpec,
+    /// Windows and SPH steps when this process took the run up (start or
+    /// resume): the cost figures count the steps since, as the coupling's
+    /// clocks do.
+    pub steps_at_attach: [u64; 2],
 }
+
+/// The window the penalty allows while particles press on the block, in
+/// SPH steps: 1.5–1.6 in the seed's 500 m/s case at CI resolution (after
+/// the first contact, tests/state2_fe.rs), for the run-time estimate.
+pub const CONTACT_WINDOW_SPH_STEPS: f64 = 1.5;
 
 /// The window is at most this fraction of 1/ω of the stiffest surface
 /// node, ω² = (its share of the touching particles' penalty stiffness) /
@@ -345,6 +361,21 @@ impl OnFeSubstrate {
         m.insert("coupling_parent_s".into(), t.parent);
         m.insert("coupling_child_s".into(), t.child);
         m.insert("coupling_mapping_s".into(), t.mapping);
+        // Each side's wall time over its own steps (a window holds several
+        // SPH steps); live counts as now.
+        let [w0, s0] = self.steps_at_attach;
+        let windows = (self.st.h.windows() - w0).max(1) as f64;
+        let sph_steps = (c.model.steps() - s0).max(1) as f64;
+        let elements = micro::FeModel::live_elements(&self.st.h.parent.model).max(1) as f64;
+        m.insert("sph_steps".into(), c.model.steps() as f64);
+        m.insert(
+            "ns_per_particle_step".into(),
+            t.child * 1e9 / (sph_steps * c.model.live().max(1) as f64),
+        );
+        m.insert(
+            "ns_per_element_step_fe".into(),
+            t.parent * 1e9 / (windows * elements),
+        );
         m
     }
 }
@@ -398,6 +429,28 @@ impl Simulation for OnFeSubstrate {
     }
     fn neighbours_mean(&self) -> f64 {
         self.child().model.neighbours_mean()
+    }
+    /// While the particles press on the block the penalty clips the window
+    /// to `CONTACT_WINDOW_SPH_STEPS` SPH steps (`penalty_window`), and the
+    /// SPH takes whole steps plus a clipped one in each: counted so
+    /// throughout (the contact lasts most of a seed run).
+    fn work_rate(&self) -> crate::sim::WorkRate {
+        let sph_dt = self.child().model.stable_dt();
+        let window = self.stable_dt().min(CONTACT_WINDOW_SPH_STEPS * sph_dt);
+        let sph_steps = (window / sph_dt).ceil();
+        crate::sim::WorkRate {
+            element_steps: micro::FeModel::live_elements(&self.st.h.parent.model) as f64 / window,
+            particle_steps: self.live() as f64 * sph_steps / window,
+        }
+    }
+    fn substrate_fields(&self) -> Option<micro::Fields> {
+        let mut f = micro::FeModel::fields(&self.st.h.parent.model);
+        f.step = self.st.h.windows();
+        Some(f)
+    }
+    fn attach_output(&mut self, _out: &std::path::Path, _resumed: bool) -> Result<(), String> {
+        self.steps_at_attach = [self.st.h.windows(), self.child().model.steps()];
+        Ok(())
     }
     fn finish_output(
         &mut self,

@@ -33,6 +33,14 @@ impl Snapshot {
     }
 }
 
+/// Work per second of simulated time of a [`Simulation`], for the run-time
+/// estimate: FE element-steps and SPH particle-steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorkRate {
+    pub element_steps: f64,
+    pub particle_steps: f64,
+}
+
 pub trait Simulation: Send {
     fn time(&self) -> f64;
     fn steps(&self) -> u64;
@@ -52,6 +60,27 @@ pub trait Simulation: Send {
     /// Mean neighbour count (SPH); 0 for FE.
     fn neighbours_mean(&self) -> f64 {
         0.0
+    }
+    /// The FE substrate beside an SPH snapshot (state 2 on the FE block),
+    /// written with each frame of fields.h5.
+    fn substrate_fields(&self) -> Option<Fields> {
+        None
+    }
+    /// The element- and particle-steps a second of simulated time costs
+    /// at the stable step: `live` of the `unit` per step unless the model
+    /// sub-cycles.
+    fn work_rate(&self) -> WorkRate {
+        let n = self.live() as f64 / self.stable_dt();
+        match self.unit() {
+            "particle" => WorkRate {
+                element_steps: 0.0,
+                particle_steps: n,
+            },
+            _ => WorkRate {
+                element_steps: n,
+                particle_steps: 0.0,
+            },
+        }
     }
     /// The run's output folder, before the first step of a fresh run
     /// (`resumed` false) or after a restore (true): models that write

@@ -59,7 +59,7 @@ fn summary(dir: &Path) -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     if let Some(m) = s["metrics"].as_object_mut() {
         m.retain(|k, _| {
-            k != "ns_per_particle_step"
+            !k.starts_with("ns_per")
                 && k != "coupling_overhead_fraction"
                 && !(k.starts_with("coupling_") && k.ends_with("_s"))
         });

@@ -136,6 +136,7 @@ fn bounce(v: f64, e: f64) -> ((f64, f64), Bounce, Bounce, u64) {
             recorder: Default::default(),
         },
         spec: nano::MetricsSpec::new(0, 0.0, a, 2.0 * a),
+        steps_at_attach: [0; 2],
     };
     let mut fe_b = Bounce {
         f_max: 0.0,
@@ -318,6 +319,7 @@ fn seed_500_on_fe_runs_closed_and_bitwise_for_1_and_2_threads() {
         ] {
             assert!(metric(&s, k) > 0.0, "{k}");
         }
+        substrate_in_fields_h5(&out, &s);
         runs.push((out, s));
     }
     let (a, b) = (
@@ -335,7 +337,7 @@ fn seed_500_on_fe_runs_closed_and_bitwise_for_1_and_2_threads() {
         let mut m = s["metrics"].clone();
         let m = m.as_object_mut().unwrap();
         // Wall-clock figures are the only ones that may differ.
-        m.retain(|k, _| !k.ends_with("_s") && k != "ns_per_particle_step");
+        m.retain(|k, _| !k.ends_with("_s") && !k.starts_with("ns_per"));
         serde_json::Value::Object(m.clone())
     };
     let (ma, mb) = (strip(&runs[0].1), strip(&runs[1].1));
@@ -350,6 +352,87 @@ fn seed_500_on_fe_runs_closed_and_bitwise_for_1_and_2_threads() {
     assert!(differ.is_empty(), "{differ:?}");
     assert_eq!(ma, mb);
     assert_eq!(runs[0].1["energy"], runs[1].1["energy"]);
+}
+
+/// fields.h5 holds the FE block beside the particles: its mesh under
+/// `/substrate/mesh`, its fields in every frame, whose last frame gives the
+/// summary's substrate metrics exactly; fields.xdmf shows both.
+fn substrate_in_fields_h5(out: &std::path::Path, s: &serde_json::Value) {
+    let f = hdf5::File::open(out.join("fields.h5")).unwrap();
+    let cells = f.dataset("substrate/mesh/cells").unwrap().shape();
+    let mut frames = f.group("frames").unwrap().member_names().unwrap();
+    frames.sort();
+    for fr in &frames {
+        let n = f
+            .dataset(&format!("frames/{fr}/substrate/eps_p"))
+            .unwrap()
+            .shape();
+        assert_eq!(n[0], cells[0], "frame {fr}");
+    }
+    let last = f
+        .group(&format!("frames/{}/substrate", frames.last().unwrap()))
+        .unwrap();
+    let eps = last.dataset("eps_p").unwrap().read_raw::<f64>().unwrap();
+    let eroded = last.dataset("eroded").unwrap().read_raw::<u8>().unwrap();
+    let max = eps
+        .iter()
+        .zip(&eroded)
+        .filter(|(_, e)| **e == 0)
+        .map(|(v, _)| *v)
+        .fold(0.0_f64, f64::max);
+    let summary = metric(s, "substrate_max_plastic_strain");
+    println!(
+        "fields.h5: substrate of {} hex cells in {} frames; last frame max eps_p {max:.6e}, summary {summary:.6e} (tol: equal)",
+        cells[0],
+        frames.len()
+    );
+    assert_eq!(max, summary);
+    let xdmf = std::fs::read_to_string(out.join("fields.xdmf")).unwrap();
+    assert_eq!(
+        xdmf.matches("CollectionType=\"Spatial\"").count(),
+        frames.len()
+    );
+    assert!(xdmf.contains("fields.h5:/substrate/mesh/cells"));
+}
+
+/// The run-time estimate counts what the run costs: the SPH particles at
+/// their own step, and the FE block at the window the penalty clips to
+/// about 1.5 SPH steps while the particles press on it (the plan said
+/// 1.7 s for a 64 s run when it counted one particle-step per window). At
+/// CI resolution to the end, with the plan's ns per step: the cost
+/// estimated within 25 % of the cost of the steps taken.
+#[test]
+fn the_run_time_estimate_counts_the_sph_sub_steps_and_the_fe_block() {
+    use splat::sim::Simulation;
+    let lc = load(SEED_500, &CI);
+    let mut sim = splat::scene_sph::on_fe(&lc).unwrap();
+    let end = lc.case.end_time.0;
+    let work = sim.work_rate();
+    let (est_p, est_e) = (work.particle_steps * end, work.element_steps * end);
+    let elements = micro::FeModel::live_elements(&sim.st.h.parent.model) as f64;
+    let (mut taken_p, mut taken_e) = (0.0, 0.0);
+    while sim.time() < end * (1.0 - 1e-12) {
+        let before = sim.st.h.children[0].model.steps();
+        let live = sim.live() as f64;
+        sim.step().unwrap();
+        taken_p += live * (sim.st.h.children[0].model.steps() - before) as f64;
+        taken_e += elements;
+    }
+    let cost = |e: f64, p: f64| 185e-9 * e + 1000e-9 * p;
+    let (est, taken) = (cost(est_e, est_p), cost(taken_e, taken_p));
+    let rel = (est - taken).abs() / taken;
+    println!(
+        "state 2, CI resolution, {:.0} ns: SPH particle-steps estimated {est_p:.4e}, taken {taken_p:.4e}; FE element-steps estimated {est_e:.4e}, taken {taken_e:.4e}; cost at 185/1000 ns estimated {est:.3} s, taken {taken:.3} s (rel err {rel:.3e}, tol 0.25)",
+        end * 1e9,
+    );
+    assert!(rel <= 0.25, "cost {est} vs {taken}");
+    let built = splat::scene::build(&lc).unwrap();
+    let line = &built.plan["run_time_estimated"];
+    println!("plan: run_time_estimated {line}");
+    assert!(
+        line.contains("particle-step") && line.contains("element-step"),
+        "{line}"
+    );
 }
 
 /// Diagnostic (run by hand): the energy account of the state-2 scene split

@@ -25,6 +25,9 @@ pub struct FieldWriter {
     nodes: usize,
     cells: usize,
     nodes_per_cell: usize,
+    /// The FE substrate under SPH particles (state 2): its nodes and hex
+    /// cells, kept under `/substrate` and `frames/N/substrate`.
+    substrate: Option<(usize, usize)>,
 }
 
 fn str_attr(loc: &hdf5::Location, name: &str, value: &str) -> H5Result<()> {
@@ -139,7 +142,18 @@ impl FieldWriter {
             nodes,
             cells,
             nodes_per_cell: k,
+            substrate: None,
         })
+    }
+
+    /// Add the FE substrate the particles land on (state 2): its mesh under
+    /// `/substrate/mesh`, as `/mesh` is written for an FE run. Call before
+    /// the first frame; every frame then needs `write_substrate_frame`.
+    pub fn add_substrate(&mut self, f: &Fields) -> H5Result<()> {
+        let g = self.file.create_group("substrate")?;
+        let (nodes, cells, _) = write_mesh(&g, f)?;
+        self.substrate = Some((nodes, cells));
+        Ok(())
     }
 
     /// `reopen` for a resume: the reopen is first tried on a copy in a child
@@ -208,6 +222,18 @@ impl FieldWriter {
                 _ => return Err(bad_shape("particles/mass", &mass)),
             }
         };
+        let substrate = if file.link_exists("substrate") {
+            let mesh = file.group("substrate")?.group("mesh")?;
+            let cells = mesh.dataset("cells")?.shape();
+            let coords = mesh.dataset("coords0")?.shape();
+            match (cells.as_slice(), coords.as_slice()) {
+                (&[e, 8], &[n, 3]) => Some((n, e)),
+                (&[_, 8], _) => return Err(bad_shape("substrate/mesh/coords0", &coords)),
+                _ => return Err(bad_shape("substrate/mesh/cells", &cells)),
+            }
+        } else {
+            None
+        };
         Ok(FieldWriter {
             file,
             partial,
@@ -216,6 +242,7 @@ impl FieldWriter {
             nodes,
             cells,
             nodes_per_cell,
+            substrate,
         })
     }
 
@@ -239,6 +266,22 @@ impl FieldWriter {
         Ok(())
     }
 
+    /// The substrate's fields in the frame just written.
+    pub fn write_substrate_frame(&mut self, f: &Fields) -> H5Result<()> {
+        let (Some((nodes, cells)), Some((name, _))) = (self.substrate, self.frames.last()) else {
+            return Err(hdf5::Error::from("no substrate or no frame to add it to"));
+        };
+        if f.coords.len() != nodes || f.eps_p.len() != cells {
+            return Err(hdf5::Error::from("the substrate changed its mesh"));
+        }
+        let g = self
+            .file
+            .group("frames")?
+            .group(name)?
+            .create_group("substrate")?;
+        write_fe_frame(&g, f)
+    }
+
     /// Close the file, mark its status, rename it into place and write the XDMF index.
     pub fn finish(self, status: &str) -> H5Result<PathBuf> {
         let file = self.file;
@@ -251,7 +294,13 @@ impl FieldWriter {
         file.close()?;
         std::fs::rename(&self.partial, &self.final_path)
             .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
-        let xdmf = super::xdmf::render(&self.frames, self.nodes, self.cells, self.nodes_per_cell);
+        let xdmf = super::xdmf::render(
+            &self.frames,
+            self.nodes,
+            self.cells,
+            self.nodes_per_cell,
+            self.substrate,
+        );
         let xdmf_path = self.final_path.with_extension("xdmf");
         super::write_atomic(&xdmf_path, xdmf.as_bytes())
             .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
@@ -259,8 +308,9 @@ impl FieldWriter {
     }
 }
 
-/// The FE mesh: returns (nodes, cells, nodes per cell).
-fn write_mesh(file: &hdf5::File, f: &Fields) -> H5Result<(usize, usize, usize)> {
+/// The FE mesh in `file` (the file or the substrate's group): returns
+/// (nodes, cells, nodes per cell).
+fn write_mesh(file: &hdf5::Group, f: &Fields) -> H5Result<(usize, usize, usize)> {
     let kind = f.kind.unwrap_or(CellKind::Hex8);
     let k = if kind == CellKind::Hex8 { 8 } else { 4 };
     str_attr(

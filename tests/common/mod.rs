@@ -183,26 +183,38 @@ pub fn frame_bits(path: &Path) -> Vec<(String, Vec<u64>)> {
     names.sort();
     let mut out = Vec::new();
     for fr in names {
-        let g = frames.group(&fr).unwrap();
-        let mut ds = g.member_names().unwrap();
-        ds.sort();
-        for d in ds {
-            let data = g.dataset(&d).unwrap();
-            let bits: Vec<u64> = if data.dtype().unwrap().size() == 8 {
-                data.read_raw::<f64>()
-                    .unwrap()
-                    .iter()
-                    .map(|v| v.to_bits())
-                    .collect()
-            } else {
-                data.read_raw::<u8>()
-                    .unwrap()
-                    .iter()
-                    .map(|&v| v as u64)
-                    .collect()
-            };
-            out.push((format!("{fr}/{d}"), bits));
-        }
+        group_bits(&frames.group(&fr).unwrap(), &fr, &mut out);
     }
     out
+}
+
+/// The datasets of `g` and of its subgroups (a frame's `substrate`).
+fn group_bits(g: &hdf5::Group, prefix: &str, out: &mut Vec<(String, Vec<u64>)>) {
+    let mut ds = g.datasets().unwrap();
+    ds.sort_by_key(|d| d.name());
+    for data in ds {
+        let bits: Vec<u64> = if data.dtype().unwrap().size() == 8 {
+            data.read_raw::<f64>()
+                .unwrap()
+                .iter()
+                .map(|v| v.to_bits())
+                .collect()
+        } else {
+            data.read_raw::<u8>()
+                .unwrap()
+                .iter()
+                .map(|&v| v as u64)
+                .collect()
+        };
+        let name = data.name();
+        let leaf = name.rsplit('/').next().unwrap_or(&name);
+        out.push((format!("{prefix}/{leaf}"), bits));
+    }
+    let mut groups = g.groups().unwrap();
+    groups.sort_by_key(|s| s.name());
+    for sub in groups {
+        let name = sub.name();
+        let leaf = name.rsplit('/').next().unwrap_or(&name).to_string();
+        group_bits(&sub, &format!("{prefix}/{leaf}"), out);
+    }
 }

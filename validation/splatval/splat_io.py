@@ -43,18 +43,23 @@ def frame_names(h5):
 
 def read_frame(path, frame=-1):
     """One frame of fields.h5 as a dict of numpy arrays (plus `time`, `step`)
-    and the static groups (`mesh` or `particles`)."""
+    and the static groups (`mesh` or `particles`; `substrate` and
+    `substrate_mesh` for SPH particles on an FE block)."""
     import h5py
 
     with h5py.File(path, "r") as h5:
         names = frame_names(h5)
         g = h5["frames"][names[frame]]
-        out = {k: np.array(g[k]) for k in g.keys()}
+        out = {k: np.array(v) for k, v in g.items() if isinstance(v, h5py.Dataset)}
         out["time"] = float(g.attrs.get("time", np.nan))
         out["step"] = int(g.attrs.get("step", -1))
         for static in ("mesh", "particles"):
             if static in h5:
                 out[static] = {k: np.array(h5[static][k]) for k in h5[static].keys()}
+        # State 2 on the FE block: the block's fields and mesh beside the particles.
+        if "substrate" in g:
+            out["substrate"] = {k: np.array(v) for k, v in g["substrate"].items()}
+            out["substrate_mesh"] = {k: np.array(v) for k, v in h5["substrate"]["mesh"].items()}
         out["attrs"] = {k: _attr(v) for k, v in h5.attrs.items()}
     return out
 
