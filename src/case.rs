@@ -182,7 +182,7 @@ pub struct SolverInput {
     /// this many times the steps its first step promised (end_time / first
     /// dt): a time step that has shrunk far but not to the collapse ratio.
     pub step_budget: Option<f64>,
-    /// Implicit heat conduction within each body (the FE solvers only):
+    /// Implicit heat conduction within each FE body (`scene::has_fe`):
     /// true, false (adiabatic, as the seed) or "auto" (the default: on where
     /// the Fourier number says it matters, `reduction::conduction_matters`).
     pub conduction: Option<Conduction>,

@@ -24,16 +24,25 @@ pub struct Fourier {
 /// conductivities.
 pub fn fourier(lc: &LoadedCase) -> Option<Fourier> {
     let c = &lc.case;
-    let (s, p) = (c.substrate.as_ref()?, c.particle.as_ref()?);
+    let s = c.substrate.as_ref()?;
+    // An agglomerate's SPH does not conduct: the FE block alone counts.
+    let (diameter, bodies) = match (&c.particle, &c.agglomerate) {
+        (Some(p), _) => (
+            p.diameter.0,
+            vec![(&p.material, "particle"), (&s.material, "substrate")],
+        ),
+        (None, Some(a)) => (a.diameter.0, vec![(&s.material, "substrate")]),
+        (None, None) => return None,
+    };
     let mut worst: Option<Fourier> = None;
-    for (key, body) in [(&p.material, "particle"), (&s.material, "substrate")] {
+    for (key, body) in bodies {
         let Some(m) = lc.library.get(key) else {
             continue;
         };
         let Some(k) = m.conductivity else { continue };
         let alpha = k / (m.density * m.specific_heat);
         let f = Fourier {
-            over_radius: alpha * c.end_time.0 / (0.5 * p.diameter.0).powi(2),
+            over_radius: alpha * c.end_time.0 / (0.5 * diameter).powi(2),
             over_finest: alpha * c.end_time.0 / s.fine_size.0.powi(2),
             body,
         };
@@ -73,7 +82,7 @@ fn conduction_line(lc: &LoadedCase, f: &Fourier) -> String {
         (Conduction::On, _) if !matters_e => "implicit conduction within each body (solver.conduction = true), though the Fourier number says adiabatic would do",
         (Conduction::On, _) => "implicit conduction within each body (solver.conduction = true): it smooths the interface temperature peaks at the finest elements",
         (Conduction::Auto, false) if !matters_e => "adiabatic (auto): heat stays where plastic work makes it; override with solver.conduction = true",
-        (Conduction::Auto, false) => "WARNING: adiabatic, though conduction matters at the finest elements: only the FE solvers model it, so the interface temperature peaks are upper bounds",
+        (Conduction::Auto, false) => "WARNING: adiabatic, though conduction matters at the finest elements: only FE bodies model it, so the interface temperature peaks are upper bounds",
         (Conduction::Off, _) if !matters_e => "adiabatic (solver.conduction = false), as the Fourier number allows",
         (Conduction::Off, _) if !matters_r => "adiabatic (solver.conduction = false, as the seed): heat stays where it is made at the particle scale, but at the finest element conduction smooths the interface temperature peaks, which are therefore upper bounds; true or \"auto\" models it",
         (Conduction::Off, _) => "WARNING: adiabatic (solver.conduction = false), but conduction matters at the particle scale",
@@ -151,9 +160,9 @@ pub fn decisions(lc: &LoadedCase, plan: &mut BTreeMap<String, String>) {
             };
             plan.insert("decision_substrate".into(), line);
         }
-        if let Some(f) = fourier(lc) {
-            plan.insert("decision_conduction".into(), conduction_line(lc, &f));
-        }
+    }
+    if let Some(f) = fourier(lc) {
+        plan.insert("decision_conduction".into(), conduction_line(lc, &f));
     }
     let sph = match c.kind {
         Kind::Coupled => "only inside the coupling sub-domains; FE everywhere else",

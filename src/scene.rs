@@ -181,6 +181,15 @@ pub fn is_fe(case: &Case) -> bool {
     !matches!(case.kind, Kind::AgglomerateImpact | Kind::Coupled)
 }
 
+/// Whether the case's model has an FE body that can conduct heat: the FE
+/// solvers, the coupled model's FE parent, and the FE block under an
+/// agglomerate (the SPH side stays adiabatic).
+pub fn has_fe(case: &Case) -> bool {
+    is_fe(case)
+        || case.kind == Kind::Coupled
+        || (case.kind == Kind::AgglomerateImpact && case.substrate.is_some())
+}
+
 /// Whether the case's model is the axisymmetric FE solver.
 pub fn is_fe_axi(case: &Case) -> bool {
     case.geometry == Geometry::Axisymmetric && is_fe(case)
@@ -205,19 +214,19 @@ pub const HEX_CG_TOLERANCE: f64 = 1e-10;
 
 /// Whether the model is built with conduction: as the case says, or with
 /// "auto" (the default) where the Fourier number over the finest element
-/// says it matters, in the FE solvers (axisymmetric and 3D: a solve every
+/// says it matters, in the FE bodies (`has_fe`; axisymmetric and 3D: a solve every
 /// `DEFAULT_CONDUCTION_EVERY` steps costs ~0.1 µs per element-step, see
 /// `conduction_solve_ns`).
 pub fn conduction_on(lc: &LoadedCase) -> bool {
     match lc.case.solver.conduction.unwrap_or(Conduction::Auto) {
-        Conduction::On => is_fe(&lc.case),
+        Conduction::On => has_fe(&lc.case),
         Conduction::Off => false,
-        Conduction::Auto => is_fe(&lc.case) && crate::reduction::conduction_matters(lc),
+        Conduction::Auto => has_fe(&lc.case) && crate::reduction::conduction_matters(lc),
     }
 }
 
 /// The conduction an FE model is built with (None: adiabatic).
-fn conduction(lc: &LoadedCase) -> Option<micro::conduction::ConductionSpec> {
+pub(crate) fn conduction(lc: &LoadedCase) -> Option<micro::conduction::ConductionSpec> {
     conduction_on(lc).then(|| {
         let every = lc
             .case
@@ -238,10 +247,10 @@ fn conduction(lc: &LoadedCase) -> Option<micro::conduction::ConductionSpec> {
 pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
     let case = &lc.case;
     let bad = |field: &str, msg: String| CaseError::new(lc.file(), field, msg);
-    if case.solver.conduction == Some(Conduction::On) && !is_fe(case) {
+    if case.solver.conduction == Some(Conduction::On) && !has_fe(case) {
         return Err(bad(
             "solver.conduction",
-            "heat conduction is modelled by the FE solvers only (kinds impact, taylor, plate_impact, elastic_wave); allowed here: false or \"auto\"".into(),
+            "heat conduction is modelled in FE bodies only (kinds impact, taylor, plate_impact, elastic_wave, coupled, and agglomerate_impact on a [substrate]); allowed here: false or \"auto\"".into(),
         ));
     }
     let a = match (case.kind, case.geometry) {

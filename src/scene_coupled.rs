@@ -454,6 +454,9 @@ pub fn parts(lc: &LoadedCase, refine: usize) -> Result<Parts, CaseError> {
             },
         ],
     );
+    // Within each FE body; the handshake shell is a body of its own, so
+    // no heat crosses the FE–SPH interface but what the exchange maps.
+    spec.conduction = crate::scene::conduction(lc);
     let tol = 1e-9 * w;
     let depth = s.depth.0;
     let side = |x: [f64; 3]| {
@@ -720,6 +723,7 @@ pub fn substrate_block(
             temperature: s.temperature.0,
         }],
     );
+    spec.conduction = crate::scene::conduction(lc);
     let tol = 1e-9 * w;
     let depth = s.depth.0;
     let side = |x: [f64; 3]| {

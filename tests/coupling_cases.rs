@@ -381,7 +381,13 @@ fn handshake_elements_do_not_limit_the_fe_step() {
 #[test]
 fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
     use micro::hex::solver::{MASK_RETIRED, MASK_RETIRED_FAILED};
-    let lc = small_case(&["particle.velocity=\"900 m/s\"", "coupling.record=false"]);
+    // Adiabatic, as this scenario was found: conduction cools the shell
+    // below the damage that wrecks it.
+    let lc = small_case(&[
+        "particle.velocity=\"900 m/s\"",
+        "coupling.record=false",
+        "solver.conduction=false",
+    ]);
     let t_end = lc.case.end_time.0 * (1.0 - 1e-12);
     let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
     let (mut first, mut saved) = (None, None);

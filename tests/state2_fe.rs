@@ -395,6 +395,57 @@ fn substrate_in_fields_h5(out: &std::path::Path, s: &serde_json::Value) {
     assert!(xdmf.contains("fields.h5:/substrate/mesh/cells"));
 }
 
+/// Conduction in the FE block under the agglomerate (`solver.conduction =
+/// true`; the seed's cases are adiabatic): the run closes its energy
+/// balance as the adiabatic one does, the block's hottest element is
+/// cooler (heat leaves the sheared crater skin), and the deposit's
+/// mechanics move little (the SPH side stays adiabatic; the block's
+/// thermal softening is all that changes them): area ratio within 5 %.
+#[test]
+fn conduction_in_the_fe_block_cools_its_hottest_element_and_keeps_the_balance() {
+    let mut runs = Vec::new();
+    for cond in ["false", "true"] {
+        let out = out_dir(&format!("state2_fe_conduction_{cond}"));
+        let mut sets: Vec<String> = CI.iter().map(|s| s.to_string()).collect();
+        sets.push(format!("solver.conduction={cond}"));
+        let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+        let (o, s) = run_case(SEED_500, &out, 1, &sets);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let err = s["energy"]["error_rel"].as_f64().unwrap();
+        let plan = s["plan"]["decision_conduction"]
+            .as_str()
+            .unwrap_or("")
+            .to_string();
+        println!(
+            "conduction {cond}: energy error {err:.3e} (tol 2e-2), substrate max T {:.2} K, area ratio {:.4}, crater {:.4e} m; {plan}",
+            metric(&s, "substrate_max_temperature_k"),
+            metric(&s, "area_ratio"),
+            metric(&s, "crater_depth_m")
+        );
+        assert!(err <= 0.02, "energy error {err}");
+        assert_eq!(
+            plan.contains("implicit conduction"),
+            cond == "true",
+            "{plan}"
+        );
+        runs.push(s);
+    }
+    let (t_ad, t_c) = (
+        metric(&runs[0], "substrate_max_temperature_k"),
+        metric(&runs[1], "substrate_max_temperature_k"),
+    );
+    let (a_ad, a_c) = (
+        metric(&runs[0], "area_ratio"),
+        metric(&runs[1], "area_ratio"),
+    );
+    let rel = (a_c - a_ad).abs() / a_ad;
+    println!(
+        "substrate max T adiabatic {t_ad:.2} K, conducting {t_c:.2} K (must be lower); area ratio change {rel:.3e} (tol 5e-2)"
+    );
+    assert!(t_c < t_ad);
+    assert!(rel <= 0.05);
+}
+
 /// The run-time estimate counts what the run costs: the SPH particles at
 /// their own step, and the FE block at the window the penalty clips to
 /// about 1.5 SPH steps while the particles press on it (the plan said
