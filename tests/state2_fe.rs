@@ -519,7 +519,8 @@ fn energy_split() {
             let c = &sim.st.h.children[0];
             let e = c.model.energy();
             let link = c.surface.as_ref().unwrap();
-            let p = link.potential(&c.model) + link.dissipated();
+            let (pot, diss) = (link.potential(&c.model), link.dissipated());
+            let p = pot + diss;
             let fe = sim.st.h.parent.account();
             // Particles below the surface: caught (δ > a) and lost (deeper
             // than the catch depth under the surface).
@@ -543,7 +544,7 @@ fn energy_split() {
                 }
             }
             println!(
-                "  centres below the surface {deep}, below the catch depth {lost}, largest δ/a {dmax:.3}; window {:.3e} s, penalty window {:.3e} s, windows {}",
+                "  centres below the surface {deep}, below the catch depth {lost}, largest δ/a {dmax:.3}; penalty potential {pot:.4e} J, damping dissipated {diss:.4e} J; window {:.3e} s, penalty window {:.3e} s, windows {}",
                 sim.st.h.window(),
                 sim.penalty_window(),
                 sim.st.h.windows()
