@@ -87,7 +87,7 @@ fn track(v: [f64; 3], v_prev: f64, dt: f64, m: f64, t: f64, b: &mut Bounce, t0: 
 /// One bounce of a 0.5 µm Fe particle at `v` with restitution `e` on the
 /// FE block (1 µm elements) and on the Hertz wall, with Hertz's (peak
 /// force, duration).
-fn bounce(v: f64, e: f64) -> ((f64, f64), Bounce, Bounce, u64) {
+fn bounce(v: f64, e: f64) -> ((f64, f64), Bounce, Bounce, u64, f64) {
     let a = 0.5e-6;
     let z = a + 1e-11;
     // The FE block of the seed case, smaller: the contact (tens of nm
@@ -138,6 +138,7 @@ fn bounce(v: f64, e: f64) -> ((f64, f64), Bounce, Bounce, u64) {
         spec: nano::MetricsSpec::new(0, 0.0, a, 2.0 * a),
         steps_at_attach: [0; 2],
     };
+    sim.st.initial = sim.st.account().total();
     let mut fe_b = Bounce {
         f_max: 0.0,
         rebound: 0.0,
@@ -154,6 +155,7 @@ fn bounce(v: f64, e: f64) -> ((f64, f64), Bounce, Bounce, u64) {
         track(vv, vp, t - t_before, mass, t, &mut fe_b, &mut t0);
     }
     let windows = sim.steps();
+    let fe_energy_error = sim.energy().error_rel();
 
     // On the Hertz wall (the particle's restitution).
     let (mut b, _) = one_particle(a, z, v, e);
@@ -183,7 +185,7 @@ fn bounce(v: f64, e: f64) -> ((f64, f64), Bounce, Bounce, u64) {
             &mut t0,
         );
     }
-    ((f_h, t_h), fe_b, wall_b, windows)
+    ((f_h, t_h), fe_b, wall_b, windows, fe_energy_error)
 }
 
 /// Hertz on the wall to its own accuracy. On the FE block the penalty
@@ -196,7 +198,7 @@ fn single_particle_bounces_as_hertz_on_the_fe_substrate_and_the_wall() {
     let rel = |x: f64, r: f64| (x - r).abs() / r.abs();
     let mut worst = Vec::new();
     for v in [1.0, 0.25] {
-        let ((f_h, t_h), fe_b, wall_b, windows) = bounce(v, 1.0);
+        let ((f_h, t_h), fe_b, wall_b, windows, _) = bounce(v, 1.0);
         println!("Hertz, a = 0.5 um, v = {v} m/s: F_max {f_h:.4e} N, t_c {t_h:.4e} s; FE run {windows} windows");
         let tol_fe = if v < 0.5 { 0.06 } else { f64::INFINITY };
         let mut dev = 0.0_f64;
@@ -232,15 +234,18 @@ fn single_particle_bounces_as_hertz_on_the_fe_substrate_and_the_wall() {
 fn a_damped_particle_rebounds_at_its_restitution_on_the_fe_substrate() {
     let v = 0.25;
     for e in [0.5, 0.8] {
-        let (_, fe_b, wall_b, _) = bounce(v, e);
+        let (_, fe_b, wall_b, _, err) = bounce(v, e);
         let (r_fe, r_wall) = (fe_b.rebound / v, wall_b.rebound / v);
         let d_fe = (r_fe - e).abs() / e;
         let d_wall = (r_wall - e).abs() / e;
+        // The damping takes out 1 − e² of the particle's energy, which is
+        // most of the scene's: its account must book what the forces did.
         println!(
-            "restitution {e}: rebound/v on the FE substrate {r_fe:.4} (rel to e {d_fe:.3e}, tol 0.06), on the wall {r_wall:.4} (rel to e {d_wall:.3e}, tol 0.01)"
+            "restitution {e}: rebound/v on the FE substrate {r_fe:.4} (rel to e {d_fe:.3e}, tol 0.06), on the wall {r_wall:.4} (rel to e {d_wall:.3e}, tol 0.01); FE scene energy error {err:.3e} (tol 1e-3)"
         );
         assert!(d_fe < 0.06, "FE restitution {r_fe} vs {e}");
         assert!(d_wall < 0.01, "wall restitution {r_wall} vs {e}");
+        assert!(err < 1e-3, "energy error {err}");
     }
 }
 

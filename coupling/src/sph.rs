@@ -19,7 +19,8 @@
 //! evaluated from the probes that pass saw: the new positions and the
 //! half-step velocities, taken before the step as the kick makes them
 //! (the damping depends on them). The energy the contact damping takes
-//! out is the trapezoid of its power over the same steps.
+//! out is the work its forces do as the leapfrog books the kicks: each
+//! pass's force on the half-step velocities before and after it.
 
 use nano::{ContactLaw, Probe, SphModel};
 
@@ -44,9 +45,11 @@ pub struct SurfaceLink {
     v_half: Vec<[f64; 3]>,
     mass: Vec<f64>,
     probes: Vec<Probe>,
-    /// Damping power at the last force evaluation, W, and the energy the
-    /// damping has taken out so far, J.
-    power_prev: f64,
+    /// Per particle, the damping of the last force pass (c·vn·n and the
+    /// surface velocity, [`crate::surface::Touch`]) and of this one; the
+    /// energy the damping has taken out so far, J.
+    damp_prev: Vec<[f64; 6]>,
+    damp_new: Vec<[f64; 6]>,
     dissipated: f64,
 }
 
@@ -63,7 +66,8 @@ impl SurfaceLink {
             v_half: Vec::new(),
             mass: Vec::new(),
             probes: Vec::new(),
-            power_prev: 0.0,
+            damp_prev: Vec::new(),
+            damp_new: Vec::new(),
             dissipated: 0.0,
         }
     }
@@ -91,7 +95,18 @@ impl SurfaceLink {
     fn evaluate(&mut self, x: &[[f64; 3]]) -> f64 {
         self.fill_probes(x);
         let g = self.surface.geometry.read().expect("surface lock");
-        g.reaction(&self.probes, &self.law, &mut self.r_new)
+        g.reaction(&self.probes, &self.law, &mut self.r_new, &mut self.damp_new)
+    }
+
+    /// Power the last force pass's damping forces do on the probes'
+    /// velocities now (relative to the surface as it moved then): the
+    /// second half of that pass's kick acts on these velocities.
+    fn lagged_power(&self) -> f64 {
+        self.damp_prev
+            .iter()
+            .zip(&self.probes)
+            .map(|(d, p)| (0..3).map(|k| d[k] * (p.v[k] - d[3 + k])).sum::<f64>())
+            .sum()
     }
 
     /// The probes of the particles as they are now (positions, and the
@@ -220,8 +235,9 @@ impl SphChild {
         // probes here carry v + dt/2 a (equal but where a surface damps a
         // particle already touching at the start).
         link.prepare(&self.model);
-        link.power_prev = link.evaluate(self.model.coupling_positions());
+        link.evaluate(self.model.coupling_positions());
         std::mem::swap(&mut link.r_prev, &mut link.r_new);
+        std::mem::swap(&mut link.damp_prev, &mut link.damp_new);
         link.impulse = vec![0.0; link.r_prev.len()];
         self.surface = Some(link);
     }
@@ -272,13 +288,20 @@ impl Participant for SphChild {
             self.impulse[k] += 0.5 * dt * (f_old[k] + f_new[k]);
         }
         if let Some(s) = self.surface.as_mut() {
+            // The energy the damping takes out as the leapfrog books the
+            // work of the particles' kicks: the last pass's force on the
+            // half-step velocities of this step (its second half-kick),
+            // then this pass's force on the same velocities (its first).
+            // A trapezoid of c·vn² would book dissipation for a contact
+            // whose velocity flips sign step to step, where the force
+            // does no such work.
             let power = s.evaluate(self.model.coupling_positions());
-            s.dissipated += 0.5 * dt * (s.power_prev + power);
-            s.power_prev = power;
+            s.dissipated += 0.5 * dt * (s.lagged_power() + power);
             for k in 0..s.impulse.len() {
                 s.impulse[k] += 0.5 * dt * (s.r_prev[k] + s.r_new[k]);
             }
             std::mem::swap(&mut s.r_prev, &mut s.r_new);
+            std::mem::swap(&mut s.damp_prev, &mut s.damp_new);
         }
         Ok(())
     }
@@ -375,8 +398,10 @@ impl SphChild {
             b.put_f64(&format!("{prefix}coupling.surface_r"), s.r_prev.clone());
             b.put_f64(
                 &format!("{prefix}coupling.surface_loss"),
-                vec![s.dissipated, s.power_prev],
+                vec![s.dissipated],
             );
+            let d: Vec<f64> = s.damp_prev.iter().flatten().copied().collect();
+            b.put_f64(&format!("{prefix}coupling.surface_damping"), d);
         }
     }
 
@@ -392,8 +417,15 @@ impl SphChild {
                 Some((
                     b.f64(&format!("{prefix}coupling.surface_x"), n)?.to_vec(),
                     b.f64(&format!("{prefix}coupling.surface_r"), n)?.to_vec(),
-                    b.f64(&format!("{prefix}coupling.surface_loss"), 2)?
+                    b.f64(&format!("{prefix}coupling.surface_loss"), 1)?
                         .to_vec(),
+                    b.f64(
+                        &format!("{prefix}coupling.surface_damping"),
+                        6 * s.damp_prev.len(),
+                    )?
+                    .chunks_exact(6)
+                    .map(|c| std::array::from_fn(|k| c[k]))
+                    .collect::<Vec<[f64; 6]>>(),
                 ))
             }
             None => None,
@@ -411,11 +443,11 @@ impl SphChild {
                 st.put_u64(k, v.clone());
             }
         }
-        if let (Some(s), Some((x, r, loss))) = (self.surface.as_mut(), surf) {
+        if let (Some(s), Some((x, r, loss, damp))) = (self.surface.as_mut(), surf) {
             s.surface.set_positions(&x);
             s.r_prev = r;
             s.dissipated = loss[0];
-            s.power_prev = loss[1];
+            s.damp_prev = damp;
             s.impulse.iter_mut().for_each(|j| *j = 0.0);
         }
         self.model.restore_state(&st)?;

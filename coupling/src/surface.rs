@@ -44,6 +44,11 @@ pub struct Touch {
     pub stiffness: f64,
     /// Power the damping takes out, W (≥ 0).
     pub damping_power: f64,
+    /// c·vn·n, minus the damping force on the particle, N, and the
+    /// surface's velocity at the contact point, m/s: the damping's work
+    /// over the next half-step is this force on the velocities then.
+    pub damping: [f64; 3],
+    pub surface_velocity: [f64; 3],
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -374,6 +379,12 @@ impl FaceGeometry {
             force: [f.force * n[0], f.force * n[1], f.force * n[2]],
             stiffness: f.stiffness,
             damping_power: damping * vn * vn,
+            damping: [
+                damping * vn * n[0],
+                damping * vn * n[1],
+                damping * vn * n[2],
+            ],
+            surface_velocity: vs,
         })
     }
 
@@ -398,13 +409,22 @@ impl FaceGeometry {
     }
 
     /// Reaction (3 per local node) of the probes on the surface, added
-    /// into `out` in probe order; returns the power the damping takes
-    /// out, W.
-    pub fn reaction(&self, probes: &[Probe], law: &ContactLaw, out: &mut Vec<f64>) -> f64 {
+    /// into `out` in probe order; `damping` gets, per probe, the
+    /// [`Touch::damping`] and [`Touch::surface_velocity`] of its contact
+    /// (zeros without one). Returns the power the damping takes out, W.
+    pub fn reaction(
+        &self,
+        probes: &[Probe],
+        law: &ContactLaw,
+        out: &mut Vec<f64>,
+        damping: &mut Vec<[f64; 6]>,
+    ) -> f64 {
         out.clear();
         out.resize(3 * self.x.len(), 0.0);
+        damping.clear();
+        damping.resize(probes.len(), [0.0; 6]);
         let mut power = 0.0;
-        for p in probes {
+        for (i, p) in probes.iter().enumerate() {
             if p.x[2] - p.radius > self.zmax {
                 continue;
             }
@@ -416,6 +436,8 @@ impl FaceGeometry {
                     }
                 }
                 power += t.damping_power;
+                let (d, vs) = (t.damping, t.surface_velocity);
+                damping[i] = [d[0], d[1], d[2], vs[0], vs[1], vs[2]];
             }
         }
         power
@@ -526,7 +548,7 @@ mod tests {
         let f = 4.0 / 3.0 / (2e-11) * (a * delta).sqrt() * delta;
         let rel = (t.force[2] - f).abs() / f;
         let mut r = Vec::new();
-        g.reaction(&[p], &law, &mut r);
+        g.reaction(&[p], &law, &mut r, &mut Vec::new());
         let sum: [f64; 3] = std::array::from_fn(|k| r.iter().skip(k).step_by(3).sum::<f64>());
         let bal = (0..3)
             .map(|k| (sum[k] + t.force[k]).abs())
@@ -565,7 +587,7 @@ mod tests {
         let co = (moving.force[2] - elastic.force[2]).abs() / elastic.force[2];
         let mut r = Vec::new();
         g.set_velocities(&[0.0; 12]);
-        let power = g.reaction(&[p], &law, &mut r);
+        let power = g.reaction(&[p], &law, &mut r, &mut Vec::new());
         let sum: f64 = r.iter().skip(2).step_by(3).sum();
         let bal = (sum + still.force[2]).abs() / still.force[2];
         let c_d = law.damping(0.02, a, 1.0 / (2e-11), 2.0);
