@@ -305,6 +305,13 @@ impl Simulation for CoupledSim {
         let st = self.lock();
         st.work_rate(st.h.window())
     }
+    fn zones(&self) -> (usize, usize) {
+        let st = self.lock();
+        (
+            micro::FeModel::live_elements(&st.h.parent.model),
+            st.sph_particles(),
+        )
+    }
     fn attach_output(&mut self, out: &Path, resumed: bool) -> Result<(), String> {
         self.lock().attach(out, resumed)
     }

@@ -312,11 +312,16 @@ pub fn build(lc: &LoadedCase) -> Result<BuiltScene, CaseError> {
         "run_time_estimated".into(),
         format!("{seconds:.1} s at {rate}"),
     );
+    // The model's own arrays: FE elements and SPH particles at their
+    // planning sizes (the process adds the binary and the libraries).
+    let (n_fe, n_sph) = model.zones();
     plan.insert(
         "memory_estimated".into(),
         format!(
             "{:.1} MiB",
-            elements as f64 * crate::validate::BYTES_PER_ELEMENT / 1048576.0
+            (n_fe as f64 * crate::validate::BYTES_PER_ELEMENT
+                + n_sph as f64 * crate::scene_coupled::BYTES_PER_PARTICLE)
+                / 1048576.0
         ),
     );
     Ok(BuiltScene {

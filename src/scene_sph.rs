@@ -443,6 +443,12 @@ impl Simulation for OnFeSubstrate {
             particle_steps: self.live() as f64 * sph_steps / window,
         }
     }
+    fn zones(&self) -> (usize, usize) {
+        (
+            micro::FeModel::live_elements(&self.st.h.parent.model),
+            self.child().model.len(),
+        )
+    }
     fn substrate_fields(&self) -> Option<micro::Fields> {
         let mut f = micro::FeModel::fields(&self.st.h.parent.model);
         f.step = self.st.h.windows();

@@ -61,6 +61,14 @@ pub trait Simulation: Send {
     fn neighbours_mean(&self) -> f64 {
         0.0
     }
+    /// The FE elements and SPH particles the model holds now (the memory
+    /// estimate): `live` of the `unit` unless the model holds both.
+    fn zones(&self) -> (usize, usize) {
+        match self.unit() {
+            "particle" => (0, self.live()),
+            _ => (self.live(), 0),
+        }
+    }
     /// The FE substrate beside an SPH snapshot (state 2 on the FE block),
     /// written with each frame of fields.h5.
     fn substrate_fields(&self) -> Option<Fields> {

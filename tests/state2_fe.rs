@@ -489,6 +489,15 @@ fn the_run_time_estimate_counts_the_sph_sub_steps_and_the_fe_block() {
         line.contains("particle-step") && line.contains("element-step"),
         "{line}"
     );
+    // The memory estimate holds the block too (it counted the particles
+    // alone: 0.5 MiB here).
+    let mib: f64 = built.plan["memory_estimated"]
+        .trim_end_matches(" MiB")
+        .parse()
+        .unwrap();
+    let block = elements * splat::validate::BYTES_PER_ELEMENT / 1048576.0;
+    println!("plan: memory_estimated {mib} MiB, the block alone {block:.1} MiB");
+    assert!(mib > block);
 }
 
 /// Diagnostic (run by hand): the energy account of the state-2 scene split
