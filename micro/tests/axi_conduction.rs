@@ -564,7 +564,7 @@ fn impact_peak_temperature() {
             500.0,
         );
         let mut spec = s.spec();
-        spec.conduction = every.map(|every_steps| ConductionSpec::every(every_steps));
+        spec.conduction = every.map(ConductionSpec::every);
         let mut m = AxiModel::new(spec).unwrap();
         m.run_to(40e-9).unwrap();
         let peak = |body: u32| {

@@ -233,7 +233,7 @@ fn impact_scene(every: Option<u32>) -> ImpactScene {
         block_depth: 2.0,
         growth: 1.3,
         speed: 600.0,
-        conduction: every.map(|every_steps| ConductionSpec::every(every_steps)),
+        conduction: every.map(ConductionSpec::every),
         ..ImpactScene::cold_spray(&library())
     }
 }
