@@ -25,7 +25,7 @@
 use nano::{ContactLaw, Probe, SphModel};
 
 use crate::participant::{Blend, Child, CouplingError, Participant};
-use crate::surface::FaceSurface;
+use crate::surface::{damping_power, FaceSurface};
 
 /// An FE surface of the parent the child's particles meet.
 #[derive(Debug)]
@@ -91,22 +91,12 @@ impl SurfaceLink {
     }
 
     /// The reaction of the force pass at positions `x` (after
-    /// [`prepare`](Self::prepare)) into `r_new`; returns the damping power.
-    fn evaluate(&mut self, x: &[[f64; 3]]) -> f64 {
+    /// [`prepare`](Self::prepare)) into `r_new`, its damping into
+    /// `damp_new`.
+    fn evaluate(&mut self, x: &[[f64; 3]]) {
         self.fill_probes(x);
         let g = self.surface.geometry.read().expect("surface lock");
-        g.reaction(&self.probes, &self.law, &mut self.r_new, &mut self.damp_new)
-    }
-
-    /// Power the last force pass's damping forces do on the probes'
-    /// velocities now (relative to the surface as it moved then): the
-    /// second half of that pass's kick acts on these velocities.
-    fn lagged_power(&self) -> f64 {
-        self.damp_prev
-            .iter()
-            .zip(&self.probes)
-            .map(|(d, p)| (0..3).map(|k| d[k] * (p.v[k] - d[3 + k])).sum::<f64>())
-            .sum()
+        g.reaction(&self.probes, &self.law, &mut self.r_new, &mut self.damp_new);
     }
 
     /// The probes of the particles as they are now (positions, and the
@@ -295,8 +285,12 @@ impl Participant for SphChild {
             // A trapezoid of c·vn² would book dissipation for a contact
             // whose velocity flips sign step to step, where the force
             // does no such work.
-            let power = s.evaluate(self.model.coupling_positions());
-            s.dissipated += 0.5 * dt * (s.lagged_power() + power);
+            s.evaluate(self.model.coupling_positions());
+            let (lagged, now) = (
+                damping_power(&s.damp_prev, &s.probes),
+                damping_power(&s.damp_new, &s.probes),
+            );
+            s.dissipated += 0.5 * dt * (lagged + now);
             for k in 0..s.impulse.len() {
                 s.impulse[k] += 0.5 * dt * (s.r_prev[k] + s.r_new[k]);
             }

@@ -42,11 +42,10 @@ pub struct Touch {
     pub force: [f64; 3],
     /// Tangent stiffness, N/m.
     pub stiffness: f64,
-    /// Power the damping takes out, W (≥ 0).
-    pub damping_power: f64,
     /// c·vn·n, minus the damping force on the particle, N, and the
     /// surface's velocity at the contact point, m/s: the damping's work
-    /// over the next half-step is this force on the velocities then.
+    /// over a half-step is this force on the velocities then
+    /// ([`damping_power`]).
     pub damping: [f64; 3],
     pub surface_velocity: [f64; 3],
 }
@@ -378,7 +377,6 @@ impl FaceGeometry {
             weights,
             force: [f.force * n[0], f.force * n[1], f.force * n[2]],
             stiffness: f.stiffness,
-            damping_power: damping * vn * vn,
             damping: [
                 damping * vn * n[0],
                 damping * vn * n[1],
@@ -411,19 +409,18 @@ impl FaceGeometry {
     /// Reaction (3 per local node) of the probes on the surface, added
     /// into `out` in probe order; `damping` gets, per probe, the
     /// [`Touch::damping`] and [`Touch::surface_velocity`] of its contact
-    /// (zeros without one). Returns the power the damping takes out, W.
+    /// (zeros without one).
     pub fn reaction(
         &self,
         probes: &[Probe],
         law: &ContactLaw,
         out: &mut Vec<f64>,
         damping: &mut Vec<[f64; 6]>,
-    ) -> f64 {
+    ) {
         out.clear();
         out.resize(3 * self.x.len(), 0.0);
         damping.clear();
         damping.resize(probes.len(), [0.0; 6]);
-        let mut power = 0.0;
         for (i, p) in probes.iter().enumerate() {
             if p.x[2] - p.radius > self.zmax {
                 continue;
@@ -435,13 +432,23 @@ impl FaceGeometry {
                         out[3 * n as usize + k] -= t.weights[j] * t.force[k];
                     }
                 }
-                power += t.damping_power;
                 let (d, vs) = (t.damping, t.surface_velocity);
                 damping[i] = [d[0], d[1], d[2], vs[0], vs[1], vs[2]];
             }
         }
-        power
     }
+}
+
+/// Power the damping forces of a pass (per probe, as
+/// [`FaceGeometry::reaction`] gives them) take out of the probes moving at
+/// their velocities `probes` relative to the surface, W: c·vn² for the
+/// pass's own probes.
+pub fn damping_power(damping: &[[f64; 6]], probes: &[Probe]) -> f64 {
+    damping
+        .iter()
+        .zip(probes)
+        .map(|(d, p)| (0..3).map(|k| d[k] * (p.v[k] - d[3 + k])).sum::<f64>())
+        .sum()
 }
 
 /// The triangles a query tests: one grid cell's list, or all.
@@ -587,7 +594,9 @@ mod tests {
         let co = (moving.force[2] - elastic.force[2]).abs() / elastic.force[2];
         let mut r = Vec::new();
         g.set_velocities(&[0.0; 12]);
-        let power = g.reaction(&[p], &law, &mut r, &mut Vec::new());
+        let mut damping = Vec::new();
+        g.reaction(&[p], &law, &mut r, &mut damping);
+        let power = damping_power(&damping, &[p]);
         let sum: f64 = r.iter().skip(2).step_by(3).sum();
         let bal = (sum + still.force[2]).abs() / still.force[2];
         let c_d = law.damping(0.02, a, 1.0 / (2e-11), 2.0);

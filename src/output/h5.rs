@@ -203,18 +203,8 @@ impl FieldWriter {
             frames.push((n.clone(), t));
         }
         // FE: the mesh; SPH: the particles, one vertex each (as `create` wrote them).
-        let bad_shape = |name: &str, shape: &[usize]| {
-            hdf5::Error::from(format!("'{name}' has shape {shape:?}").as_str())
-        };
         let (nodes, cells, nodes_per_cell) = if file.link_exists("mesh") {
-            let mesh = file.group("mesh")?;
-            let cells = mesh.dataset("cells")?.shape();
-            let coords = mesh.dataset("coords0")?.shape();
-            match (cells.as_slice(), coords.as_slice()) {
-                (&[e, k], &[n, 3]) => (n, e, k),
-                (&[_, _], _) => return Err(bad_shape("mesh/coords0", &coords)),
-                _ => return Err(bad_shape("mesh/cells", &cells)),
-            }
+            mesh_shape(&file, "mesh")?
         } else {
             let mass = file.group("particles")?.dataset("mass")?.shape();
             match mass.as_slice() {
@@ -223,13 +213,9 @@ impl FieldWriter {
             }
         };
         let substrate = if file.link_exists("substrate") {
-            let mesh = file.group("substrate")?.group("mesh")?;
-            let cells = mesh.dataset("cells")?.shape();
-            let coords = mesh.dataset("coords0")?.shape();
-            match (cells.as_slice(), coords.as_slice()) {
-                (&[e, 8], &[n, 3]) => Some((n, e)),
-                (&[_, 8], _) => return Err(bad_shape("substrate/mesh/coords0", &coords)),
-                _ => return Err(bad_shape("substrate/mesh/cells", &cells)),
+            match mesh_shape(&file, "substrate/mesh")? {
+                (n, e, 8) => Some((n, e)),
+                (_, e, k) => return Err(bad_shape("substrate/mesh/cells", &[e, k])),
             }
         } else {
             None
@@ -305,6 +291,23 @@ impl FieldWriter {
         super::write_atomic(&xdmf_path, xdmf.as_bytes())
             .map_err(|e| hdf5::Error::from(e.to_string().as_str()))?;
         Ok(self.final_path)
+    }
+}
+
+fn bad_shape(name: &str, shape: &[usize]) -> hdf5::Error {
+    hdf5::Error::from(format!("'{name}' has shape {shape:?}").as_str())
+}
+
+/// (nodes, cells, nodes per cell) of the mesh group at `path`, as
+/// [`write_mesh`] wrote it.
+fn mesh_shape(file: &hdf5::File, path: &str) -> H5Result<(usize, usize, usize)> {
+    let mesh = file.group(path)?;
+    let cells = mesh.dataset("cells")?.shape();
+    let coords = mesh.dataset("coords0")?.shape();
+    match (cells.as_slice(), coords.as_slice()) {
+        (&[e, k], &[n, 3]) => Ok((n, e, k)),
+        (&[_, _], _) => Err(bad_shape(&format!("{path}/coords0"), &coords)),
+        _ => Err(bad_shape(&format!("{path}/cells"), &cells)),
     }
 }
 
