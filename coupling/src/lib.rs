@@ -32,3 +32,16 @@ pub use map::HandshakeMap;
 pub use participant::{Blend, Child, CouplingError, Parent, Participant, Stencil};
 pub use record::{replay_child, Recording, ReplayReport, WindowRecord};
 pub use window::{advance_clipped, drive_child_window, Coupler, Timing};
+
+/// The unit tests' random numbers: a 64-bit LCG, uniform in [0, 1).
+#[cfg(test)]
+pub(crate) mod test_rng {
+    pub fn lcg(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+}

@@ -641,13 +641,7 @@ mod tests {
         let full = g.clone();
         let reach = 0.03;
         g.set_index_reach(reach);
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::test_rng::lcg(7u64);
         let (mut differ, mut hits) = (0, 0);
         for _ in 0..20000 {
             let x = [1.2 * rnd() - 0.1, 1.2 * rnd() - 0.1, 0.16 * rnd() - 0.08];

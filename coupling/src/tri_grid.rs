@@ -150,13 +150,7 @@ mod tests {
     /// in ascending order, over random boxes of mixed sizes.
     #[test]
     fn a_cell_holds_every_box_within_reach_in_order() {
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::test_rng::lcg(12345u64);
         let mut boxes = Vec::new();
         for _ in 0..2000 {
             let (x, y) = (rnd(), rnd());

@@ -681,13 +681,8 @@ mod tests {
     fn four_lane_jacobi_has_the_bits_of_the_scalar_one() {
         #[cfg(target_arch = "x86_64")]
         if crate::lanes::have_avx2() {
-            let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-            let mut next = || {
-                state ^= state << 13;
-                state ^= state >> 7;
-                state ^= state << 17;
-                (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-            };
+            let mut uniform = crate::test_rng::xorshift(0x9e37_79b9_7f4a_7c15_u64);
+            let mut next = || uniform() * 2.0 - 1.0;
             let mut differ = 0;
             let cases = 50_000;
             for k in 0..cases {
@@ -734,13 +729,8 @@ mod tests {
         // Compression with shear of every proportion, down to the edge of
         // definiteness: where the shortcut says "all negative", Jacobi must
         // find every eigenvalue <= 0 (so R = 0 either way).
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut uniform = crate::test_rng::xorshift(0x2545_f491_4f6c_dd1d_u64);
+        let mut next = || uniform() * 2.0 - 1.0;
         let (mut taken, mut near, mut total) = (0, 0, 0);
         for k in 0..200_000 {
             let p = -1e9 * (1.0 + next());

@@ -32,3 +32,16 @@ pub use kernel::CubicSpline;
 pub use metrics::{Metrics, MetricsSpec};
 pub use model::{DensityMode, Energy, Params, ParticleFields, SphModel, StepError};
 pub use scene::{default_h_factor, BuildError, Fill, NewParticle, SceneBuilder};
+
+/// The unit tests' random numbers: xorshift64, uniform in [0, 1).
+#[cfg(test)]
+pub(crate) mod test_rng {
+    pub fn xorshift(mut state: u64) -> impl FnMut() -> f64 {
+        move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+}

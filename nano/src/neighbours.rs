@@ -559,13 +559,7 @@ mod tests {
     /// chunks), a uniform cutoff and per-particle reaches, eroded particles.
     #[test]
     fn lists_are_the_pairs_within_reach_in_ascending_order() {
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::test_rng::xorshift(0x9e37_79b9_7f4a_7c15_u64);
         let n = 1800;
         let x: Vec<[f64; 3]> = (0..n)
             .map(|_| [next() * 12.0, next() * 12.0, next() * 6.0 - 3.0])
@@ -612,13 +606,7 @@ mod tests {
             println!("AVX2 scan: no AVX2 here, not tested");
             return;
         }
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::test_rng::xorshift(0x2545_f491_4f6c_dd1d_u64);
         let (mut cases, mut kept) = (0, 0);
         for len in 0..40 {
             for _ in 0..50 {
