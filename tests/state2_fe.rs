@@ -523,8 +523,29 @@ fn energy_split() {
     let e0 = sim.st.initial;
     let fe0 = sim.st.h.parent.account().total();
     use splat::sim::Simulation;
+    let mut booked: Vec<f64> = Vec::new();
+    let mut node_elems: Vec<Vec<usize>> = Vec::new();
+    for (k, e) in sim.st.h.parent.model.elements().iter().enumerate() {
+        for &n in e {
+            if node_elems.len() <= n as usize {
+                node_elems.resize(n as usize + 1, Vec::new());
+            }
+            node_elems[n as usize].push(k);
+        }
+    }
     while sim.st.h.parent.time() < end {
         sim.step().unwrap();
+        {
+            // Where the damping's dissipation goes: per particle, the
+            // window-end power × the window.
+            let c = &sim.st.h.children[0];
+            let pw = c.surface.as_ref().unwrap().damping_power_by_particle();
+            booked.resize(pw.len(), 0.0);
+            let w = sim.st.h.window();
+            for (b, p) in booked.iter_mut().zip(&pw) {
+                *b += p * w;
+            }
+        }
         let every: u64 = std::env::var("SPLAT_EVERY")
             .ok()
             .and_then(|v| v.parse().ok())
@@ -563,6 +584,55 @@ fn energy_split() {
                 sim.penalty_window(),
                 sim.st.h.windows()
             );
+            {
+                let g = c.surface.as_ref().unwrap().surface.geometry.read().unwrap();
+                let f = c.model.fields();
+                let mut order: Vec<usize> = (0..booked.len()).collect();
+                order.sort_by(|&a, &b| booked[b].abs().total_cmp(&booked[a].abs()));
+                let m = &sim.st.h.parent.model;
+                let eroded: Vec<bool> = m
+                    .element_states()
+                    .iter()
+                    .map(|s| s.status == micro::hex::element::Status::Eroded)
+                    .collect();
+                // The elements holding all three nodes of a triangle: a top
+                // face has one; "eroded" when that one is.
+                let under = |t: u32| -> Vec<(usize, bool)> {
+                    let tn = g.tris[t as usize].map(|l| g.nodes[l as usize]);
+                    node_elems[tn[0] as usize]
+                        .iter()
+                        .filter(|&&k| tn.iter().all(|n| m.elements()[k].contains(n)))
+                        .map(|&k| (k, eroded[k]))
+                        .collect()
+                };
+                println!(
+                    "  eroded elements {}; surface triangles over an eroded element {} of {}",
+                    eroded.iter().filter(|&&e| e).count(),
+                    (0..g.tris.len() as u32)
+                        .filter(|&t| under(t).iter().any(|u| u.1))
+                        .count(),
+                    g.tris.len()
+                );
+                let total: f64 = booked.iter().sum();
+                let top: f64 = order.iter().take(10).map(|&i| booked[i]).sum();
+                println!("  damping booked {total:.4e} J, the top 10 particles {top:.4e} J");
+                for &i in order.iter().take(5) {
+                    let x = f.positions[i];
+                    let hit = g.closest(&x, f.radius[i]);
+                    println!(
+                        "    particle {i}: {:.3e} J, x ({:.3} {:.3} {:.3}) um, v ({:.1} {:.1} {:.1}) m/s, a {:.3} um, contact {:?}",
+                        booked[i],
+                        x[0] * 1e6,
+                        x[1] * 1e6,
+                        x[2] * 1e6,
+                        f.velocity[i][0],
+                        f.velocity[i][1],
+                        f.velocity[i][2],
+                        f.radius[i] * 1e6,
+                        hit.map(|(t, gap, w, n)| (t, gap * 1e6, w, n, under(t)))
+                    );
+                }
+            }
             let sph = (e.total() - e.initial) / e0;
             let rest = (fe.total() - fe0 + p - e.boundary) / e0;
             println!(

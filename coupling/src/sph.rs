@@ -142,6 +142,17 @@ impl SurfaceLink {
         k
     }
 
+    /// Per particle, the power the damping of the last force pass takes
+    /// out at that pass's velocities, W (a diagnostic of where the
+    /// dissipation goes).
+    pub fn damping_power_by_particle(&self) -> Vec<f64> {
+        self.damp_prev
+            .iter()
+            .zip(&self.probes)
+            .map(|(d, p)| damping_power(std::slice::from_ref(d), std::slice::from_ref(p)))
+            .collect()
+    }
+
     /// Energy the contact damping has taken out so far, J.
     pub fn dissipated(&self) -> f64 {
         self.dissipated
