@@ -23,6 +23,11 @@ fn rss_bytes() -> u64 {
     nano::bench::proc_status_bytes("VmRSS")
 }
 
+/// Peak resident memory (VmHWM), bytes.
+fn peak_bytes() -> u64 {
+    nano::bench::proc_status_bytes("VmHWM")
+}
+
 /// One benchmarked solver: FE (per element) or SPH (per particle).
 enum Bench {
     Fe(Box<dyn FeModel>),
@@ -43,6 +48,14 @@ impl Bench {
         match self {
             Bench::Fe(m) => m.live_elements(),
             Bench::Sph(m) => m.live(),
+        }
+    }
+
+    /// The model's own heap, buffer by buffer (SPH only).
+    fn heap_breakdown(&self) -> Option<Vec<(&'static str, usize)>> {
+        match self {
+            Bench::Fe(_) => None,
+            Bench::Sph(m) => Some(m.memory_breakdown()),
         }
     }
 
@@ -88,6 +101,8 @@ pub fn bench(size: usize, steps: u64, threads: &[usize], kernels: &[Kernel]) -> 
         "kernel", "zones", "threads", "steps", "ns/zone-step", "MiB (model)", "B/zone"
     );
     println!("zones are elements (hex, axi: ns per element-cycle) or particles (sph: ns per particle-step)");
+    // The process's peak over every reset below.
+    let mut process_peak = 0u64;
     for (kernel, kind) in [
         (Kernel::Hex, "hex"),
         (Kernel::Axi, "axi"),
@@ -96,11 +111,23 @@ pub fn bench(size: usize, steps: u64, threads: &[usize], kernels: &[Kernel]) -> 
         if !kernels.contains(&kernel) {
             continue;
         }
-        // Build once (on the global pool), so the memory delta is this model's alone.
+        // Build once (on the global pool), so the memory delta is this
+        // model's alone. The figure reported is the resident size at its
+        // peak while stepping (the neighbour lists and every per-step buffer
+        // exist then; the scene builder's temporaries are gone): VmHWM,
+        // reset after the build, less the resident size before the build.
+        // Without a peak reset, the resident size after the timed steps.
+        process_peak = process_peak.max(peak_bytes());
+        nano::bench::reset_peak_memory();
         let before = rss_bytes();
         let mut model = Bench::build(kind, size);
-        let mem = rss_bytes().saturating_sub(before);
+        let built = rss_bytes().saturating_sub(before);
+        let build_peak = peak_bytes().saturating_sub(before);
+        process_peak = process_peak.max(peak_bytes());
+        let can_reset = nano::bench::reset_peak_memory();
         let n = model.zones();
+        let mut after = 0;
+        let mut step_peak = 0;
         for &t in threads {
             let pool = match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
                 Ok(p) => p,
@@ -111,6 +138,13 @@ pub fn bench(size: usize, steps: u64, threads: &[usize], kernels: &[Kernel]) -> 
             };
             match pool.install(|| time_steps(&mut model, steps)) {
                 Ok(wall) => {
+                    after = rss_bytes().saturating_sub(before);
+                    step_peak = if can_reset {
+                        peak_bytes().saturating_sub(before)
+                    } else {
+                        after
+                    };
+                    let mem = step_peak.max(after);
                     let ns = wall * 1e9 / (steps as f64 * n as f64);
                     println!(
                         "{kind:<6} {n:>9} {t:>8} {steps:>7} {ns:>12.1} {:>12.1} {:>12.0}",
@@ -124,10 +158,33 @@ pub fn bench(size: usize, steps: u64, threads: &[usize], kernels: &[Kernel]) -> 
                 }
             }
         }
+        let per = |b: u64| b as f64 / n.max(1) as f64;
+        println!(
+            "{kind} resident B/zone: after build {:.0} (build peak {:.0}), after the timed steps {:.0}, peak while stepping {}",
+            per(built),
+            per(build_peak),
+            per(after),
+            if can_reset {
+                format!("{:.0}", per(step_peak))
+            } else {
+                "n/a (no peak reset)".into()
+            }
+        );
+        if let Some(parts) = model.heap_breakdown() {
+            let total: usize = parts.iter().map(|(_, b)| b).sum();
+            println!(
+                "{kind} model heap (capacity x element size): {:.0} B/zone, {:.1} MiB",
+                per(total as u64),
+                total as f64 / 1048576.0
+            );
+            for (name, bytes) in parts.iter().filter(|(_, b)| *b > 0) {
+                println!("  {name:<28} {:>7.1} B/zone", per(*bytes as u64));
+            }
+        }
     }
     println!(
         "peak RSS {:.1} MiB",
-        crate::output::summary::peak_rss_bytes() as f64 / 1048576.0
+        process_peak.max(crate::output::summary::peak_rss_bytes()) as f64 / 1048576.0
     );
     ExitCode::SUCCESS
 }

@@ -65,6 +65,12 @@ pub fn proc_status_bytes(key: &str) -> u64 {
         .map_or(0, |kb| kb * 1024)
 }
 
+/// Reset this process's peak resident size (VmHWM) to its current one
+/// (Linux: `5` to /proc/self/clear_refs); false where that is not possible.
+pub fn reset_peak_memory() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
 #[cfg(test)]
 mod proc_status_tests {
     #[test]

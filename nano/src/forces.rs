@@ -11,7 +11,7 @@
 //! surfaces. Every pair term is a symmetric expression times an antisymmetric
 //! vector, so the two sides of a pair cancel to round-off.
 
-use crate::model::{DensityMode, SphModel};
+use crate::model::{DensityMode, ForceParts, SphModel};
 use crate::pairs::{ForceBlock, ForceInputs, RateBlock, RateInputs, Rates};
 use materials::tensor::{ddot, deviator};
 use materials::{update_point, Material, PointInput, PointState, Sym6};
@@ -294,14 +294,16 @@ struct RateCtx<'a> {
 fn rate_update(
     i: usize,
     sums: Option<Rates>,
-    (rho_n, h_n, st_n, bal): (&mut f64, &mut f64, &mut PointState, &mut f64),
+    (rho_n, h_n, st_n, bal): (&mut f64, Option<&mut f64>, &mut PointState, &mut f64),
     cx: &RateCtx,
 ) -> Option<String> {
     let (p, dt, h) = (cx.p, cx.dt, cx.h);
     let Some(sums) = sums else {
         // Eroded: frozen, in no list.
         *rho_n = cx.rho_old[i];
-        *h_n = h[i];
+        if let Some(h_n) = h_n {
+            *h_n = h[i];
+        }
         *st_n = cx.st_old[i];
         *bal = 1.0;
         return None;
@@ -331,11 +333,14 @@ fn rate_update(
         DensityMode::Summation => rho_sum,
     };
     *rho_n = r_new;
-    *h_n = if p.variable_h {
-        cx.h_coef[i] * (cx.mass[i] / r_new).powf(cx.inv_dim)
-    } else {
-        hi
-    };
+    // (Constant h has no trial h.)
+    if let Some(h_n) = h_n {
+        *h_n = if p.variable_h {
+            cx.h_coef[i] * (cx.mass[i] / r_new).powf(cx.inv_dim)
+        } else {
+            hi
+        };
+    }
     let (d, spin) = materials::tensor::split_velocity_gradient(&l);
     let m = &cx.mats[cx.mat[i] as usize];
     let mut st = cx.st_old[i];
@@ -446,7 +451,7 @@ impl SphModel {
     }
 
     /// Pass A on the trial positions/velocities (x_new, v_new): writes
-    /// rho_new, h_new, state_new. Returns the first bad particle, if any.
+    /// rho_new, h_new (with variable h), state_new. Returns the first bad particle, if any.
     pub(crate) fn rates_and_update(&mut self, dt: f64) -> Option<Bad> {
         let kern = self.kernel;
         let p = self.params;
@@ -479,12 +484,18 @@ impl SphModel {
             uniform: &self.uniform,
         };
         let blk = self.pair_block.max(1);
+        // Constant h: no trial h (each block gets an empty slice).
+        let mut h_blocks: Vec<&mut [f64]> = if self.h_new.is_empty() {
+            (0..n.div_ceil(blk)).map(|_| Default::default()).collect()
+        } else {
+            self.h_new.chunks_mut(blk).collect()
+        };
         // Blocks of particles in parallel, each in order; the failure with
         // the lowest index, if any (a min over unique indices is independent
         // of scheduling; no per-step array).
         (
             self.rho_new.par_chunks_mut(blk),
-            self.h_new.par_chunks_mut(blk),
+            h_blocks.par_iter_mut(),
             self.state_new.par_chunks_mut(blk),
             self.balsara.par_chunks_mut(blk),
         )
@@ -500,7 +511,7 @@ impl SphModel {
                         let cause = rate_update(
                             i,
                             sums,
-                            (&mut rho_c[k], &mut h_c[k], &mut st_c[k], &mut bal_c[k]),
+                            (&mut rho_c[k], h_c.get_mut(k), &mut st_c[k], &mut bal_c[k]),
                             &RateCtx {
                                 p: &p,
                                 dt,
@@ -525,8 +536,7 @@ impl SphModel {
             .min_by_key(|b| b.particle)
     }
 
-    /// Pass B on the trial state: writes a_new, a_art, a_con, a_wall, heat,
-    /// xsph; returns (min stable dt, its particle index, interacting pairs). Uses x_new, v_new, rho_new, h_new and the derived
+    /// Pass B on the trial state: writes a_new, parts, heat, xsph; returns (min stable dt, its particle index, interacting pairs). Uses x_new, v_new, rho_new, h_new and the derived
     /// arrays (which must describe the trial state).
     pub(crate) fn accelerations(&mut self) -> (f64, usize, u64) {
         let p = self.params;
@@ -536,7 +546,11 @@ impl SphModel {
             x: &self.x_new,
             v: &self.v_new,
             rho: &self.rho_new,
-            h: &self.h_new,
+            h: if self.h_new.is_empty() {
+                &self.h
+            } else {
+                &self.h_new
+            },
             mass: &self.mass,
             primary: &self.primary,
             radius: &self.radius,
@@ -589,18 +603,18 @@ impl SphModel {
         } else {
             self.xsph.chunks_mut(blk).collect()
         };
+        self.parts.resize_with(n.div_ceil(blk), Vec::new);
         (
             self.a_new.par_chunks_mut(blk),
-            self.a_art.par_chunks_mut(blk),
-            self.a_con.par_chunks_mut(blk),
-            self.a_wall.par_chunks_mut(blk),
             self.heat.par_chunks_mut(blk),
             xs_blocks.par_iter_mut(),
+            self.parts.par_iter_mut(),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(bi, (ai, aart, acon, awall, heat, xs))| {
+            .map(|(bi, (ai, heat, xs, parts))| {
                 let lo = bi * blk;
+                parts.clear();
                 // (min dt, its particle, pairs) of the block, in order.
                 let mut red = (f64::INFINITY, usize::MAX, 0u64);
                 FORCE_SCRATCH.with(|cell| {
@@ -609,9 +623,6 @@ impl SphModel {
                         let k = i - lo;
                         let Some(f) = f else {
                             ai[k] = [0.0; 3];
-                            aart[k] = [0.0; 3];
-                            acon[k] = [0.0; 3];
-                            awall[k] = [0.0; 3];
                             heat[k] = 0.0;
                             if let Some(x) = xs.get_mut(k) {
                                 *x = [0.0; 3];
@@ -620,10 +631,17 @@ impl SphModel {
                             return;
                         };
                         ai[k] = f.a;
-                        aart[k] = f.art;
-                        acon[k] = f.con;
-                        awall[k] = f.wall;
                         heat[k] = f.heat;
+                        // Zero parts add exact zeros to the work sums (see
+                        // `work_half`): only the others are kept.
+                        if f.art.iter().chain(&f.con).chain(&f.wall).any(|&e| e != 0.0) {
+                            parts.push(ForceParts {
+                                i: i as u32,
+                                art: f.art,
+                                con: f.con,
+                                wall: f.wall,
+                            });
+                        }
                         if let Some(x) = xs.get_mut(k) {
                             *x = f.xsph;
                         }

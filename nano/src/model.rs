@@ -165,6 +165,16 @@ pub struct ParticleFields {
     pub active: Vec<bool>,
 }
 
+/// The artificial-stress, contact and wall accelerations of particle `i`
+/// (pass B's parts of its acceleration) where one is non-zero.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct ForceParts {
+    pub i: u32,
+    pub art: [f64; 3],
+    pub con: [f64; 3],
+    pub wall: [f64; 3],
+}
+
 /// SPH solid model: structure of arrays, one entry per particle.
 #[derive(Debug)]
 pub struct SphModel {
@@ -212,9 +222,10 @@ pub struct SphModel {
     pub(crate) h_new: Vec<f64>,
     pub(crate) state_new: Vec<PointState>,
     // Scratch written by the force pass.
-    pub(crate) a_art: Vec<[f64; 3]>,
-    pub(crate) a_con: Vec<[f64; 3]>,
-    pub(crate) a_wall: Vec<[f64; 3]>,
+    /// The artificial-stress, contact and wall parts of the accelerations
+    /// of the particles that have any, one list per pass-B block (ascending
+    /// particle index): for the work account, and few particles have them.
+    pub(crate) parts: Vec<Vec<ForceParts>>,
     pub(crate) heat: Vec<f64>,
     /// Particle that set the current dt.
     pub(crate) dt_at: usize,
@@ -303,20 +314,58 @@ impl SphModel {
         self.nl.builds
     }
 
-    /// Heap bytes held by the model's per-particle arrays and neighbour lists.
+    /// Heap bytes held by the model's per-particle arrays and neighbour
+    /// lists: the sum of [`memory_breakdown`](Self::memory_breakdown).
     pub fn memory_bytes(&self) -> usize {
-        use std::mem::size_of;
-        let v3 = size_of::<[f64; 3]>();
-        let n = self.len();
-        let per = 9 * v3 // x, v, a, x_new, v_new, a_new, a_art, a_con, a_wall
-            + 2 * size_of::<PointState>()
-            + 2 * size_of::<Sym6>()
-            + 11 * size_of::<f64>() // rho, h, mass, dx0, radius, c, rho_new, h_new, heat, reach, balsara
-            + 4 * size_of::<u32>()
-            + 3 * size_of::<bool>(); // active, uniform, art_on
-                                     // Only with XSPH or variable h.
-        let optional = v3 * self.xsph.capacity() + size_of::<f64>() * self.h_coef.capacity();
-        n * per + optional + self.nl.heap_bytes()
+        self.memory_breakdown().iter().map(|(_, b)| b).sum()
+    }
+
+    /// Heap bytes of each of the model's buffers that grow with the
+    /// particle count (capacity × element size), in field order, then the
+    /// neighbour lists'. Per-material and per-surface data are left out
+    /// (a few hundred bytes), as is the per-thread scratch of the passes.
+    pub fn memory_breakdown(&self) -> Vec<(&'static str, usize)> {
+        fn cap<T>(v: &Vec<T>) -> usize {
+            v.capacity() * std::mem::size_of::<T>()
+        }
+        let mut out = vec![
+            ("x", cap(&self.x)),
+            ("v", cap(&self.v)),
+            ("a", cap(&self.a)),
+            ("xsph", cap(&self.xsph)),
+            ("rho", cap(&self.rho)),
+            ("h", cap(&self.h)),
+            ("state", cap(&self.state)),
+            ("mass", cap(&self.mass)),
+            ("h_coef", cap(&self.h_coef)),
+            ("dx0", cap(&self.dx0)),
+            ("radius", cap(&self.radius)),
+            ("mat", cap(&self.mat)),
+            ("id", cap(&self.id)),
+            ("body", cap(&self.body)),
+            ("primary", cap(&self.primary)),
+            ("active", cap(&self.active)),
+            ("c", cap(&self.c)),
+            ("sr", cap(&self.sr)),
+            ("rart", cap(&self.rart)),
+            ("art_on", cap(&self.art_on)),
+            ("x_new", cap(&self.x_new)),
+            ("v_new", cap(&self.v_new)),
+            ("a_new", cap(&self.a_new)),
+            ("rho_new", cap(&self.rho_new)),
+            ("h_new", cap(&self.h_new)),
+            ("state_new", cap(&self.state_new)),
+            (
+                "force parts (art, con, wall)",
+                cap(&self.parts) + self.parts.iter().map(cap).sum::<usize>(),
+            ),
+            ("heat", cap(&self.heat)),
+            ("balsara", cap(&self.balsara)),
+            ("reach", cap(&self.reach)),
+            ("uniform", cap(&self.uniform)),
+        ];
+        out.extend(self.nl.heap_breakdown());
+        out
     }
 
     /// Total momentum, kg·m/s.

@@ -21,7 +21,7 @@ const CHUNK: usize = 512;
 
 thread_local! {
     /// A chunk's lists and one particle's candidates while building (kept
-    /// between builds: the lists are copied out at their exact size).
+    /// between builds: the lists are copied into the chunk's segment).
     static BUILD_SCRATCH: std::cell::RefCell<(Vec<u32>, Vec<u32>)> =
         const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
@@ -29,8 +29,9 @@ thread_local! {
 #[derive(Debug, Clone, Default)]
 pub struct NeighbourList {
     /// The lists of the particles of chunk c (`CHUNK` consecutive
-    /// particles), one after the other: each chunk's lists are allocated at
-    /// their exact size where they are built, and never copied.
+    /// particles), one after the other: each chunk's lists are allocated
+    /// where they are built (within 1/8 of their size, see
+    /// `store_segment`), and rewritten in place at a rebuild.
     seg: Vec<Vec<u32>>,
     /// Offsets into the chunk's segment, `CHUNK + 1` per chunk: the
     /// neighbours of i (in chunk c) are `seg[c][start[i + c]..start[i + c + 1]]`.
@@ -168,6 +169,19 @@ unsafe fn scan_avx2(
     t + scan(&mut out[t..], &js[k..n], rest, xi, i, |_| lim2)
 }
 
+/// Copy a chunk's lists into its segment, reusing the segment's buffer
+/// unless it is too small or more than an eighth too large (so a segment
+/// stays within 1/8 of its lists' size).
+fn store_segment(seg: &mut Vec<u32>, list: &[u32]) {
+    let cap = seg.capacity();
+    if cap < list.len() || cap - list.len() > list.len() / 8 {
+        *seg = list.to_vec();
+    } else {
+        seg.clear();
+        seg.extend_from_slice(list);
+    }
+}
+
 impl NeighbourList {
     /// The neighbours of i, ascending.
     #[inline]
@@ -185,11 +199,31 @@ impl NeighbourList {
     }
 
     pub fn heap_bytes(&self) -> usize {
-        4 * (self.start.capacity() + self.upper.capacity())
-            + self.seg.iter().map(|s| 4 * s.capacity()).sum::<usize>()
-            + 24 * self.seg.capacity()
-            + 12 * self.x_build.capacity()
-            + 8 * self.reach_build.capacity()
+        self.heap_breakdown().iter().map(|(_, b)| b).sum()
+    }
+
+    /// Heap bytes of the lists' buffers (capacity × element size): the
+    /// entries, the offsets (list starts and upper halves), the positions
+    /// and reaches kept from the build.
+    pub fn heap_breakdown(&self) -> [(&'static str, usize); 4] {
+        use std::mem::size_of;
+        let entries = self.seg.iter().map(|s| s.capacity()).sum::<usize>() * size_of::<u32>()
+            + self.seg.capacity() * size_of::<Vec<u32>>();
+        [
+            ("neighbour list entries", entries),
+            (
+                "neighbour list offsets",
+                (self.start.capacity() + self.upper.capacity()) * size_of::<u32>(),
+            ),
+            (
+                "neighbour build positions",
+                self.x_build.capacity() * size_of::<[f32; 3]>(),
+            ),
+            (
+                "neighbour build reaches",
+                self.reach_build.capacity() * size_of::<f64>(),
+            ),
+        ]
     }
 
     /// Ask for the first and last entries of i's list to be brought into
@@ -427,15 +461,18 @@ impl NeighbourList {
         self.start.resize(n + chunks, 0);
         self.upper.clear();
         self.upper.resize(n, 0);
-        let old = std::mem::take(&mut self.seg);
-        drop(old);
-        self.seg = (
+        // Each chunk's segment is rewritten in its buffer of the last build:
+        // freed and allocated anew on the worker threads, the lists stayed
+        // resident twice over in the workers' malloc arenas after a rebuild.
+        self.seg.resize_with(chunks, Vec::new);
+        (
             self.start.par_chunks_mut(CHUNK + 1),
             self.upper.par_chunks_mut(CHUNK),
+            self.seg.par_iter_mut(),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(ch, (start, upper))| {
+            .for_each(|(ch, (start, upper, seg))| {
                 let lo = ch * CHUNK;
                 let hi = (lo + CHUNK).min(n);
                 // The buckets of the cell last seen, each once (consecutive
@@ -495,11 +532,9 @@ impl NeighbourList {
                         start[k + 1] = list.len() as u32;
                     }
                     assert!(list.len() < u32::MAX as usize);
-                    // The chunk's lists at their exact size.
-                    list.to_vec()
+                    store_segment(seg, list);
                 })
-            })
-            .collect();
+            });
         self.n = n;
         self.total = self.seg.iter().map(|s| s.len()).sum();
         self.cutoff = cutoff;

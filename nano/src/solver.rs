@@ -102,7 +102,9 @@ impl SphModel {
         self.x_new.clone_from(&self.x);
         self.v_new.clone_from(&self.v);
         self.rho_new.clone_from(&self.rho);
-        self.h_new.clone_from(&self.h);
+        if self.params.variable_h {
+            self.h_new.clone_from(&self.h);
+        }
         self.ensure_neighbours(false);
         self.derive(false);
         let (dt, at, pairs) = self.accelerations();
@@ -295,7 +297,9 @@ impl SphModel {
         std::mem::swap(&mut self.v, &mut self.v_new);
         std::mem::swap(&mut self.a, &mut self.a_new);
         std::mem::swap(&mut self.rho, &mut self.rho_new);
-        std::mem::swap(&mut self.h, &mut self.h_new);
+        if self.params.variable_h {
+            std::mem::swap(&mut self.h, &mut self.h_new);
+        }
         std::mem::swap(&mut self.state, &mut self.state_new);
         self.time += dt;
         self.steps += 1;
@@ -324,14 +328,22 @@ impl SphModel {
         } else {
             (&self.v, Some(&self.a))
         };
-        let (m, aa, ac, aw, q) = (
-            &self.mass,
-            &self.a_art,
-            &self.a_con,
-            &self.a_wall,
-            &self.heat,
-        );
-        let s = det_sum(self.len(), |i| {
+        let (m, q) = (&self.mass, &self.heat);
+        let [heat] = det_sum(self.len(), |i| [m[i] * q[i]]);
+        // The work sums over the particles with force parts only, in the
+        // chunks of `det_sum` (within a chunk in index order, then the
+        // chunks in order): every other particle's terms are exact zeros
+        // (zero parts times a finite v½), which leave a sum that starts at
+        // +0 as it is, so the sums have the bits of `det_sum` over all.
+        let (mut total, mut chunk_sum, mut chunk) = ([0.0; 3], [0.0; 3], usize::MAX);
+        for p in self.parts.iter().flatten() {
+            let i = p.i as usize;
+            if i / SUM_CHUNK != chunk {
+                for k in 0..3 {
+                    total[k] += chunk_sum[k];
+                }
+                (chunk_sum, chunk) = ([0.0; 3], i / SUM_CHUNK);
+            }
             let vh = match a {
                 None => v[i],
                 Some(a) => [
@@ -340,14 +352,14 @@ impl SphModel {
                     v[i][2] + half * a[i][2],
                 ],
             };
-            [
-                m[i] * dot(&aa[i], &vh),
-                m[i] * dot(&ac[i], &vh),
-                m[i] * dot(&aw[i], &vh),
-                m[i] * q[i],
-            ]
-        });
-        [-half * s[0], -half * s[1], -half * s[2], s[3]]
+            chunk_sum[0] += m[i] * dot(&p.art, &vh);
+            chunk_sum[1] += m[i] * dot(&p.con, &vh);
+            chunk_sum[2] += m[i] * dot(&p.wall, &vh);
+        }
+        for k in 0..3 {
+            total[k] += chunk_sum[k];
+        }
+        [-half * total[0], -half * total[1], -half * total[2], heat]
     }
 
     fn argmin_dt(&self) -> usize {
