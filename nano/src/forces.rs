@@ -536,7 +536,7 @@ impl SphModel {
             .min_by_key(|b| b.particle)
     }
 
-    /// Pass B on the trial state: writes a_new, parts, heat, xsph; returns (min stable dt, its particle index, interacting pairs). Uses x_new, v_new, rho_new, h_new and the derived
+    /// Pass B on the trial state: writes a_new, a_art, parts, heat, xsph; returns (min stable dt, its particle index, interacting pairs). Uses x_new, v_new, rho_new, h_new and the derived
     /// arrays (which must describe the trial state).
     pub(crate) fn accelerations(&mut self) -> (f64, usize, u64) {
         let p = self.params;
@@ -603,16 +603,23 @@ impl SphModel {
         } else {
             self.xsph.chunks_mut(blk).collect()
         };
+        // No artificial-stress part without artificial stress.
+        let mut art_blocks: Vec<&mut [[f64; 3]]> = if self.a_art.is_empty() {
+            (0..n.div_ceil(blk)).map(|_| Default::default()).collect()
+        } else {
+            self.a_art.chunks_mut(blk).collect()
+        };
         self.parts.resize_with(n.div_ceil(blk), Vec::new);
         (
             self.a_new.par_chunks_mut(blk),
+            art_blocks.par_iter_mut(),
             self.heat.par_chunks_mut(blk),
             xs_blocks.par_iter_mut(),
             self.parts.par_iter_mut(),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(bi, (ai, heat, xs, parts))| {
+            .map(|(bi, (ai, aart, heat, xs, parts))| {
                 let lo = bi * blk;
                 parts.clear();
                 // (min dt, its particle, pairs) of the block, in order.
@@ -623,6 +630,9 @@ impl SphModel {
                         let k = i - lo;
                         let Some(f) = f else {
                             ai[k] = [0.0; 3];
+                            if let Some(a) = aart.get_mut(k) {
+                                *a = [0.0; 3];
+                            }
                             heat[k] = 0.0;
                             if let Some(x) = xs.get_mut(k) {
                                 *x = [0.0; 3];
@@ -631,13 +641,16 @@ impl SphModel {
                             return;
                         };
                         ai[k] = f.a;
+                        // (Zero without artificial stress.)
+                        if let Some(a) = aart.get_mut(k) {
+                            *a = f.art;
+                        }
                         heat[k] = f.heat;
                         // Zero parts add exact zeros to the work sums (see
                         // `work_half`): only the others are kept.
-                        if f.art.iter().chain(&f.con).chain(&f.wall).any(|&e| e != 0.0) {
+                        if f.con.iter().chain(&f.wall).any(|&e| e != 0.0) {
                             parts.push(ForceParts {
                                 i: i as u32,
-                                art: f.art,
                                 con: f.con,
                                 wall: f.wall,
                             });

@@ -165,12 +165,11 @@ pub struct ParticleFields {
     pub active: Vec<bool>,
 }
 
-/// The artificial-stress, contact and wall accelerations of particle `i`
-/// (pass B's parts of its acceleration) where one is non-zero.
+/// The contact and wall accelerations of particle `i` (pass B's parts of
+/// its acceleration) where one is non-zero.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct ForceParts {
     pub i: u32,
-    pub art: [f64; 3],
     pub con: [f64; 3],
     pub wall: [f64; 3],
 }
@@ -222,9 +221,12 @@ pub struct SphModel {
     pub(crate) h_new: Vec<f64>,
     pub(crate) state_new: Vec<PointState>,
     // Scratch written by the force pass.
-    /// The artificial-stress, contact and wall parts of the accelerations
-    /// of the particles that have any, one list per pass-B block (ascending
-    /// particle index): for the work account, and few particles have them.
+    /// The artificial-stress part of the accelerations (for the work
+    /// account; empty without artificial stress).
+    pub(crate) a_art: Vec<[f64; 3]>,
+    /// The contact and wall parts of the accelerations of the particles
+    /// that have one, one list per pass-B block (ascending particle index):
+    /// for the work account, and only particles at a surface have them.
     pub(crate) parts: Vec<Vec<ForceParts>>,
     pub(crate) heat: Vec<f64>,
     /// Particle that set the current dt.
@@ -355,8 +357,9 @@ impl SphModel {
             ("rho_new", cap(&self.rho_new)),
             ("h_new", cap(&self.h_new)),
             ("state_new", cap(&self.state_new)),
+            ("a_art", cap(&self.a_art)),
             (
-                "force parts (art, con, wall)",
+                "contact/wall accelerations",
                 cap(&self.parts) + self.parts.iter().map(cap).sum::<usize>(),
             ),
             ("heat", cap(&self.heat)),

@@ -385,11 +385,17 @@ impl SceneBuilder {
             art_on: vec![false; n],
             x_new: z3.clone(),
             v_new: z3.clone(),
-            a_new: z3,
+            a_new: z3.clone(),
             rho_new: rho.clone(),
             // Constant h: the trial h is h.
             h_new: if p.variable_h { z1.clone() } else { Vec::new() },
             state_new: state.clone(),
+            // Only the artificial stress needs it.
+            a_art: if p.art_stress_eps != 0.0 {
+                z3
+            } else {
+                Vec::new()
+            },
             parts: Vec::new(),
             heat: z1.clone(),
             reach: z1.clone(),

@@ -328,38 +328,45 @@ impl SphModel {
         } else {
             (&self.v, Some(&self.a))
         };
-        let (m, q) = (&self.mass, &self.heat);
-        let [heat] = det_sum(self.len(), |i| [m[i] * q[i]]);
-        // The work sums over the particles with force parts only, in the
-        // chunks of `det_sum` (within a chunk in index order, then the
-        // chunks in order): every other particle's terms are exact zeros
-        // (zero parts times a finite v½), which leave a sum that starts at
-        // +0 as it is, so the sums have the bits of `det_sum` over all.
-        let (mut total, mut chunk_sum, mut chunk) = ([0.0; 3], [0.0; 3], usize::MAX);
+        let vh = |i: usize| match a {
+            None => v[i],
+            Some(a) => [
+                v[i][0] + half * a[i][0],
+                v[i][1] + half * a[i][1],
+                v[i][2] + half * a[i][2],
+            ],
+        };
+        let (m, q, aa) = (&self.mass, &self.heat, &self.a_art);
+        // (No artificial-stress part: its sum is zero.)
+        let [art, heat] = det_sum(self.len(), |i| {
+            [
+                aa.get(i).map_or(0.0, |aa| m[i] * dot(aa, &vh(i))),
+                m[i] * q[i],
+            ]
+        });
+        // The contact and wall work over the particles with such parts
+        // only, in the chunks of `det_sum` (within a chunk in index order,
+        // then the chunks in order): every other particle's terms are exact
+        // zeros (zero parts times a finite v½), which leave a sum that
+        // starts at +0 as it is, so the sums have the bits of `det_sum`
+        // over all particles.
+        let (mut total, mut chunk_sum, mut chunk) = ([0.0; 2], [0.0; 2], usize::MAX);
         for p in self.parts.iter().flatten() {
             let i = p.i as usize;
             if i / SUM_CHUNK != chunk {
-                for k in 0..3 {
+                for k in 0..2 {
                     total[k] += chunk_sum[k];
                 }
-                (chunk_sum, chunk) = ([0.0; 3], i / SUM_CHUNK);
+                (chunk_sum, chunk) = ([0.0; 2], i / SUM_CHUNK);
             }
-            let vh = match a {
-                None => v[i],
-                Some(a) => [
-                    v[i][0] + half * a[i][0],
-                    v[i][1] + half * a[i][1],
-                    v[i][2] + half * a[i][2],
-                ],
-            };
-            chunk_sum[0] += m[i] * dot(&p.art, &vh);
-            chunk_sum[1] += m[i] * dot(&p.con, &vh);
-            chunk_sum[2] += m[i] * dot(&p.wall, &vh);
+            let vh = vh(i);
+            chunk_sum[0] += m[i] * dot(&p.con, &vh);
+            chunk_sum[1] += m[i] * dot(&p.wall, &vh);
         }
-        for k in 0..3 {
+        for k in 0..2 {
             total[k] += chunk_sum[k];
         }
-        [-half * total[0], -half * total[1], -half * total[2], heat]
+        [-half * art, -half * total[0], -half * total[1], heat]
     }
 
     fn argmin_dt(&self) -> usize {
