@@ -129,14 +129,21 @@ pub fn bench(size: usize, steps: u64, threads: &[usize], kernels: &[Kernel]) -> 
         let mut after = 0;
         let mut step_peak = 0;
         for &t in threads {
-            let pool = match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
-                Ok(p) => p,
-                Err(e) => {
-                    eprintln!("error: --threads {t}: {e}");
-                    return ExitCode::from(2);
+            // The global pool (which built the model) for its own thread
+            // count: a second pool's threads would hold a second set of the
+            // per-thread scratch, which no run has.
+            let timed = if t == rayon::current_num_threads() {
+                time_steps(&mut model, steps)
+            } else {
+                match rayon::ThreadPoolBuilder::new().num_threads(t).build() {
+                    Ok(pool) => pool.install(|| time_steps(&mut model, steps)),
+                    Err(e) => {
+                        eprintln!("error: --threads {t}: {e}");
+                        return ExitCode::from(2);
+                    }
                 }
             };
-            match pool.install(|| time_steps(&mut model, steps)) {
+            match timed {
                 Ok(wall) => {
                     after = rss_bytes().saturating_sub(before);
                     step_peak = if can_reset {

@@ -233,8 +233,6 @@ pub struct SphModel {
     pub(crate) dt_at: usize,
     /// Balsara factor of the viscosity, per particle.
     pub(crate) balsara: Vec<f64>,
-    /// Per-particle neighbour reach max(2h, 2a).
-    pub(crate) reach: Vec<f64>,
     pub(crate) nl: NeighbourList,
     /// Per particle: its whole list shares its primary and h (set at each
     /// list build; picks the short filter of the pair loops).
@@ -364,7 +362,6 @@ impl SphModel {
             ),
             ("heat", cap(&self.heat)),
             ("balsara", cap(&self.balsara)),
-            ("reach", cap(&self.reach)),
             ("uniform", cap(&self.uniform)),
         ];
         out.extend(self.nl.heap_breakdown());

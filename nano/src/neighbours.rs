@@ -16,6 +16,9 @@
 
 use rayon::prelude::*;
 
+/// The reach of particle i (see [`NeighbourList::build_active_by`]).
+pub type Reach<'a> = &'a (dyn Fn(usize) -> f64 + Sync);
+
 /// Particles per parallel work unit when building lists (and per segment).
 const CHUNK: usize = 512;
 
@@ -273,20 +276,30 @@ impl NeighbourList {
     /// True when the list must be rebuilt for positions `x` and `cutoff`
     /// (and, if given, per-particle reaches).
     pub fn needs_rebuild(&mut self, x: &[[f64; 3]], cutoff: f64, reach: Option<&[f64]>) -> bool {
+        match reach {
+            Some(r) if r.len() != x.len() => true,
+            Some(r) => self.needs_rebuild_by(x, cutoff, Some(&|i| r[i])),
+            None => self.needs_rebuild_by(x, cutoff, None),
+        }
+    }
+
+    /// As [`needs_rebuild`](Self::needs_rebuild) with the reach of particle
+    /// i given by a function (no array of them needed).
+    pub fn needs_rebuild_by(&mut self, x: &[[f64; 3]], cutoff: f64, reach: Option<Reach>) -> bool {
         if self.x_build.len() != x.len() {
             return true;
         }
+        let n = x.len();
         let mut grow = (cutoff - self.cutoff).max(0.0);
         if let Some(r) = reach {
-            if r.len() != self.reach_n {
+            if n != self.reach_n {
                 return true;
             }
             grow = match self.reach_one {
-                Some(r0) => r.iter().fold(0.0, |m, &a| m.max(a - r0)),
-                None => r
-                    .iter()
+                Some(r0) => (0..n).fold(0.0, |m, i| m.max(r(i) - r0)),
+                None => (0..n)
                     .zip(&self.reach_build)
-                    .map(|(a, b)| a - b)
+                    .map(|(i, b)| r(i) - b)
                     .fold(0.0, f64::max),
             };
         }
@@ -377,6 +390,25 @@ impl NeighbourList {
         skin: f64,
         dim: usize,
     ) {
+        if let Some(r) = reach {
+            assert_eq!(r.len(), x.len(), "one reach per particle");
+        }
+        let by = |i: usize| reach.map_or(0.0, |r| r[i]);
+        let reach_by: Option<Reach> = reach.map(|_| &by as Reach);
+        self.build_active_by(x, reach_by, active, cutoff, skin, dim)
+    }
+
+    /// As [`build_active`](Self::build_active) with the reach of particle
+    /// i given by a function (no array of them needed).
+    pub fn build_active_by(
+        &mut self,
+        x: &[[f64; 3]],
+        reach: Option<Reach>,
+        active: Option<&[bool]>,
+        cutoff: f64,
+        skin: f64,
+        dim: usize,
+    ) {
         let n = x.len();
         assert!(n < u32::MAX as usize);
         let live = |i: usize| active.is_none_or(|a| a[i]);
@@ -438,12 +470,12 @@ impl NeighbourList {
         let xs: [Vec<f64>; 3] =
             std::array::from_fn(|c| sorted.par_iter().map(|&j| x[j as usize][c]).collect());
         let same_reach = reach.and_then(|r| {
-            let mut live_r = sorted.iter().map(|&j| r[j as usize]);
+            let mut live_r = sorted.iter().map(|&j| r(j as usize));
             let r0 = live_r.next()?;
             live_r.all(|a| a == r0).then_some(r0)
         });
         let rs: Vec<f64> = match (reach, same_reach) {
-            (Some(r), None) => sorted.iter().map(|&j| r[j as usize]).collect(),
+            (Some(r), None) => sorted.iter().map(|&j| r(j as usize)).collect(),
             _ => Vec::new(),
         };
         let pair_lim2 = |ri: f64, rj: f64| {
@@ -483,15 +515,14 @@ impl NeighbourList {
                     let (list, cand) = &mut *cell.borrow_mut();
                     list.clear();
                     start[0] = 0;
-                    for i in lo..hi {
+                    for (i, &xi) in x.iter().enumerate().take(hi).skip(lo) {
                         let k = i - lo;
                         if !live(i) {
                             start[k + 1] = list.len() as u32;
                             upper[k] = list.len() as u32;
                             continue;
                         }
-                        let xi = x[i];
-                        let ri = reach.map_or(0.0, |r| r[i]);
+                        let ri = reach.map_or(0.0, |r| r(i));
                         let ci = cell_of(&xi, inv);
                         if last_cell != Some(ci) {
                             last_cell = Some(ci);
@@ -573,11 +604,14 @@ impl NeighbourList {
         }));
         self.reach_build.clear();
         self.reach_one = None;
-        self.reach_n = reach.map_or(0, |r| r.len());
+        self.reach_n = reach.map_or(0, |_| n);
         if let Some(r) = reach {
-            match r.first().filter(|&&r0| r.iter().all(|&a| a == r0)) {
-                Some(&r0) => self.reach_one = Some(r0),
-                None => self.reach_build.extend_from_slice(r),
+            match (n > 0)
+                .then(|| r(0))
+                .filter(|&r0| (0..n).all(|i| r(i) == r0))
+            {
+                Some(r0) => self.reach_one = Some(r0),
+                None => self.reach_build.extend((0..n).map(r)),
             }
         }
         self.builds += 1;

@@ -398,7 +398,6 @@ impl SceneBuilder {
             },
             parts: Vec::new(),
             heat: z1.clone(),
-            reach: z1.clone(),
             balsara: vec![1.0; n],
             dt_at: 0,
             rho,

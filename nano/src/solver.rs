@@ -57,30 +57,22 @@ where
 }
 
 impl SphModel {
-    /// Per-particle reach max(2h, 2a) (2h with 2 % margin when h varies) and its maximum.
-    fn update_reach(&mut self) -> f64 {
+    fn ensure_neighbours(&mut self, trial: bool) {
+        // Per-particle reach max(2h, 2a) (2h with 2 % margin when h
+        // varies), computed where it is used (no array of it).
         let margin = if self.params.variable_h { 1.02 } else { 1.0 };
         let (h, radius) = (&self.h, &self.radius);
+        let reach = move |i: usize| (2.0 * margin * h[i]).max(2.0 * radius[i]);
+        let n = self.len();
         // A max is exact, so the parallel reduction is deterministic.
-        self.reach
-            .par_iter_mut()
-            .enumerate()
-            .map(|(i, r)| {
-                *r = (2.0 * margin * h[i]).max(2.0 * radius[i]);
-                *r
-            })
-            .reduce(|| 0.0, f64::max)
-    }
-
-    fn ensure_neighbours(&mut self, trial: bool) {
-        let cutoff = self.update_reach();
+        let cutoff = (0..n).into_par_iter().map(reach).reduce(|| 0.0, f64::max);
         let x = if trial { &self.x_new } else { &self.x };
-        if self.nl.needs_rebuild(x, cutoff, Some(&self.reach)) {
-            let mean = self.reach.iter().sum::<f64>() / self.len().max(1) as f64;
+        if self.nl.needs_rebuild_by(x, cutoff, Some(&reach)) {
+            let mean = (0..n).map(reach).sum::<f64>() / n.max(1) as f64;
             let skin = self.params.skin_fraction * mean;
-            self.nl.build_active(
+            self.nl.build_active_by(
                 x,
-                Some(&self.reach),
+                Some(&reach),
                 Some(&self.active),
                 cutoff,
                 skin,
