@@ -216,6 +216,7 @@ pub struct SphModel {
     // Trial buffers of a step.
     pub(crate) x_new: Vec<[f64; 3]>,
     pub(crate) v_new: Vec<[f64; 3]>,
+    /// (Written by pass B; before it, the list build's scratch.)
     pub(crate) a_new: Vec<[f64; 3]>,
     pub(crate) rho_new: Vec<f64>,
     pub(crate) h_new: Vec<f64>,

@@ -395,11 +395,14 @@ impl NeighbourList {
         }
         let by = |i: usize| reach.map_or(0.0, |r| r[i]);
         let reach_by: Option<Reach> = reach.map(|_| &by as Reach);
-        self.build_active_by(x, reach_by, active, cutoff, skin, dim)
+        self.build_active_by(x, reach_by, active, cutoff, skin, dim, None)
     }
 
     /// As [`build_active`](Self::build_active) with the reach of particle
-    /// i given by a function (no array of them needed).
+    /// i given by a function (no array of them needed), and optionally
+    /// `scratch` of at least 3 values per particle for the positions in
+    /// bucket order (else they are allocated for the build).
+    #[allow(clippy::too_many_arguments)]
     pub fn build_active_by(
         &mut self,
         x: &[[f64; 3]],
@@ -408,6 +411,7 @@ impl NeighbourList {
         cutoff: f64,
         skin: f64,
         dim: usize,
+        scratch: Option<&mut [f64]>,
     ) {
         let n = x.len();
         assert!(n < u32::MAX as usize);
@@ -467,8 +471,24 @@ impl NeighbourList {
         // Positions and reaches in bucket order: the scans read them in
         // sequence. With one reach for every live particle (the usual case)
         // the pair limit is one number.
-        let xs: [Vec<f64>; 3] =
-            std::array::from_fn(|c| sorted.par_iter().map(|&j| x[j as usize][c]).collect());
+        let m = sorted.len();
+        let mut own = Vec::new();
+        let buf = match scratch {
+            Some(s) if s.len() >= 3 * m => s,
+            _ => {
+                own.resize(3 * m, 0.0);
+                &mut own[..]
+            }
+        };
+        let (b0, rest) = buf.split_at_mut(m);
+        let (b1, rest) = rest.split_at_mut(m);
+        let b2 = &mut rest[..m];
+        for (c, b) in [&mut *b0, &mut *b1, &mut *b2].into_iter().enumerate() {
+            b.par_iter_mut()
+                .zip(&sorted)
+                .for_each(|(o, &j)| *o = x[j as usize][c]);
+        }
+        let xs: [&[f64]; 3] = [b0, b1, b2];
         let same_reach = reach.and_then(|r| {
             let mut live_r = sorted.iter().map(|&j| r(j as usize));
             let r0 = live_r.next()?;

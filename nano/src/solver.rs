@@ -70,6 +70,10 @@ impl SphModel {
         if self.nl.needs_rebuild_by(x, cutoff, Some(&reach)) {
             let mean = (0..n).map(reach).sum::<f64>() / n.max(1) as f64;
             let skin = self.params.skin_fraction * mean;
+            // The trial accelerations are not read before pass B writes
+            // them: their storage holds the build's positions in bucket
+            // order (the build allocates nothing of the particle count but
+            // its sort).
             self.nl.build_active_by(
                 x,
                 Some(&reach),
@@ -77,6 +81,7 @@ impl SphModel {
                 cutoff,
                 skin,
                 self.params.dim,
+                Some(self.a_new.as_flattened_mut()),
             );
             crate::pairs::mark_uniform(
                 &mut self.uniform,
