@@ -16,12 +16,15 @@
 
 use rayon::prelude::*;
 
+/// The reach of particle i (see [`NeighbourList::build_active_by`]).
+pub type Reach<'a> = &'a (dyn Fn(usize) -> f64 + Sync);
+
 /// Particles per parallel work unit when building lists (and per segment).
 const CHUNK: usize = 512;
 
 thread_local! {
     /// A chunk's lists and one particle's candidates while building (kept
-    /// between builds: the lists are copied out at their exact size).
+    /// between builds: the lists are copied into the chunk's segment).
     static BUILD_SCRATCH: std::cell::RefCell<(Vec<u32>, Vec<u32>)> =
         const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
@@ -29,8 +32,9 @@ thread_local! {
 #[derive(Debug, Clone, Default)]
 pub struct NeighbourList {
     /// The lists of the particles of chunk c (`CHUNK` consecutive
-    /// particles), one after the other: each chunk's lists are allocated at
-    /// their exact size where they are built, and never copied.
+    /// particles), one after the other: each chunk's lists are allocated
+    /// where they are built (within 1/8 of their size, see
+    /// `store_segment`), and rewritten in place at a rebuild.
     seg: Vec<Vec<u32>>,
     /// Offsets into the chunk's segment, `CHUNK + 1` per chunk: the
     /// neighbours of i (in chunk c) are `seg[c][start[i + c]..start[i + c + 1]]`.
@@ -168,6 +172,19 @@ unsafe fn scan_avx2(
     t + scan(&mut out[t..], &js[k..n], rest, xi, i, |_| lim2)
 }
 
+/// Copy a chunk's lists into its segment, reusing the segment's buffer
+/// unless it is too small or more than an eighth too large (so a segment
+/// stays within 1/8 of its lists' size).
+fn store_segment(seg: &mut Vec<u32>, list: &[u32]) {
+    let cap = seg.capacity();
+    if cap < list.len() || cap - list.len() > list.len() / 8 {
+        *seg = list.to_vec();
+    } else {
+        seg.clear();
+        seg.extend_from_slice(list);
+    }
+}
+
 impl NeighbourList {
     /// The neighbours of i, ascending.
     #[inline]
@@ -185,11 +202,31 @@ impl NeighbourList {
     }
 
     pub fn heap_bytes(&self) -> usize {
-        4 * (self.start.capacity() + self.upper.capacity())
-            + self.seg.iter().map(|s| 4 * s.capacity()).sum::<usize>()
-            + 24 * self.seg.capacity()
-            + 12 * self.x_build.capacity()
-            + 8 * self.reach_build.capacity()
+        self.heap_breakdown().iter().map(|(_, b)| b).sum()
+    }
+
+    /// Heap bytes of the lists' buffers (capacity × element size): the
+    /// entries, the offsets (list starts and upper halves), the positions
+    /// and reaches kept from the build.
+    pub fn heap_breakdown(&self) -> [(&'static str, usize); 4] {
+        use std::mem::size_of;
+        let entries = self.seg.iter().map(|s| s.capacity()).sum::<usize>() * size_of::<u32>()
+            + self.seg.capacity() * size_of::<Vec<u32>>();
+        [
+            ("neighbour list entries", entries),
+            (
+                "neighbour list offsets",
+                (self.start.capacity() + self.upper.capacity()) * size_of::<u32>(),
+            ),
+            (
+                "neighbour build positions",
+                self.x_build.capacity() * size_of::<[f32; 3]>(),
+            ),
+            (
+                "neighbour build reaches",
+                self.reach_build.capacity() * size_of::<f64>(),
+            ),
+        ]
     }
 
     /// Ask for the first and last entries of i's list to be brought into
@@ -239,20 +276,30 @@ impl NeighbourList {
     /// True when the list must be rebuilt for positions `x` and `cutoff`
     /// (and, if given, per-particle reaches).
     pub fn needs_rebuild(&mut self, x: &[[f64; 3]], cutoff: f64, reach: Option<&[f64]>) -> bool {
+        match reach {
+            Some(r) if r.len() != x.len() => true,
+            Some(r) => self.needs_rebuild_by(x, cutoff, Some(&|i| r[i])),
+            None => self.needs_rebuild_by(x, cutoff, None),
+        }
+    }
+
+    /// As [`needs_rebuild`](Self::needs_rebuild) with the reach of particle
+    /// i given by a function (no array of them needed).
+    pub fn needs_rebuild_by(&mut self, x: &[[f64; 3]], cutoff: f64, reach: Option<Reach>) -> bool {
         if self.x_build.len() != x.len() {
             return true;
         }
+        let n = x.len();
         let mut grow = (cutoff - self.cutoff).max(0.0);
         if let Some(r) = reach {
-            if r.len() != self.reach_n {
+            if n != self.reach_n {
                 return true;
             }
             grow = match self.reach_one {
-                Some(r0) => r.iter().fold(0.0, |m, &a| m.max(a - r0)),
-                None => r
-                    .iter()
+                Some(r0) => (0..n).fold(0.0, |m, i| m.max(r(i) - r0)),
+                None => (0..n)
                     .zip(&self.reach_build)
-                    .map(|(a, b)| a - b)
+                    .map(|(i, b)| r(i) - b)
                     .fold(0.0, f64::max),
             };
         }
@@ -343,6 +390,29 @@ impl NeighbourList {
         skin: f64,
         dim: usize,
     ) {
+        if let Some(r) = reach {
+            assert_eq!(r.len(), x.len(), "one reach per particle");
+        }
+        let by = |i: usize| reach.map_or(0.0, |r| r[i]);
+        let reach_by: Option<Reach> = reach.map(|_| &by as Reach);
+        self.build_active_by(x, reach_by, active, cutoff, skin, dim, None)
+    }
+
+    /// As [`build_active`](Self::build_active) with the reach of particle
+    /// i given by a function (no array of them needed), and optionally
+    /// `scratch` of at least 3 values per particle for the positions in
+    /// bucket order (else they are allocated for the build).
+    #[allow(clippy::too_many_arguments)]
+    pub fn build_active_by(
+        &mut self,
+        x: &[[f64; 3]],
+        reach: Option<Reach>,
+        active: Option<&[bool]>,
+        cutoff: f64,
+        skin: f64,
+        dim: usize,
+        scratch: Option<&mut [f64]>,
+    ) {
         let n = x.len();
         assert!(n < u32::MAX as usize);
         let live = |i: usize| active.is_none_or(|a| a[i]);
@@ -401,15 +471,31 @@ impl NeighbourList {
         // Positions and reaches in bucket order: the scans read them in
         // sequence. With one reach for every live particle (the usual case)
         // the pair limit is one number.
-        let xs: [Vec<f64>; 3] =
-            std::array::from_fn(|c| sorted.par_iter().map(|&j| x[j as usize][c]).collect());
+        let m = sorted.len();
+        let mut own = Vec::new();
+        let buf = match scratch {
+            Some(s) if s.len() >= 3 * m => s,
+            _ => {
+                own.resize(3 * m, 0.0);
+                &mut own[..]
+            }
+        };
+        let (b0, rest) = buf.split_at_mut(m);
+        let (b1, rest) = rest.split_at_mut(m);
+        let b2 = &mut rest[..m];
+        for (c, b) in [&mut *b0, &mut *b1, &mut *b2].into_iter().enumerate() {
+            b.par_iter_mut()
+                .zip(&sorted)
+                .for_each(|(o, &j)| *o = x[j as usize][c]);
+        }
+        let xs: [&[f64]; 3] = [b0, b1, b2];
         let same_reach = reach.and_then(|r| {
-            let mut live_r = sorted.iter().map(|&j| r[j as usize]);
+            let mut live_r = sorted.iter().map(|&j| r(j as usize));
             let r0 = live_r.next()?;
             live_r.all(|a| a == r0).then_some(r0)
         });
         let rs: Vec<f64> = match (reach, same_reach) {
-            (Some(r), None) => sorted.iter().map(|&j| r[j as usize]).collect(),
+            (Some(r), None) => sorted.iter().map(|&j| r(j as usize)).collect(),
             _ => Vec::new(),
         };
         let pair_lim2 = |ri: f64, rj: f64| {
@@ -427,15 +513,18 @@ impl NeighbourList {
         self.start.resize(n + chunks, 0);
         self.upper.clear();
         self.upper.resize(n, 0);
-        let old = std::mem::take(&mut self.seg);
-        drop(old);
-        self.seg = (
+        // Each chunk's segment is rewritten in its buffer of the last build:
+        // freed and allocated anew on the worker threads, the lists stayed
+        // resident twice over in the workers' malloc arenas after a rebuild.
+        self.seg.resize_with(chunks, Vec::new);
+        (
             self.start.par_chunks_mut(CHUNK + 1),
             self.upper.par_chunks_mut(CHUNK),
+            self.seg.par_iter_mut(),
         )
             .into_par_iter()
             .enumerate()
-            .map(|(ch, (start, upper))| {
+            .for_each(|(ch, (start, upper, seg))| {
                 let lo = ch * CHUNK;
                 let hi = (lo + CHUNK).min(n);
                 // The buckets of the cell last seen, each once (consecutive
@@ -446,15 +535,14 @@ impl NeighbourList {
                     let (list, cand) = &mut *cell.borrow_mut();
                     list.clear();
                     start[0] = 0;
-                    for i in lo..hi {
+                    for (i, &xi) in x.iter().enumerate().take(hi).skip(lo) {
                         let k = i - lo;
                         if !live(i) {
                             start[k + 1] = list.len() as u32;
                             upper[k] = list.len() as u32;
                             continue;
                         }
-                        let xi = x[i];
-                        let ri = reach.map_or(0.0, |r| r[i]);
+                        let ri = reach.map_or(0.0, |r| r(i));
                         let ci = cell_of(&xi, inv);
                         if last_cell != Some(ci) {
                             last_cell = Some(ci);
@@ -495,11 +583,9 @@ impl NeighbourList {
                         start[k + 1] = list.len() as u32;
                     }
                     assert!(list.len() < u32::MAX as usize);
-                    // The chunk's lists at their exact size.
-                    list.to_vec()
+                    store_segment(seg, list);
                 })
-            })
-            .collect();
+            });
         self.n = n;
         self.total = self.seg.iter().map(|s| s.len()).sum();
         self.cutoff = cutoff;
@@ -538,11 +624,14 @@ impl NeighbourList {
         }));
         self.reach_build.clear();
         self.reach_one = None;
-        self.reach_n = reach.map_or(0, |r| r.len());
+        self.reach_n = reach.map_or(0, |_| n);
         if let Some(r) = reach {
-            match r.first().filter(|&&r0| r.iter().all(|&a| a == r0)) {
-                Some(&r0) => self.reach_one = Some(r0),
-                None => self.reach_build.extend_from_slice(r),
+            match (n > 0)
+                .then(|| r(0))
+                .filter(|&r0| (0..n).all(|i| r(i) == r0))
+            {
+                Some(r0) => self.reach_one = Some(r0),
+                None => self.reach_build.extend((0..n).map(r)),
             }
         }
         self.builds += 1;

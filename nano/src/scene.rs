@@ -387,13 +387,17 @@ impl SceneBuilder {
             v_new: z3.clone(),
             a_new: z3.clone(),
             rho_new: rho.clone(),
-            h_new: z1.clone(),
+            // Constant h: the trial h is h.
+            h_new: if p.variable_h { z1.clone() } else { Vec::new() },
             state_new: state.clone(),
-            a_art: z3.clone(),
-            a_con: z3.clone(),
-            a_wall: z3,
+            // Only the artificial stress needs it.
+            a_art: if p.art_stress_eps != 0.0 {
+                z3
+            } else {
+                Vec::new()
+            },
+            parts: Vec::new(),
             heat: z1.clone(),
-            reach: z1.clone(),
             balsara: vec![1.0; n],
             dt_at: 0,
             rho,

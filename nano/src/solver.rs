@@ -57,34 +57,31 @@ where
 }
 
 impl SphModel {
-    /// Per-particle reach max(2h, 2a) (2h with 2 % margin when h varies) and its maximum.
-    fn update_reach(&mut self) -> f64 {
+    fn ensure_neighbours(&mut self, trial: bool) {
+        // Per-particle reach max(2h, 2a) (2h with 2 % margin when h
+        // varies), computed where it is used (no array of it).
         let margin = if self.params.variable_h { 1.02 } else { 1.0 };
         let (h, radius) = (&self.h, &self.radius);
+        let reach = move |i: usize| (2.0 * margin * h[i]).max(2.0 * radius[i]);
+        let n = self.len();
         // A max is exact, so the parallel reduction is deterministic.
-        self.reach
-            .par_iter_mut()
-            .enumerate()
-            .map(|(i, r)| {
-                *r = (2.0 * margin * h[i]).max(2.0 * radius[i]);
-                *r
-            })
-            .reduce(|| 0.0, f64::max)
-    }
-
-    fn ensure_neighbours(&mut self, trial: bool) {
-        let cutoff = self.update_reach();
+        let cutoff = (0..n).into_par_iter().map(reach).reduce(|| 0.0, f64::max);
         let x = if trial { &self.x_new } else { &self.x };
-        if self.nl.needs_rebuild(x, cutoff, Some(&self.reach)) {
-            let mean = self.reach.iter().sum::<f64>() / self.len().max(1) as f64;
+        if self.nl.needs_rebuild_by(x, cutoff, Some(&reach)) {
+            let mean = (0..n).map(reach).sum::<f64>() / n.max(1) as f64;
             let skin = self.params.skin_fraction * mean;
-            self.nl.build_active(
+            // The trial accelerations are not read before pass B writes
+            // them: their storage holds the build's positions in bucket
+            // order (the build allocates nothing of the particle count but
+            // its sort).
+            self.nl.build_active_by(
                 x,
-                Some(&self.reach),
+                Some(&reach),
                 Some(&self.active),
                 cutoff,
                 skin,
                 self.params.dim,
+                Some(self.a_new.as_flattened_mut()),
             );
             crate::pairs::mark_uniform(
                 &mut self.uniform,
@@ -102,7 +99,9 @@ impl SphModel {
         self.x_new.clone_from(&self.x);
         self.v_new.clone_from(&self.v);
         self.rho_new.clone_from(&self.rho);
-        self.h_new.clone_from(&self.h);
+        if self.params.variable_h {
+            self.h_new.clone_from(&self.h);
+        }
         self.ensure_neighbours(false);
         self.derive(false);
         let (dt, at, pairs) = self.accelerations();
@@ -295,7 +294,9 @@ impl SphModel {
         std::mem::swap(&mut self.v, &mut self.v_new);
         std::mem::swap(&mut self.a, &mut self.a_new);
         std::mem::swap(&mut self.rho, &mut self.rho_new);
-        std::mem::swap(&mut self.h, &mut self.h_new);
+        if self.params.variable_h {
+            std::mem::swap(&mut self.h, &mut self.h_new);
+        }
         std::mem::swap(&mut self.state, &mut self.state_new);
         self.time += dt;
         self.steps += 1;
@@ -324,30 +325,45 @@ impl SphModel {
         } else {
             (&self.v, Some(&self.a))
         };
-        let (m, aa, ac, aw, q) = (
-            &self.mass,
-            &self.a_art,
-            &self.a_con,
-            &self.a_wall,
-            &self.heat,
-        );
-        let s = det_sum(self.len(), |i| {
-            let vh = match a {
-                None => v[i],
-                Some(a) => [
-                    v[i][0] + half * a[i][0],
-                    v[i][1] + half * a[i][1],
-                    v[i][2] + half * a[i][2],
-                ],
-            };
+        let vh = |i: usize| match a {
+            None => v[i],
+            Some(a) => [
+                v[i][0] + half * a[i][0],
+                v[i][1] + half * a[i][1],
+                v[i][2] + half * a[i][2],
+            ],
+        };
+        let (m, q, aa) = (&self.mass, &self.heat, &self.a_art);
+        // (No artificial-stress part: its sum is zero.)
+        let [art, heat] = det_sum(self.len(), |i| {
             [
-                m[i] * dot(&aa[i], &vh),
-                m[i] * dot(&ac[i], &vh),
-                m[i] * dot(&aw[i], &vh),
+                aa.get(i).map_or(0.0, |aa| m[i] * dot(aa, &vh(i))),
                 m[i] * q[i],
             ]
         });
-        [-half * s[0], -half * s[1], -half * s[2], s[3]]
+        // The contact and wall work over the particles with such parts
+        // only, in the chunks of `det_sum` (within a chunk in index order,
+        // then the chunks in order): every other particle's terms are exact
+        // zeros (zero parts times a finite v½), which leave a sum that
+        // starts at +0 as it is, so the sums have the bits of `det_sum`
+        // over all particles.
+        let (mut total, mut chunk_sum, mut chunk) = ([0.0; 2], [0.0; 2], usize::MAX);
+        for p in self.parts.iter().flatten() {
+            let i = p.i as usize;
+            if i / SUM_CHUNK != chunk {
+                for k in 0..2 {
+                    total[k] += chunk_sum[k];
+                }
+                (chunk_sum, chunk) = ([0.0; 2], i / SUM_CHUNK);
+            }
+            let vh = vh(i);
+            chunk_sum[0] += m[i] * dot(&p.con, &vh);
+            chunk_sum[1] += m[i] * dot(&p.wall, &vh);
+        }
+        for k in 0..2 {
+            total[k] += chunk_sum[k];
+        }
+        [-half * art, -half * total[0], -half * total[1], heat]
     }
 
     fn argmin_dt(&self) -> usize {
