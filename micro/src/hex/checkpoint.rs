@@ -1,7 +1,8 @@
 //! Checkpoint and restart of the hex model. Stored: everything the step
 //! reads that is not a function of the rest (positions, velocities, masses,
 //! element states and forces, the clock and the energy account, and the
-//! contact data fixed at its last rebuilds, the element mask and what was
+//! contact data fixed at its last rebuilds and its pairs' penetration
+//! offsets, the element mask and what was
 //! retired, the conduction clock). Rebuilt: live counts, the live total, contact surfaces and
 //! candidate lists, scratch buffers.
 
@@ -129,6 +130,12 @@ impl HexModel {
             b.put_f64("hex.contact.x_cand", flat3(&c.x_cand));
             b.put_f64("hex.contact.travel", vec![c.travel]);
             b.put_u64("hex.contact.rebuilds", vec![c.rebuilds]);
+            b.put_u64("hex.contact.track_ids", c.track_ids);
+            b.put_f64("hex.contact.track_offsets", c.track_offsets);
+            b.put_u64("hex.contact.fresh_faces", c.fresh_faces);
+            b.put_u64("hex.contact.fresh_nodes", c.fresh_nodes);
+            b.put_f64("hex.contact.ignore", c.ignore_data.to_vec());
+            b.put_u64("hex.contact.initial_pairs", vec![c.initial_pairs]);
         }
         b
     }
@@ -195,13 +202,36 @@ impl HexModel {
             s.cache = Default::default();
         }
         let contact = if self.contact.is_active() {
-            Some(ContactState {
+            // The initial-penetration state (absent from checkpoints written
+            // before it existed: no pair carries an offset).
+            let ignore = match b.f64s.iter().any(|(n, _)| n == "hex.contact.ignore") {
+                false => None,
+                true => Some((
+                    u64_any(b, "hex.contact.track_ids")?.to_vec(),
+                    f64_any(b, "hex.contact.track_offsets")?.to_vec(),
+                    u64_any(b, "hex.contact.fresh_faces")?.to_vec(),
+                    u64_any(b, "hex.contact.fresh_nodes")?.to_vec(),
+                    b.f64("hex.contact.ignore", 2)?,
+                    b.u64("hex.contact.initial_pairs", 1)?[0],
+                )),
+            };
+            let mut st = ContactState {
                 face_nodes: u64_any(b, "hex.contact.face_nodes")?.to_vec(),
                 face_data: f64_any(b, "hex.contact.face_data")?.to_vec(),
                 x_cand: unflat3(f64_any(b, "hex.contact.x_cand")?),
                 travel: b.f64("hex.contact.travel", 1)?[0],
                 rebuilds: b.u64("hex.contact.rebuilds", 1)?[0],
-            })
+                ..Default::default()
+            };
+            if let Some((ids, offsets, faces, nodes, data, count)) = ignore {
+                st.track_ids = ids;
+                st.track_offsets = offsets;
+                st.fresh_faces = faces;
+                st.fresh_nodes = nodes;
+                st.ignore_data = [data[0], data[1]];
+                st.initial_pairs = count;
+            }
+            Some(st)
         } else {
             None
         };

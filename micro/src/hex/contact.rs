@@ -7,6 +7,16 @@
 //! may have moved more than the search margin. Every stage is a map over a
 //! fixed-order list followed by a serial gather, so results do not depend on
 //! the thread count.
+//!
+//! Initial penetration (LS-DYNA's IGNORE): a pair found with the node
+//! already behind the face, at the start, behind a face that erosion has
+//! just exposed, as a node that erosion has just brought to the surface, or
+//! deeper than one step's approach could take it, stores that penetration
+//! as an offset. The pair resists only penetration beyond the offset, and
+//! the offset follows the node out (`offset = min(offset, penetration)`), so
+//! the contact never pushes a node out with energy it did not store. A node
+//! keeps its offset while it stays in contact with the same master body,
+//! across faces and rebuilds, unless its face is a newly exposed one.
 
 use rayon::prelude::*;
 
@@ -20,6 +30,8 @@ pub struct Face {
     pub stiffness: f64,
     /// Penetrations deeper than this are ignored (element thickness), m.
     pub depth: f64,
+    /// Exposed by the last surface rebuild, not yet seen by a contact pass.
+    pub fresh: bool,
 }
 
 /// A node in contact this step.
@@ -30,6 +42,19 @@ pub struct Hit {
     pub weights: [f64; 4],
     /// Force on the slave node; the masters get −weights·force.
     pub force: [f64; 3],
+    /// Penetration the pair does not resist (initial penetration), m.
+    pub offset: f64,
+    /// The pair was not in contact at the last step.
+    pub new_pair: bool,
+}
+
+/// A (slave node, master face) pair in contact at the last step, with the
+/// penetration offset it carries into the next.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Track {
+    pub slave: u32,
+    pub face: [u32; 4],
+    pub offset: f64,
 }
 
 /// Surfaces of one body.
@@ -37,6 +62,14 @@ pub struct Hit {
 struct Surface {
     faces: Vec<Face>,
     nodes: Vec<u32>,
+    /// Some face is fresh.
+    fresh: bool,
+}
+
+impl Surface {
+    fn mark_fresh(&mut self) {
+        self.fresh = self.faces.iter().any(|f| f.fresh);
+    }
 }
 
 /// Candidates of one pass (slave body → master body), CSR by slave node.
@@ -69,6 +102,17 @@ pub struct Contact {
     /// candidates are a pure function of them, so a checkpoint stores them
     /// and not the lists.
     x_cand: Vec<[f64; 3]>,
+    /// Per pass, the pairs in contact at the last step, by slave node.
+    tracks: Vec<Vec<Track>>,
+    tracks_scratch: Vec<Track>,
+    /// Surface nodes the last rebuild exposed (sorted), not yet seen by a pass.
+    fresh_nodes: Vec<u32>,
+    /// Bound on any node's travel in the last step, m: a pair first seen
+    /// deeper than a few times this was behind its face before the step.
+    step_travel: f64,
+    /// Pairs that began with a nonzero offset, and the largest such offset (m).
+    pub initial_pairs: u64,
+    pub max_initial_offset: f64,
 }
 
 /// What a checkpoint needs from the contact: the face data fixed at the
@@ -84,6 +128,16 @@ pub struct ContactState {
     pub rebuilds: u64,
     /// Positions of the surface nodes (ascending node id) at the last search.
     pub x_cand: Vec<[f64; 3]>,
+    /// Pairs in contact at the last step: per pair pass, slave, 4 face nodes.
+    pub track_ids: Vec<u64>,
+    /// Their penetration offsets, m.
+    pub track_offsets: Vec<f64>,
+    /// Indices (in face order) of the faces the last rebuild exposed.
+    pub fresh_faces: Vec<u64>,
+    pub fresh_nodes: Vec<u64>,
+    /// step travel, largest initial offset.
+    pub ignore_data: [f64; 2],
+    pub initial_pairs: u64,
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -117,6 +171,7 @@ pub struct ContactInput<'a> {
 impl Contact {
     pub fn new(pairs: Vec<(u32, u32)>) -> Self {
         Contact {
+            tracks: vec![Vec::new(); 2 * pairs.len()],
             pairs,
             ..Default::default()
         }
@@ -133,26 +188,39 @@ impl Contact {
     /// times stiffer at once, beyond the explicit step's stability (the
     /// coupled 500 m/s case at 32 across blew up the step after a rim
     /// element eroded 10 µm away). Only newly exposed faces take the
-    /// current geometry's values.
+    /// current geometry's values. Newly exposed faces and surface nodes are
+    /// marked fresh for the next pass (which stores their initial
+    /// penetrations); faces and nodes still fresh from an earlier rebuild
+    /// no pass has seen stay fresh.
     pub fn rebuild_surfaces(&mut self, inp: &ContactInput) {
         if !self.is_active() {
             return;
         }
-        let old: std::collections::HashMap<[u32; 4], (f64, f64)> = self
+        let old: std::collections::HashMap<[u32; 4], (f64, f64, bool)> = self
             .surfaces
             .iter()
             .flat_map(|s| &s.faces)
-            .map(|f| (f.nodes, (f.stiffness, f.depth)))
+            .map(|f| (f.nodes, (f.stiffness, f.depth, f.fresh)))
             .collect();
         self.surfaces = self.build_surfaces(inp);
         for f in self.surfaces.iter_mut().flat_map(|s| &mut s.faces) {
-            if let Some(&(k, d)) = old.get(&f.nodes) {
+            if let Some(&(k, d, fresh)) = old.get(&f.nodes) {
                 f.stiffness = k;
                 f.depth = d;
+                f.fresh = fresh;
             }
         }
+        self.surfaces.iter_mut().for_each(Surface::mark_fresh);
+        let old_nodes = std::mem::take(&mut self.cand_nodes);
+        let old_fresh = std::mem::take(&mut self.fresh_nodes);
         self.set_margin();
         self.set_cand_nodes();
+        self.fresh_nodes = self
+            .cand_nodes
+            .iter()
+            .copied()
+            .filter(|n| old_nodes.binary_search(n).is_err() || old_fresh.binary_search(n).is_ok())
+            .collect();
         self.rebuild_candidates(inp.x);
     }
 
@@ -175,10 +243,23 @@ impl Contact {
             x_cand: self.x_cand.clone(),
             ..Default::default()
         };
-        for f in self.surfaces.iter().flat_map(|s| &s.faces) {
+        for (k, f) in self.surfaces.iter().flat_map(|s| &s.faces).enumerate() {
             st.face_nodes.extend(f.nodes.map(u64::from));
             st.face_data.extend([f.stiffness, f.depth]);
+            if f.fresh {
+                st.fresh_faces.push(k as u64);
+            }
         }
+        for (pi, tracks) in self.tracks.iter().enumerate() {
+            for t in tracks {
+                st.track_ids.extend([pi as u64, u64::from(t.slave)]);
+                st.track_ids.extend(t.face.map(u64::from));
+                st.track_offsets.push(t.offset);
+            }
+        }
+        st.fresh_nodes = self.fresh_nodes.iter().map(|&n| u64::from(n)).collect();
+        st.ignore_data = [self.step_travel, self.max_initial_offset];
+        st.initial_pairs = self.initial_pairs;
         st
     }
 
@@ -206,7 +287,51 @@ impl Contact {
             }
             f.stiffness = st.face_data[2 * k];
             f.depth = st.face_data[2 * k + 1];
+            f.fresh = false;
         }
+        let mut faces: Vec<&mut Face> = surfaces.iter_mut().flat_map(|s| &mut s.faces).collect();
+        for &k in &st.fresh_faces {
+            let f = faces
+                .get_mut(k as usize)
+                .ok_or(format!("checkpoint contact fresh face {k} of {n_faces}"))?;
+            f.fresh = true;
+        }
+        surfaces.iter_mut().for_each(Surface::mark_fresh);
+        let n_nodes = inp.x.len() as u64;
+        let node = |n: u64| -> Result<u32, String> {
+            if n < n_nodes {
+                Ok(n as u32)
+            } else {
+                Err(format!("checkpoint contact node {n} of {n_nodes}"))
+            }
+        };
+        let n_tracks = st.track_offsets.len();
+        if st.track_ids.len() != 6 * n_tracks {
+            return Err(format!(
+                "checkpoint contact tracks: {} ids for {n_tracks} offsets",
+                st.track_ids.len()
+            ));
+        }
+        let mut tracks = vec![Vec::new(); 2 * self.pairs.len()];
+        for (id, &offset) in st.track_ids.chunks_exact(6).zip(&st.track_offsets) {
+            let pass = tracks
+                .get_mut(id[0] as usize)
+                .ok_or(format!("checkpoint contact track pass {}", id[0]))?;
+            pass.push(Track {
+                slave: node(id[1])?,
+                face: [node(id[2])?, node(id[3])?, node(id[4])?, node(id[5])?],
+                offset,
+            });
+        }
+        let fresh_nodes = st
+            .fresh_nodes
+            .iter()
+            .map(|&n| node(n))
+            .collect::<Result<Vec<u32>, String>>()?;
+        self.tracks = tracks;
+        self.fresh_nodes = fresh_nodes;
+        [self.step_travel, self.max_initial_offset] = st.ignore_data;
+        self.initial_pairs = st.initial_pairs;
         self.surfaces = surfaces;
         self.set_margin();
         self.set_cand_nodes();
@@ -272,6 +397,7 @@ impl Contact {
                     nodes,
                     stiffness: inp.penalty * inp.bulk[body] * area * area / vol,
                     depth: vol / area.max(1e-300),
+                    fresh: true,
                 });
             }
         }
@@ -327,34 +453,83 @@ impl Contact {
         if !self.is_active() {
             return;
         }
+        self.note_step(dist);
         self.travel += dist;
         if 2.0 * self.travel > self.margin {
             self.rebuild_candidates(x);
         }
     }
 
+    /// Note that nodes moved by at most `dist` in the step just taken
+    /// (called by [`advance`](Self::advance); call it before a surface
+    /// rebuild that replaces `advance`).
+    pub fn note_step(&mut self, dist: f64) {
+        self.step_travel = dist;
+    }
+
     /// Penalty forces at positions `x`, added to `f`; flags contact nodes.
     pub fn compute(&mut self, x: &[[f64; 3]], f: &mut [[f64; 3]], in_contact: &mut [bool]) {
         self.hits.clear();
         let node_scale = &self.node_scale;
-        for pass in &self.passes {
+        let fresh_nodes = &self.fresh_nodes;
+        // How far a pair newly in contact may have approached in the last
+        // step: the node and the face each moved by at most `step_travel`,
+        // and the face's turn adds about as much again under a node near its
+        // edge. Deeper than this, the node was behind the face before.
+        let approach = 5.0 * self.step_travel;
+        for (pi, pass) in self.passes.iter().enumerate() {
             let master = &self.surfaces[pass.master_body as usize];
+            let prev = &self.tracks[pi];
             (0..pass.slaves.len())
                 .into_par_iter()
                 .map(|k| {
                     let s = pass.slaves[k];
                     let cands = &pass.faces[pass.start[k] as usize..pass.start[k + 1] as usize];
-                    best_hit(
+                    let (pen, fi, n) = nearest_penetration(x[s as usize], cands, &master.faces, x)?;
+                    let face = &master.faces[fi as usize];
+                    let (offset, new_pair) = match prev.binary_search_by_key(&s, |t| t.slave) {
+                        Ok(i) if !face.fresh => (prev[i].offset.min(pen), false),
+                        _ if face.fresh || fresh_nodes.binary_search(&s).is_ok() => (pen, true),
+                        _ => ((pen - approach).max(0.0), true),
+                    };
+                    let mut hit = penalty_hit(
                         s,
                         x[s as usize],
-                        cands,
-                        &master.faces,
+                        pen,
+                        offset,
+                        face,
+                        n,
                         x,
                         node_scale[s as usize],
-                    )
+                    );
+                    hit.new_pair = new_pair;
+                    Some(hit)
                 })
                 .collect_into_vec(&mut self.hits_pass);
+            self.tracks_scratch.clear();
+            for h in self.hits_pass.iter().flatten() {
+                if h.new_pair && h.offset > 0.0 {
+                    self.initial_pairs += 1;
+                    self.max_initial_offset = self.max_initial_offset.max(h.offset);
+                }
+                self.tracks_scratch.push(Track {
+                    slave: h.slave,
+                    face: h.masters,
+                    offset: h.offset,
+                });
+            }
+            std::mem::swap(&mut self.tracks[pi], &mut self.tracks_scratch);
             self.hits.extend(self.hits_pass.iter().flatten());
+        }
+        // Every pass has seen the fresh faces and nodes now.
+        if !self.fresh_nodes.is_empty() || self.surfaces.iter().any(|s| s.fresh) {
+            for s in &mut self.surfaces {
+                if s.fresh {
+                    s.faces.iter_mut().for_each(|f| f.fresh = false);
+                    s.fresh = false;
+                }
+            }
+            self.fresh_nodes.clear();
         }
         for h in &self.hits {
             let s = h.slave as usize;
@@ -525,16 +700,14 @@ fn quad_weights(q: &[[f64; 3]; 4], p: [f64; 3]) -> [f64; 4] {
     std::array::from_fn(|i| 0.25 * (1.0 + S[i][0] * xi) * (1.0 + S[i][1] * eta))
 }
 
-/// Contact of slave node `s` with the nearest candidate face whose
-/// projection contains it, if the node is behind that face.
-fn best_hit(
-    s: u32,
+/// The nearest candidate face whose projection contains `p`, if `p` is
+/// behind it: (penetration > 0, face index, unit outward normal).
+fn nearest_penetration(
     p: [f64; 3],
     cands: &[u32],
     faces: &[Face],
     x: &[[f64; 3]],
-    scale: f64,
-) -> Option<Hit> {
+) -> Option<(f64, u32, [f64; 3])> {
     let mut best: Option<(f64, u32, [f64; 3])> = None;
     for &fi in cands {
         let f = &faces[fi as usize];
@@ -571,16 +744,32 @@ fn best_hit(
     if g >= 0.0 {
         return None;
     }
-    let pen = -g;
-    let f = &faces[fi as usize];
+    Some((-g, fi, n))
+}
+
+/// The penalty force on slave node `s` at `p`, `pen` behind face `f`
+/// (outward normal `n`), resisting only the penetration beyond `offset`.
+#[allow(clippy::too_many_arguments)]
+fn penalty_hit(
+    s: u32,
+    p: [f64; 3],
+    pen: f64,
+    offset: f64,
+    f: &Face,
+    n: [f64; 3],
+    x: &[[f64; 3]],
+    scale: f64,
+) -> Hit {
     let q = f.nodes.map(|k| x[k as usize]);
     let proj: [f64; 3] = std::array::from_fn(|k| p[k] + pen * n[k]);
     let weights = quad_weights(&q, proj);
-    let mag = scale * f.stiffness * pen;
-    Some(Hit {
+    let mag = scale * f.stiffness * (pen - offset);
+    Hit {
         slave: s,
         masters: f.nodes,
         weights,
         force: n.map(|v| mag * v),
-    })
+        offset,
+        new_pair: false,
+    }
 }

@@ -647,6 +647,11 @@ impl HexModel {
     pub fn contact_rebuilds(&self) -> u64 {
         self.contact.rebuilds
     }
+    /// Contact pairs that began with a penetration offset (found already
+    /// behind their face), and the largest such offset (m).
+    pub fn contact_initial_pairs(&self) -> (u64, f64) {
+        (self.contact.initial_pairs, self.contact.max_initial_offset)
+    }
     /// Nodes touched by contact in the last step.
     pub fn contact_nodes(&self) -> usize {
         self.node_contact.iter().filter(|&&c| c).count()
@@ -1184,6 +1189,7 @@ impl HexModel {
             self.dt_next = dt;
         }
         if !eroded_now.is_empty() {
+            self.contact.note_step(sums.vmax * dt);
             self.rebuild_contact_surfaces();
         } else {
             self.contact.advance(sums.vmax * dt, &self.x);
