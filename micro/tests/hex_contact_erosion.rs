@@ -8,8 +8,8 @@
 use materials::MaterialLibrary;
 use micro::hex::contact::{Contact, ContactInput};
 use micro::hex::mesh::face_neighbours;
-use micro::hex::{box_mesh, HexMesh, ImpactScene};
-use micro::FeModel;
+use micro::hex::{box_mesh, HexMesh, HexModel, ImpactScene};
+use micro::{FeModel, StateBlob};
 
 fn lib() -> MaterialLibrary {
     MaterialLibrary::load_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../cases/materials")).unwrap()
@@ -239,6 +239,10 @@ fn node_behind_face_at_first_detection_is_not_expelled() {
 
 /// Cumulative contact energy (the negative of the work the contact did on
 /// the bodies) over a coarse quarter impact that erodes the substrate.
+/// Before the offsets, newly exposed faces pushed particle nodes out: the
+/// contact energy fell from +2.1 % of KE0 at 21 ns to -8.75 % at 30 ns.
+/// A restart saved right after an erosion step, with offsets held, continues
+/// bitwise.
 #[test]
 fn eroding_impact_contact_does_not_generate_energy() {
     let mut s = ImpactScene::cold_spray(&lib());
@@ -253,7 +257,9 @@ fn eroding_impact_contact_does_not_generate_energy() {
     let ke0 = m.energy().kinetic;
     let (mut min_c, mut t_min, mut err) = (0.0_f64, 0.0, 0.0_f64);
     let mut first_erosion = None;
+    let mut saved: Option<(StateBlob, u64, usize, usize)> = None;
     while m.time() < 30e-9 {
+        let live = m.live_elements();
         m.step().unwrap();
         let e = m.energy();
         if e.contact / ke0 < min_c {
@@ -264,21 +270,70 @@ fn eroding_impact_contact_does_not_generate_energy() {
         if first_erosion.is_none() && m.live_elements() < n0 {
             first_erosion = Some(m.time());
         }
+        if saved.is_none() && m.live_elements() < live {
+            let blob = m.save_state().unwrap();
+            let count = |name: &str| -> usize {
+                let f = blob.f64s.iter().find(|(n, _)| n == name);
+                let u = blob.u64s.iter().find(|(n, _)| n == name);
+                match (f, u) {
+                    (Some((_, v)), _) => v.iter().filter(|&&o| o > 0.0).count(),
+                    (_, Some((_, v))) => v.len(),
+                    _ => 0,
+                }
+            };
+            let (offsets, fresh) = (
+                count("hex.contact.track_offsets"),
+                count("hex.contact.fresh_faces"),
+            );
+            if offsets > 0 && fresh > 0 {
+                saved = Some((blob, m.steps(), offsets, fresh));
+            }
+        }
     }
     let e = m.energy();
+    let (pairs, max_offset) = m.contact_initial_pairs();
     println!(
-        "900 m/s coarse quarter impact, {n0} elements, {} steps in {:.1} s: {} eroded (first at {:.2} ns); contact energy / KE0 at 30 ns {:.4} %, \
-         minimum {:.4} % at {:.2} ns (tol >= -0.5 %); max energy error {:.3} % (tol 1 %)",
+        "900 m/s coarse quarter impact, {n0} elements, {} steps in {:.1} s: {} eroded (first at {:.2} ns), {pairs} pairs began with an offset (largest {:.2} um); \
+         contact energy / KE0 at 30 ns {:.4} %, minimum {:.4} % at {:.2} ns (tol >= -0.5 %; -8.75 % before the offsets); max energy error {:.3} % (tol 1 %)",
         m.steps(),
         t0.elapsed().as_secs_f64(),
         n0 - m.live_elements(),
         first_erosion.unwrap_or(f64::NAN) * 1e9,
+        max_offset * 1e6,
         100.0 * e.contact / ke0,
         100.0 * min_c,
         t_min * 1e9,
         100.0 * err
     );
-    assert!(m.live_elements() < n0);
+    assert!(m.live_elements() < n0 && pairs > 0);
     assert!(min_c >= -0.005);
     assert!(err < 0.01);
+
+    // Restart from the save and compare bitwise at the end.
+    let (blob, at, offsets, fresh) = saved.expect("an erosion step with offsets held");
+    let mut r = s.build().unwrap();
+    r.restore_state(&blob).unwrap();
+    while r.steps() < m.steps() {
+        r.step().unwrap();
+    }
+    let bits = |x: &HexModel| -> Vec<u64> {
+        let mut b: Vec<u64> = x
+            .positions()
+            .iter()
+            .chain(x.velocities())
+            .flat_map(|p| p.map(f64::to_bits))
+            .collect();
+        let e = x.energy();
+        b.extend([e.kinetic, e.internal, e.contact, e.eroded].map(f64::to_bits));
+        b.push(x.contact_initial_pairs().0);
+        b
+    };
+    let (a, b) = (bits(&m), bits(&r));
+    let differ = a.iter().zip(&b).filter(|(p, q)| p != q).count();
+    println!(
+        "restart at step {at} (just eroded: {fresh} fresh faces, {offsets} pairs holding offsets) to step {}: {} values compared bitwise, {differ} differ (tol 0)",
+        m.steps(),
+        a.len()
+    );
+    assert!(a.len() == b.len() && differ == 0);
 }
