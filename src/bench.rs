@@ -23,10 +23,8 @@ fn rss_bytes() -> u64 {
     nano::bench::proc_status_bytes("VmRSS")
 }
 
-/// Peak resident memory (VmHWM), bytes.
-fn peak_bytes() -> u64 {
-    nano::bench::proc_status_bytes("VmHWM")
-}
+/// Peak resident memory since the last reset (VmHWM), bytes.
+use crate::output::summary::peak_rss_bytes as peak_bytes;
 
 /// One benchmarked solver: FE (per element) or SPH (per particle).
 enum Bench {
@@ -191,7 +189,7 @@ pub fn bench(size: usize, steps: u64, threads: &[usize], kernels: &[Kernel]) -> 
     }
     println!(
         "peak RSS {:.1} MiB",
-        process_peak.max(crate::output::summary::peak_rss_bytes()) as f64 / 1048576.0
+        process_peak.max(peak_bytes()) as f64 / 1048576.0
     );
     ExitCode::SUCCESS
 }

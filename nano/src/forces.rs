@@ -388,6 +388,16 @@ pub(crate) struct Bad {
     pub cause: String,
 }
 
+/// `v` in blocks of `blk` for `n` particles; an array a feature left
+/// empty gives every block an empty slice.
+fn optional_blocks<T>(v: &mut [T], n: usize, blk: usize) -> Vec<&mut [T]> {
+    if v.is_empty() {
+        (0..n.div_ceil(blk)).map(|_| Default::default()).collect()
+    } else {
+        v.chunks_mut(blk).collect()
+    }
+}
+
 impl SphModel {
     /// Recompute c, σ/ρ² and R from a state (committed or trial).
     pub(crate) fn derive(&mut self, trial: bool) {
@@ -484,12 +494,8 @@ impl SphModel {
             uniform: &self.uniform,
         };
         let blk = self.pair_block.max(1);
-        // Constant h: no trial h (each block gets an empty slice).
-        let mut h_blocks: Vec<&mut [f64]> = if self.h_new.is_empty() {
-            (0..n.div_ceil(blk)).map(|_| Default::default()).collect()
-        } else {
-            self.h_new.chunks_mut(blk).collect()
-        };
+        // Constant h: no trial h.
+        let mut h_blocks = optional_blocks(&mut self.h_new, n, blk);
         // Blocks of particles in parallel, each in order; the failure with
         // the lowest index, if any (a min over unique indices is independent
         // of scheduling; no per-step array).
@@ -597,18 +603,10 @@ impl SphModel {
         .iter()
         .all(|&l| l == n));
         let blk = self.pair_block.max(1);
-        // No XSPH array without XSPH: each block gets an empty slice.
-        let mut xs_blocks: Vec<&mut [[f64; 3]]> = if self.xsph.is_empty() {
-            (0..n.div_ceil(blk)).map(|_| Default::default()).collect()
-        } else {
-            self.xsph.chunks_mut(blk).collect()
-        };
-        // No artificial-stress part without artificial stress.
-        let mut art_blocks: Vec<&mut [[f64; 3]]> = if self.a_art.is_empty() {
-            (0..n.div_ceil(blk)).map(|_| Default::default()).collect()
-        } else {
-            self.a_art.chunks_mut(blk).collect()
-        };
+        // No XSPH array without XSPH, no artificial-stress part without
+        // artificial stress.
+        let mut xs_blocks = optional_blocks(&mut self.xsph, n, blk);
+        let mut art_blocks = optional_blocks(&mut self.a_art, n, blk);
         self.parts.resize_with(n.div_ceil(blk), Vec::new);
         (
             self.a_new.par_chunks_mut(blk),

@@ -48,12 +48,11 @@ pub struct Hit {
     pub new_pair: bool,
 }
 
-/// A (slave node, master face) pair in contact at the last step, with the
-/// penetration offset it carries into the next.
+/// A slave node in contact at the last step, with the penetration offset
+/// it carries into the next (whichever face it then meets).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Track {
     pub slave: u32,
-    pub face: [u32; 4],
     pub offset: f64,
 }
 
@@ -128,7 +127,7 @@ pub struct ContactState {
     pub rebuilds: u64,
     /// Positions of the surface nodes (ascending node id) at the last search.
     pub x_cand: Vec<[f64; 3]>,
-    /// Pairs in contact at the last step: per pair pass, slave, 4 face nodes.
+    /// Nodes in contact at the last step: per node, its pass and id.
     pub track_ids: Vec<u64>,
     /// Their penetration offsets, m.
     pub track_offsets: Vec<f64>,
@@ -253,7 +252,6 @@ impl Contact {
         for (pi, tracks) in self.tracks.iter().enumerate() {
             for t in tracks {
                 st.track_ids.extend([pi as u64, u64::from(t.slave)]);
-                st.track_ids.extend(t.face.map(u64::from));
                 st.track_offsets.push(t.offset);
             }
         }
@@ -306,22 +304,28 @@ impl Contact {
             }
         };
         let n_tracks = st.track_offsets.len();
-        if st.track_ids.len() != 6 * n_tracks {
+        if st.track_ids.len() != 2 * n_tracks {
             return Err(format!(
                 "checkpoint contact tracks: {} ids for {n_tracks} offsets",
                 st.track_ids.len()
             ));
         }
         let mut tracks = vec![Vec::new(); 2 * self.pairs.len()];
-        for (id, &offset) in st.track_ids.chunks_exact(6).zip(&st.track_offsets) {
+        for (id, &offset) in st.track_ids.chunks_exact(2).zip(&st.track_offsets) {
             let pass = tracks
                 .get_mut(id[0] as usize)
                 .ok_or(format!("checkpoint contact track pass {}", id[0]))?;
             pass.push(Track {
                 slave: node(id[1])?,
-                face: [node(id[2])?, node(id[3])?, node(id[4])?, node(id[5])?],
                 offset,
             });
+        }
+        // The contact pass finds a node's track by binary search.
+        if tracks
+            .iter()
+            .any(|t| t.windows(2).any(|w| w[0].slave >= w[1].slave))
+        {
+            return Err("checkpoint contact tracks: slave nodes not ascending".into());
         }
         let fresh_nodes = st
             .fresh_nodes
@@ -514,7 +518,6 @@ impl Contact {
                 }
                 self.tracks_scratch.push(Track {
                     slave: h.slave,
-                    face: h.masters,
                     offset: h.offset,
                 });
             }
