@@ -117,6 +117,7 @@ impl MetricsTracker {
                 let mut out = BTreeMap::new();
                 out.insert("area_ratio".into(), m.area_ratio);
                 out.insert("splash_fraction".into(), m.splash_fraction);
+                out.insert("rebound_velocity_m_s".into(), m.rebound_velocity_m_s);
                 out.insert(
                     "interface_layer_thickness_m".into(),
                     m.interface_layer_thickness_m,
@@ -290,29 +291,23 @@ impl MetricsTracker {
 }
 
 /// Primaries of the agglomerate body that stay in the deposit, by the rule
-/// of `nano::metrics` (a primary splashes when its centre of mass moves
-/// away from the substrate faster than `splash_speed` or lies more than
-/// `detach_distance` above the plane z = `substrate_z`), with their mass.
-fn primaries(f: &nano::ParticleFields, spec: &nano::MetricsSpec) -> BTreeMap<u32, (f64, bool)> {
+/// of `nano::metrics` (`Primary::splashed`, against the deposit's rebound),
+/// with their mass; and the rebound velocity.
+fn primaries(
+    f: &nano::ParticleFields,
+    spec: &nano::MetricsSpec,
+) -> (BTreeMap<u32, (f64, bool)>, f64) {
     let live = |i: usize| f.active.get(i).copied().unwrap_or(true);
-    let mut prim: BTreeMap<u32, (f64, f64, f64)> = BTreeMap::new();
-    for i in 0..f.positions.len() {
-        if f.body[i] != spec.particle_body || !live(i) {
-            continue;
-        }
-        let e = prim.entry(f.primary[i]).or_insert((0.0, 0.0, 0.0));
-        let m = f.mass[i];
-        e.0 += m;
-        e.1 += m * f.positions[i][2];
-        e.2 += m * f.velocity[i][2];
-    }
-    prim.into_iter()
-        .map(|(k, (m, mz, mv))| {
-            let splashed =
-                mv / m > spec.splash_speed || mz / m - spec.substrate_z > spec.detach_distance;
-            (k, (m, !splashed))
-        })
-        .collect()
+    let part: Vec<usize> = (0..f.positions.len())
+        .filter(|&i| f.body[i] == spec.particle_body && live(i))
+        .collect();
+    let prim = nano::metrics::primaries(f, &part);
+    let rebound = nano::metrics::rebound_velocity(&prim);
+    let kept = prim
+        .into_iter()
+        .map(|(k, p)| (k, (p.mass, !p.splashed(spec, rebound))))
+        .collect();
+    (kept, rebound)
 }
 
 /// Flattening ratio of an SPH deposit: twice the largest distance from the
@@ -320,7 +315,7 @@ fn primaries(f: &nano::ParticleFields, spec: &nano::MetricsSpec) -> BTreeMap<u32
 /// the agglomerate's initial diameter 2 R0 (as `flattening_ratio` of the FE
 /// impact, with splashed primaries left out).
 pub fn flattening_ratio(f: &nano::ParticleFields, spec: &nano::MetricsSpec) -> f64 {
-    let prim = primaries(f, spec);
+    let (prim, _) = primaries(f, spec);
     let live = |i: usize| f.active.get(i).copied().unwrap_or(true);
     let mut r: f64 = 0.0;
     for (i, x) in f.positions.iter().enumerate() {
@@ -342,7 +337,8 @@ pub fn flattening_ratio(f: &nano::ParticleFields, spec: &nano::MetricsSpec) -> f
 /// - area_ratio: lateral cells of edge s holding particle material less
 ///   than s above the deformed surface (or below it), × s², over π R0²;
 /// - splash_fraction: as nano (per-primary centre of mass against the
-///   initial plane; the crater is far shallower than the 2 R0 detach test);
+///   deposit's rebound and the initial plane; the crater is far shallower
+///   than the 2 R0 detach test); rebound_velocity_m_s as nano;
 /// - interface_layer_thickness_m: the deposit's lateral cells are cut in
 ///   horizontal slabs of height s from the initial plane; a slab's particle
 ///   volume is that of the particles whose centre lies in it, its substrate
@@ -372,7 +368,7 @@ pub fn agglomerate_on_surface(
             foot.insert(cell(x));
         }
     }
-    let prim = primaries(f, spec);
+    let (prim, rebound) = primaries(f, spec);
     let (mut m_all, mut m_splash) = (0.0, 0.0);
     for (m, deposited) in prim.values() {
         m_all += m;
@@ -420,6 +416,7 @@ pub fn agglomerate_on_surface(
         "splash_fraction".into(),
         if m_all > 0.0 { m_splash / m_all } else { 0.0 },
     );
+    out.insert("rebound_velocity_m_s".into(), rebound);
     out.insert("interface_layer_thickness_m".into(), layers as f64 * s);
     out.insert("max_plastic_strain".into(), max_ep);
     out.insert(

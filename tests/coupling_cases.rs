@@ -564,6 +564,17 @@ fn history(
     );
 }
 
+/// CPU seconds of this process over all its threads (user + system): the
+/// cost of a run that other processes on a shared machine do not inflate
+/// as they do its wall clock.
+fn cpu_seconds() -> f64 {
+    // SAFETY: getrusage fills the struct it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + 1e-6 * t.tv_usec as f64;
+    tv(u.ru_utime) + tv(u.ru_stime)
+}
+
 fn initial_by_id(c: &coupling::sph::SphChild) -> Vec<[f64; 3]> {
     let f = c.model.fields();
     let mut x = vec![[0.0; 3]; f.id.len()];
@@ -601,8 +612,12 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
     let mut ring_c = [0.0f64; NR];
     // Both models are sampled every window (their windows differ).
     let (mut tc, mut tc_core): (f64, f64) = (0.0, 0.0);
+    // The solvers' CPU time: the diagnostics below are not part of the cost.
+    let mut cpu_c = 0.0;
     while st.h.parent.time() < end {
+        let t0 = cpu_seconds();
         st.h.step().unwrap();
+        cpu_c += cpu_seconds() - t0;
         let c = &st.h.children[0];
         tc = tc.max(splat::coupled::sub_metrics(c, s, &b).interface_temperature_k);
         let m = splat::coupled::sub_metrics_of(c, s, &b, Some(&core_c));
@@ -635,8 +650,11 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
     // its contact surface are updated as often as in the coupled run.
     h.window_limit = 2;
     let (mut tf, mut tf_core): (f64, f64) = (0.0, 0.0);
+    let mut cpu_f = 0.0;
     while h.parent.time() < end {
+        let t0 = cpu_seconds();
         h.step().unwrap();
+        cpu_f += cpu_seconds() - t0;
         let c = &h.children[0];
         let m = splat::coupled::sub_metrics_of(c, s, &b, Some(&keep));
         tf = tf.max(m.interface_temperature_k);
@@ -708,7 +726,8 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
     // shared machine is not. The wall-clock ratio is printed beside it.
     let ratio = work_c / work_f;
     println!(
-        "cost coupled / full SPH = {ratio:.3} by work (tol 0.2); {:.3} by wall clock",
+        "cost coupled / full SPH = {ratio:.3} by work (tol 0.2); {:.3} by CPU time ({cpu_c:.2} / {cpu_f:.2} s); {:.3} by wall clock",
+        cpu_c / cpu_f,
         cost_c / cost_f
     );
     for (name, c, f) in rows {

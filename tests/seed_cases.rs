@@ -126,7 +126,7 @@ fn sph_fe_agglomerate_cases_run() {
     // the elements they press on (the DEM limit of 4 µm primaries on the
     // case's 1 µm elements) span several facets and do not close the
     // energy balance (tests/state2_fe.rs).
-    println!("| v m/s | area ratio | flattening | splash | layer µm | crater µm | max εp | mean εp | substrate max εp | fragments | particles | energy err |");
+    println!("| v m/s | area ratio | flattening | splash | rebound m/s | layer µm | crater µm | max εp | mean εp | substrate max εp | fragments | particles | energy err |");
     for (v, c) in [
         (300, "cases/seed/sph_fe_agglomerate_300.toml"),
         (400, "cases/seed/sph_fe_agglomerate_400.toml"),
@@ -146,10 +146,11 @@ fn sph_fe_agglomerate_cases_run() {
         let m = |k: &str| metric(&s, k);
         let err = s["energy"]["error_rel"].as_f64().unwrap();
         println!(
-            "| {v} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.0} | {err:.2e} |",
+            "| {v} | {:.3} | {:.3} | {:.3} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.0} | {err:.2e} |",
             m("area_ratio"),
             m("flattening_ratio"),
             m("splash_fraction"),
+            m("rebound_velocity_m_s"),
             m("interface_layer_thickness_m") * 1e6,
             m("crater_depth_m") * 1e6,
             m("max_plastic_strain"),
@@ -164,7 +165,7 @@ fn sph_fe_agglomerate_cases_run() {
 
 #[test]
 fn sph_sph_agglomerate_cases_run() {
-    println!("| v m/s | area ratio | splash | layer µm | max εp | mean εp | fragments | particles | energy err |");
+    println!("| v m/s | area ratio | splash | rebound m/s | layer µm | max εp | mean εp | fragments | particles | energy err |");
     for (v, c) in [
         (400, "cases/seed/sph_sph_agglomerate_400.toml"),
         (500, "cases/seed/sph_sph_agglomerate_500.toml"),
@@ -183,9 +184,10 @@ fn sph_sph_agglomerate_cases_run() {
         );
         let m = |k: &str| metric(&s, k);
         println!(
-            "| {v} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.0} | {:.2e} |",
+            "| {v} | {:.3} | {:.3} | {:.1} | {:.3} | {:.3} | {:.3} | {:.0} | {:.0} | {:.2e} |",
             m("area_ratio"),
             m("splash_fraction"),
+            m("rebound_velocity_m_s"),
             m("interface_layer_thickness_m") * 1e6,
             m("max_plastic_strain"),
             m("mean_plastic_strain"),

@@ -267,6 +267,7 @@ fn deposit_metrics_on_a_flat_surface_equal_nano_wall_metrics() {
     let pairs = [
         ("area_ratio", n.area_ratio),
         ("splash_fraction", n.splash_fraction),
+        ("rebound_velocity_m_s", n.rebound_velocity_m_s),
         ("max_plastic_strain", n.max_plastic_strain),
         ("mean_plastic_strain", n.mean_plastic_strain),
         ("fragment_count", n.fragment_count as f64),

@@ -13,7 +13,9 @@ nano/src/metrics.rs so that splat and LAMMPS are measured alike:
   lateral cells in which the volume fractions of particle *and* substrate
   material both exceed `threshold` (10 %); thickness = count × spacing.
 - splash_fraction: mass fraction of particle primaries whose centre of mass
-  moves away from the surface faster than `splash_speed` or sits more than
+  moves away from the surface faster than `splash_speed` relative to the
+  deposit's rebound (`rebound_velocity`: the lowest quarter of the mass; a
+  deposit that bounces off as a whole is not splash) or sits more than
   `detach_distance` above it.
 """
 from dataclasses import dataclass
@@ -117,22 +119,49 @@ def interface_layer_thickness_m(
     return count * s
 
 
+def _primaries(cloud, particle_body):
+    """Per primary (sorted by id): mass, z and vz of its centre of mass."""
+    sel = cloud.body == particle_body
+    ids, inv = np.unique(cloud.primary[sel], return_inverse=True)
+    m = cloud.mass[sel]
+    mp = np.bincount(inv, m)
+    zc = np.bincount(inv, m * cloud.positions[sel, 2]) / mp
+    vc = np.bincount(inv, m * cloud.velocity[sel, 2]) / mp
+    return mp, zc, vc
+
+
+def rebound_velocity(cloud, particle_body=0):
+    """The deposit's rebound velocity, as splat's nano::metrics: the
+    mass-weighted mean vz of the primaries lowest by centre of mass that make
+    up the first quarter of the mass (ties by id; the lowest one always)."""
+    mp, zc, vc = _primaries(cloud, particle_body)
+    if mp.size == 0 or mp.sum() <= 0:
+        return 0.0
+    order = np.argsort(zc, kind="stable")
+    m = mv = 0.0
+    for i in order:
+        if m > 0 and m + mp[i] > 0.25 * mp.sum():
+            break
+        m += mp[i]
+        mv += mp[i] * vc[i]
+    return float(mv / m)
+
+
 def splash_fraction(
     cloud, substrate_z, r0, particle_body=0, splash_speed=50.0, detach_distance=None
 ):
+    """Mass fraction of primaries whose centre of mass moves away from the
+    substrate faster than `splash_speed` relative to the deposit's rebound
+    (taken as 0 while the deposit still moves down), or sits more than
+    `detach_distance` above the substrate."""
     if detach_distance is None:
         detach_distance = 2.0 * r0
-    sel = cloud.body == particle_body
-    prim = cloud.primary[sel]
-    m = cloud.mass[sel]
-    z = cloud.positions[sel, 2]
-    vz = cloud.velocity[sel, 2]
-    ids, inv = np.unique(prim, return_inverse=True)
-    mp = np.bincount(inv, m)
-    zc = np.bincount(inv, m * z) / mp
-    vc = np.bincount(inv, m * vz) / mp
-    gone = (vc > splash_speed) | (zc - substrate_z > detach_distance)
-    return float(mp[gone].sum() / mp.sum()) if mp.sum() > 0 else 0.0
+    mp, zc, vc = _primaries(cloud, particle_body)
+    if mp.size == 0 or mp.sum() <= 0:
+        return 0.0
+    rebound = max(rebound_velocity(cloud, particle_body), 0.0)
+    gone = (vc - rebound > splash_speed) | (zc - substrate_z > detach_distance)
+    return float(mp[gone].sum() / mp.sum())
 
 
 def all_metrics(cloud, substrate_z, r0, spacing, substrate_body=1, **kw):

@@ -76,10 +76,11 @@ def metric_tests():
     thin = M.Cloud(*(getattr(par, f)[keep] for f in ("positions", "volume", "body", "primary", "mass", "velocity")))
     rows.append(_row("interface layer: 5 % mixing is below 10 %", M.interface_layer_thickness_m(
         _cat(sub, thin), 0.0, s), 0.0, 1e-12, rel=False))
-    # 6. splash: 10 equal primaries, 3 rebound at 100 m/s, 1 sits 3 R0 above, 1 slow (30 m/s)
+    # 6. splash: 10 equal primaries, 3 on top fly off at 100 m/s, 1 sits 3 R0 above, 1 slow (30 m/s)
     c = np.zeros((10, 3))
     v = np.zeros((10, 3))
     v[:3, 2] = 100.0
+    c[:3, 2] = 1e-6
     c[3, 2] = 3 * r0
     v[4, 2] = 30.0
     cl = M.Cloud.from_spheres(c, np.full(10, 0.2e-6), np.zeros(10, int), 7850.0, v, h=0.05e-6)
@@ -88,8 +89,20 @@ def metric_tests():
     rr = np.array([0.4e-6] + [0.2e-6] * 8)
     v = np.zeros((9, 3))
     v[0, 2] = 200.0
-    cl = M.Cloud.from_spheres(np.zeros((9, 3)), rr, np.zeros(9, int), 7850.0, v, h=0.05e-6)
+    c = np.zeros((9, 3))
+    c[0, 2] = 1e-6
+    cl = M.Cloud.from_spheres(c, rr, np.zeros(9, int), 7850.0, v, h=0.05e-6)
     rows.append(_row("splash fraction: mass-weighted 0.5", M.splash_fraction(cl, 0.0, r0), 0.5, 1e-12))
+    # 8. a deposit that bounces off as a whole is not splash: all 10 primaries
+    #    move up at 80 m/s, the 2 on top at 140 m/s (60 m/s faster: splash)
+    c = np.zeros((10, 3))
+    c[:, 2] = np.arange(10) * 0.4e-6
+    v = np.zeros((10, 3))
+    v[:, 2] = 80.0
+    v[8:, 2] = 140.0
+    cl = M.Cloud.from_spheres(c, np.full(10, 0.2e-6), np.zeros(10, int), 7850.0, v, h=0.05e-6)
+    rows.append(_row("rebound velocity: lowest quarter 80 m/s", M.rebound_velocity(cl), 80.0, 1e-9))
+    rows.append(_row("splash fraction: rebounding deposit 0.2", M.splash_fraction(cl, 0.0, r0), 0.2, 1e-12))
     rows += sph_reader_test()
     # interpolated 10 % rule: cell-aligned square blocks, particle z in [-1, 1] µm,
     # substrate z in [-3, 0] µm, slabs of 0.5 µm: both fractions are 1 in the two
