@@ -733,7 +733,8 @@ fn coupled_scene_against_a_fully_resolved_sph_particle() {
     for (name, c, f) in rows {
         assert!(c.is_finite() && f.is_finite() && f > 0.0, "{name}");
     }
-    // Met: the cost. Not met (printed above, see docs and the report):
+    // Met: the cost. Not met (printed above; docs/coupled-vs-full.md has
+    // the sensitivity to the parent and the box):
     // with both models on the same lattice the box's material flattens
     // less in the coupled run (its shell moves with the coarse FE
     // particle, whose flattening it follows) and its shell, where the

@@ -4,9 +4,9 @@
 //! beside the saving in elements and in time.
 //!
 //! Tolerances: the target is 1 % on every metric. It is asserted on
-//! the integral metrics that meet it (flattening, area ratio, mean εp for the
-//! substrate; flattening and area ratio for the symmetry planes); the peak
-//! and depth metrics (max εp, crater depth, compression), which sit in one
+//! the metrics that meet it (flattening, area ratio, mean εp for the
+//! substrate; all six for the quarter model, all but the compression ratio
+//! for the half model); the others, peak and depth metrics that sit in one
 //! element, are asserted within 5 % and printed, so a regression still fails.
 
 mod common;
@@ -110,18 +110,24 @@ fn symmetry_planes_against_the_full_3d_model() {
     let el = |s: &serde_json::Value| s["cost"]["elements"].as_f64().unwrap();
     assert_eq!(el(&runs[2]), 4.0 * el(&runs[0]));
     assert_eq!(el(&runs[2]), 2.0 * el(&runs[1]));
-    let tight = ["flattening_ratio", "area_ratio"];
+    // Since the hex contact resolves ties between faces (a node on a vertex
+    // or edge they share) the full model keeps its mirror symmetry, and the
+    // quarter model meets 1 % on every metric (largest change 4.6e-3, the
+    // compression ratio). The half model's compression ratio, a small
+    // difference of two heights (0.085), changes by 1.4e-2: within 5 %.
     compare(
         "quarter (2 symmetry planes) vs full",
         &runs[0],
         &runs[2],
-        &tight,
+        &METRICS,
     );
+    let mut half_tight = METRICS.to_vec();
+    half_tight.retain(|k| *k != "compression_ratio");
     compare(
         "half (1 symmetry plane) vs full",
         &runs[1],
         &runs[2],
-        &tight,
+        &half_tight,
     );
 }
 

@@ -705,6 +705,14 @@ fn quad_weights(q: &[[f64; 3]; 4], p: [f64; 3]) -> [f64; 4] {
 
 /// The nearest candidate face whose projection contains `p`, if `p` is
 /// behind it: (penetration > 0, face index, unit outward normal).
+///
+/// Faces that tie for nearest (to rounding: a node on a vertex or an edge
+/// the faces share, as the pole nodes of a symmetric impact are) act
+/// together, along the mean of their normals. Picking one of them by
+/// candidate order would push the node sideways, along that face's tilt:
+/// the full 3D seed impact's substrate pole node drifted at 33 m/s along a
+/// diagonal and broke the model's mirror symmetry (quadrant mean εp 0.0746
+/// to 0.0807), where the quarter model's symmetry planes hold it.
 fn nearest_penetration(
     p: [f64; 3],
     cands: &[u32],
@@ -712,6 +720,8 @@ fn nearest_penetration(
     x: &[[f64; 3]],
 ) -> Option<(f64, u32, [f64; 3])> {
     let mut best: Option<(f64, u32, [f64; 3])> = None;
+    // Sum of the normals of the faces tied with `best`.
+    let mut tied = [0.0; 3];
     for &fi in cands {
         let f = &faces[fi as usize];
         let q = f.nodes.map(|n| x[n as usize]);
@@ -739,16 +749,33 @@ fn nearest_penetration(
         }
         // The nearest face decides: a node just outside one face is not in
         // contact even if it lies behind a neighbouring face's plane.
-        if best.is_none_or(|(bg, _, _)| g.abs() < bg.abs()) {
-            best = Some((g, fi, n));
+        let tol = TIE * f.depth;
+        match best {
+            Some((bg, _, _)) if (g.abs() - bg.abs()).abs() <= tol => {
+                (0..3).for_each(|k| tied[k] += n[k]);
+            }
+            Some((bg, _, _)) if g.abs() > bg.abs() => {}
+            _ => {
+                best = Some((g, fi, n));
+                tied = n;
+            }
         }
     }
     let (g, fi, n) = best?;
     if g >= 0.0 {
         return None;
     }
-    Some((-g, fi, n))
+    // Tied faces facing apart (the two sides of a thin sheet) give no mean.
+    let len = dot(tied, tied).sqrt();
+    if len < 0.5 {
+        return Some((-g, fi, n));
+    }
+    Some((-g, fi, tied.map(|v| v / len)))
 }
+
+/// Faces whose distances to a node differ by less than this fraction of
+/// the face's depth tie (rounding of mirrored faces is ~1e-16 of it).
+const TIE: f64 = 1e-4;
 
 /// The penalty force on slave node `s` at `p`, `pen` behind face `f`
 /// (outward normal `n`), resisting only the penetration beyond `offset`.
