@@ -370,11 +370,13 @@ fn handshake_elements_do_not_limit_the_fe_step() {
 }
 
 /// The CI-scale case at 900 m/s, where the child's material wrecks
-/// handshake elements (energy weight 0): four reach damage 1 at 5.17 ns
-/// (they used to be eroded, booking their internal energy, which the
-/// coupled account never counted: the run stopped there on the energy
-/// limit, error 8.1e-2) and four are crushed inside out at 5.61 ns (an
-/// inverted element used to end the run). They carry no load, so they are
+/// handshake elements (energy weight 0): eight are crushed inside out from
+/// 5.2 ns (an inverted element used to end the run), and at 1100 m/s eight
+/// reach damage 1 from 4.1 ns (they used to be eroded, booking their
+/// internal energy, which the coupled account never counted: the run
+/// stopped on the energy limit, error 8.1e-2). Before the hex contact
+/// resolved ties between faces the model was not mirror-symmetric, and the
+/// 900 m/s run had four of each. They carry no load, so they are
 /// retired instead: no longer evaluated, their nodes live. The run goes
 /// on to the end with the energy balance closed, and a restart from just
 /// after the first retirement ends bitwise where the whole run does.
@@ -418,8 +420,14 @@ fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
         retired.len() - damaged,
         a.eroded
     );
-    assert!(retired.len() > damaged && damaged > 0 && all_shell);
+    assert!(retired.len() > damaged && all_shell);
     assert_eq!(retired.len(), st.h.parent.retired());
+    // The damage path: at 1100 m/s the shell elements reach damage 1 first.
+    let (n, damaged_fast, shell_fast) = wreck_at("1100 m/s", "4.5 ns");
+    println!(
+        "fe_sph_small at 1100 m/s to 4.5 ns: {n} handshake elements retired, {damaged_fast} at damage 1 (expected > 0), all of weight 0: {shell_fast}"
+    );
+    assert!(damaged_fast > 0 && shell_fast);
 
     // fields.h5 flags exactly those elements.
     let dir = std::env::temp_dir().join(format!("splat_retired_{}", std::process::id()));
@@ -456,6 +464,36 @@ fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
     let same = fields(&mut st) == fields(&mut r);
     println!("restart just after the first retirement: bitwise identical at the end {same}");
     assert!(same);
+}
+
+/// The CI-scale case at `v` to `end`: (handshake elements retired, of
+/// them at damage 1, all of weight 0).
+fn wreck_at(v: &str, end: &str) -> (usize, usize, bool) {
+    use micro::hex::solver::{MASK_RETIRED, MASK_RETIRED_FAILED};
+    let sets = [
+        format!("particle.velocity=\"{v}\""),
+        format!("end_time=\"{end}\""),
+        "coupling.record=false".into(),
+        "solver.conduction=false".into(),
+    ];
+    let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
+    let lc = small_case(&sets);
+    let t_end = lc.case.end_time.0 * (1.0 - 1e-12);
+    let (mut st, _) = splat::coupled::state(&lc, 0).unwrap();
+    while st.h.parent.time() < t_end {
+        st.h.step().unwrap();
+    }
+    let fe = &st.h.parent.model;
+    let mask = fe.element_mask();
+    let retired: Vec<usize> = (0..fe.elements().len())
+        .filter(|&e| mask[e] & MASK_RETIRED != 0)
+        .collect();
+    let damaged = retired
+        .iter()
+        .filter(|&&e| mask[e] & MASK_RETIRED_FAILED != 0)
+        .count();
+    let shell = retired.iter().all(|&e| st.h.parent.weight[e] == 0.0);
+    (retired.len(), damaged, shell)
 }
 
 /// Sub-cycle ratios 1, 4 and 16 (R equal SPH sub-steps per window; the
