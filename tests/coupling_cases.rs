@@ -371,8 +371,8 @@ fn handshake_elements_do_not_limit_the_fe_step() {
 
 /// The CI-scale case at 900 m/s, where the child's material wrecks
 /// handshake elements (energy weight 0): eight are crushed inside out from
-/// 5.2 ns (an inverted element used to end the run), and at 1100 m/s eight
-/// reach damage 1 from 4.1 ns (they used to be eroded, booking their
+/// 5.2 ns (an inverted element used to end the run), and at 1000 m/s four
+/// of eight reach damage 1 first (they used to be eroded, booking their
 /// internal energy, which the coupled account never counted: the run
 /// stopped on the energy limit, error 8.1e-2). Before the hex contact
 /// resolved ties between faces the model was not mirror-symmetric, and the
@@ -422,10 +422,14 @@ fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
     );
     assert!(retired.len() > damaged && all_shell);
     assert_eq!(retired.len(), st.h.parent.retired());
-    // The damage path: at 1100 m/s the shell elements reach damage 1 first.
-    let (n, damaged_fast, shell_fast) = wreck_at("1100 m/s", "4.5 ns");
+    // The damage path: at 1000 m/s some shell elements reach damage 1
+    // before they invert (which path a shell element takes first depends on
+    // the contact's details: SPLAT_WRECK_FAST="v;end" tries others).
+    let fast = std::env::var("SPLAT_WRECK_FAST").unwrap_or_else(|_| "1000 m/s;5 ns".into());
+    let (v_fast, end_fast) = fast.split_once(';').unwrap();
+    let (n, damaged_fast, shell_fast) = wreck_at(v_fast, end_fast);
     println!(
-        "fe_sph_small at 1100 m/s to 4.5 ns: {n} handshake elements retired, {damaged_fast} at damage 1 (expected > 0), all of weight 0: {shell_fast}"
+        "fe_sph_small at {v_fast} to {end_fast}: {n} handshake elements retired, {damaged_fast} at damage 1 (expected > 0), all of weight 0: {shell_fast}"
     );
     assert!(damaged_fast > 0 && shell_fast);
 

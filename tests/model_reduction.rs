@@ -5,8 +5,8 @@
 //!
 //! Tolerances: the target is 1 % on every metric. It is asserted on
 //! the metrics that meet it (flattening, area ratio, mean εp for the
-//! substrate; all six for the quarter model, all but the compression ratio
-//! for the half model); the others, peak and depth metrics that sit in one
+//! substrate; all six for the quarter and half models); the others, peak
+//! and depth metrics that sit in one
 //! element, are asserted within 5 % and printed, so a regression still fails.
 
 mod common;
@@ -110,24 +110,21 @@ fn symmetry_planes_against_the_full_3d_model() {
     let el = |s: &serde_json::Value| s["cost"]["elements"].as_f64().unwrap();
     assert_eq!(el(&runs[2]), 4.0 * el(&runs[0]));
     assert_eq!(el(&runs[2]), 2.0 * el(&runs[1]));
-    // Since the hex contact resolves ties between faces (a node on a vertex
-    // or edge they share) the full model keeps its mirror symmetry, and the
-    // quarter model meets 1 % on every metric (largest change 4.6e-3, the
-    // compression ratio). The half model's compression ratio, a small
-    // difference of two heights (0.085), changes by 1.4e-2: within 5 %.
+    // Since the hex contact blends the normals of faces that (nearly) tie
+    // for nearest (a node on a vertex or edge they share) the full model
+    // keeps its mirror symmetry, and both cut models meet 1 % on every
+    // metric (largest change 4.5e-3 quarter, 1.1e-3 half).
     compare(
         "quarter (2 symmetry planes) vs full",
         &runs[0],
         &runs[2],
         &METRICS,
     );
-    let mut half_tight = METRICS.to_vec();
-    half_tight.retain(|k| *k != "compression_ratio");
     compare(
         "half (1 symmetry plane) vs full",
         &runs[1],
         &runs[2],
-        &half_tight,
+        &METRICS,
     );
 }
 

@@ -706,9 +706,9 @@ fn quad_weights(q: &[[f64; 3]; 4], p: [f64; 3]) -> [f64; 4] {
 /// The nearest candidate face whose projection contains `p`, if `p` is
 /// behind it: (penetration > 0, face index, unit outward normal).
 ///
-/// Faces that tie for nearest (to rounding: a node on a vertex or an edge
-/// the faces share, as the pole nodes of a symmetric impact are) act
-/// together, along the mean of their normals. Picking one of them by
+/// Faces that (nearly) tie for nearest (a node on a vertex or an edge the
+/// faces share, as the pole nodes of a symmetric impact are) act together,
+/// along the weighted mean of their normals (`BLEND`). Picking one of them by
 /// candidate order would push the node sideways, along that face's tilt:
 /// the full 3D seed impact's substrate pole node drifted at 33 m/s along a
 /// diagonal and broke the model's mirror symmetry (quadrant mean εp 0.0746
@@ -719,9 +719,9 @@ fn nearest_penetration(
     faces: &[Face],
     x: &[[f64; 3]],
 ) -> Option<(f64, u32, [f64; 3])> {
-    let mut best: Option<(f64, u32, [f64; 3])> = None;
-    // Sum of the normals of the faces tied with `best`.
-    let mut tied = [0.0; 3];
+    // The faces whose projection holds `p`: (|distance|, distance, face, normal).
+    let mut near = [(f64::INFINITY, 0.0, 0u32, [0.0; 3]); MAX_NEAR];
+    let mut count = 0;
     for &fi in cands {
         let f = &faces[fi as usize];
         let q = f.nodes.map(|n| x[n as usize]);
@@ -747,35 +747,59 @@ fn nearest_penetration(
         if !inside {
             continue;
         }
-        // The nearest face decides: a node just outside one face is not in
-        // contact even if it lies behind a neighbouring face's plane.
-        let tol = TIE * f.depth;
-        match best {
-            Some((bg, _, _)) if (g.abs() - bg.abs()).abs() <= tol => {
-                (0..3).for_each(|k| tied[k] += n[k]);
+        // Keep the MAX_NEAR nearest (the farthest kept gives way).
+        let slot = if count < MAX_NEAR {
+            count += 1;
+            count - 1
+        } else {
+            let far = (0..MAX_NEAR)
+                .max_by(|&a, &b| near[a].0.total_cmp(&near[b].0))
+                .unwrap();
+            if g.abs() >= near[far].0 {
+                continue;
             }
-            Some((bg, _, _)) if g.abs() > bg.abs() => {}
-            _ => {
-                best = Some((g, fi, n));
-                tied = n;
-            }
-        }
+            far
+        };
+        near[slot] = (g.abs(), g, fi, n);
     }
-    let (g, fi, n) = best?;
+    // The nearest face decides: a node just outside one face is not in
+    // contact even if it lies behind a neighbouring face's plane. Ties go
+    // to the first candidate; the normal below does not depend on it.
+    let near = &near[..count];
+    let &(ga, g, fi, n0) = near.iter().reduce(|a, b| if b.0 < a.0 { b } else { a })?;
     if g >= 0.0 {
         return None;
     }
-    // Tied faces facing apart (the two sides of a thin sheet) give no mean.
-    let len = dot(tied, tied).sqrt();
-    if len < 0.5 {
-        return Some((-g, fi, n));
+    // Faces within a band of the nearest share the normal, with weights
+    // falling linearly to 0 across the band.
+    let band = BLEND * faces[fi as usize].depth;
+    let mut n = [0.0; 3];
+    for &(a, _, _, m) in near {
+        let w = 1.0 - (a - ga) / band;
+        if w > 0.0 {
+            (0..3).for_each(|k| n[k] += w * m[k]);
+        }
     }
-    Some((-g, fi, tied.map(|v| v / len)))
+    // Faces facing apart (the two sides of a thin sheet) give no mean.
+    let len = dot(n, n).sqrt();
+    if len < 0.5 {
+        return Some((-g, fi, n0));
+    }
+    Some((-g, fi, n.map(|v| v / len)))
 }
 
-/// Faces whose distances to a node differ by less than this fraction of
-/// the face's depth tie (rounding of mirrored faces is ~1e-16 of it).
-const TIE: f64 = 1e-4;
+/// Candidate faces a node's normal is blended from (a vertex of a
+/// hexahedral surface has at most 6 around it).
+const MAX_NEAR: usize = 8;
+
+/// Width of the blend, as a fraction of the nearest face's depth (16 nm
+/// on 1.6 µm faces). Mirrored faces differ by rounding at first, but a
+/// hard choice between them amplifies it: in the full seed impact the pole
+/// faces' distances had drifted 2e-14 m apart within 0.3 ns, and with a
+/// hard tie tolerance of 1e-4 of the depth the half model still lost its
+/// remaining mirror symmetry after 12 ns. A linear blend has no such
+/// switch; it rounds the surface's edges over a few nanometres.
+const BLEND: f64 = 1e-2;
 
 /// The penalty force on slave node `s` at `p`, `pen` behind face `f`
 /// (outward normal `n`), resisting only the penetration beyond `offset`.
