@@ -382,7 +382,6 @@ fn handshake_elements_do_not_limit_the_fe_step() {
 /// after the first retirement ends bitwise where the whole run does.
 #[test]
 fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
-    use micro::hex::solver::{MASK_RETIRED, MASK_RETIRED_FAILED};
     // Adiabatic, as this scenario was found: conduction cools the shell
     // below the damage that wrecks it.
     let lc = small_case(&[
@@ -401,14 +400,7 @@ fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
         }
     }
     let fe = &st.h.parent.model;
-    let retired: Vec<usize> = (0..fe.elements().len())
-        .filter(|&e| fe.element_mask()[e] & MASK_RETIRED != 0)
-        .collect();
-    let damaged = retired
-        .iter()
-        .filter(|&&e| fe.element_mask()[e] & MASK_RETIRED_FAILED != 0)
-        .count();
-    let all_shell = retired.iter().all(|&e| st.h.parent.weight[e] == 0.0);
+    let (retired, damaged, all_shell) = retired_elements(&st);
     let a = st.account();
     let err = (a.total() - a.initial).abs() / a.initial;
     let first = first.expect("no handshake element was retired");
@@ -424,12 +416,10 @@ fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
     assert_eq!(retired.len(), st.h.parent.retired());
     // The damage path: at 1000 m/s some shell elements reach damage 1
     // before they invert (which path a shell element takes first depends on
-    // the contact's details: SPLAT_WRECK_FAST="v;end" tries others).
-    let fast = std::env::var("SPLAT_WRECK_FAST").unwrap_or_else(|_| "1000 m/s;5 ns".into());
-    let (v_fast, end_fast) = fast.split_once(';').unwrap();
-    let (n, damaged_fast, shell_fast) = wreck_at(v_fast, end_fast);
+    // the contact's details).
+    let (n, damaged_fast, shell_fast) = wreck_at("1000 m/s", "5 ns");
     println!(
-        "fe_sph_small at {v_fast} to {end_fast}: {n} handshake elements retired, {damaged_fast} at damage 1 (expected > 0), all of weight 0: {shell_fast}"
+        "fe_sph_small at 1000 m/s to 5 ns: {n} handshake elements retired, {damaged_fast} at damage 1 (expected > 0), all of weight 0: {shell_fast}"
     );
     assert!(damaged_fast > 0 && shell_fast);
 
@@ -470,10 +460,25 @@ fn wrecked_handshake_elements_are_retired_and_the_run_goes_on() {
     assert!(same);
 }
 
+/// The retired FE elements of a coupled state, how many of them at damage
+/// 1, and whether all of them are handshake elements (energy weight 0).
+fn retired_elements(st: &splat::coupled::CoupledState) -> (Vec<usize>, usize, bool) {
+    use micro::hex::solver::{MASK_RETIRED, MASK_RETIRED_FAILED};
+    let mask = st.h.parent.model.element_mask();
+    let retired: Vec<usize> = (0..mask.len())
+        .filter(|&e| mask[e] & MASK_RETIRED != 0)
+        .collect();
+    let damaged = retired
+        .iter()
+        .filter(|&&e| mask[e] & MASK_RETIRED_FAILED != 0)
+        .count();
+    let shell = retired.iter().all(|&e| st.h.parent.weight[e] == 0.0);
+    (retired, damaged, shell)
+}
+
 /// The CI-scale case at `v` to `end`: (handshake elements retired, of
 /// them at damage 1, all of weight 0).
 fn wreck_at(v: &str, end: &str) -> (usize, usize, bool) {
-    use micro::hex::solver::{MASK_RETIRED, MASK_RETIRED_FAILED};
     let sets = [
         format!("particle.velocity=\"{v}\""),
         format!("end_time=\"{end}\""),
@@ -487,16 +492,7 @@ fn wreck_at(v: &str, end: &str) -> (usize, usize, bool) {
     while st.h.parent.time() < t_end {
         st.h.step().unwrap();
     }
-    let fe = &st.h.parent.model;
-    let mask = fe.element_mask();
-    let retired: Vec<usize> = (0..fe.elements().len())
-        .filter(|&e| mask[e] & MASK_RETIRED != 0)
-        .collect();
-    let damaged = retired
-        .iter()
-        .filter(|&&e| mask[e] & MASK_RETIRED_FAILED != 0)
-        .count();
-    let shell = retired.iter().all(|&e| st.h.parent.weight[e] == 0.0);
+    let (retired, damaged, shell) = retired_elements(&st);
     (retired.len(), damaged, shell)
 }
 
